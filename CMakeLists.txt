@@ -47,6 +47,7 @@ add_library(cumulo_core STATIC
   src/cumulo/light/frustum.cpp
   src/cumulo/light/dsm.cpp
   src/cumulo/render/camera.cpp
+  src/cumulo/render/bricks.cpp
   src/cumulo/render/volume.cpp
   src/cumulo/render/renderer.cpp
 )

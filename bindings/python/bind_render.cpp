@@ -164,7 +164,7 @@ void bind_render(nb::module_& m)
         .def_ro("cache_path", &light::DeepShadowMap::cache_path)
         .def_prop_ro("grid", [](const light::DeepShadowMap& d) { return Grid{d.grid}; })
         .def("sample", [](const light::DeepShadowMap& d, Points pts) {
-            render::Trilinear tri(d.nano->grid<float>());
+            const render::BrickView& tri = d.bricks->view;
             std::vector<float> out(pts.shape(0));
             for (size_t i = 0; i < out.size(); ++i) {
                 const render::Vec3 X{pts(i, 0), pts(i, 1), pts(i, 2)};

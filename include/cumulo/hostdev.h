@@ -7,3 +7,13 @@
 #else
 #define CUMULO_HOSTDEV
 #endif
+
+/// For the few small functions of the marcher's inner loop that GCC would
+/// otherwise call out of line (measured: the march ran ~1.4× slower).
+#if defined(__CUDACC__)
+#define CUMULO_INLINE __forceinline__
+#elif defined(__GNUC__)
+#define CUMULO_INLINE inline __attribute__((always_inline))
+#else
+#define CUMULO_INLINE inline
+#endif

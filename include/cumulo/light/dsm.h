@@ -29,7 +29,7 @@ struct DsmOptions {
 struct DeepShadowMap {
     ShadowGrid kind = ShadowGrid::None;
     openvdb::FloatGrid::Ptr grid;  ///< optical depth; frustum or linear transform
-    std::shared_ptr<nanovdb::GridHandle<nanovdb::HostBuffer>> nano;
+    std::shared_ptr<const render::BrickMap> bricks;  ///< what the marcher samples
     FrustumMap frustum;            ///< kind == Frustum
     render::Affine world_to_index; ///< kind == Box
     std::uint64_t key = 0;

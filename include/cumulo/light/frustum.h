@@ -50,6 +50,27 @@ struct FrustumMap {
     }
 };
 
+/// FrustumMap::to_index with its constants folded: one division per lookup
+/// (none for a distant light's box frustum), for the marcher's hot loop.
+struct FrustumLookup {
+    Vec3 origin, ex, ey, ez;  ///< ex, ey = ax, ay · (nx−1)/W;  ez = az / W
+    float gamma = 0.f, kz = 1.f, cx = 0.f, cy = 0.f;
+
+    FrustumLookup() = default;
+    explicit FrustumLookup(const FrustumMap& m)
+        : origin(m.origin), ex(m.ax * (float(m.nx - 1) / m.width)), ey(m.ay * (float(m.nx - 1) / m.width)),
+          ez(m.az * (1.f / m.width)), gamma(m.gamma), kz(float(m.nz - 1) / m.depth),
+          cx(0.5f * float(m.nx - 1)), cy(0.5f * float(m.ny - 1)) {}
+
+    CUMULO_HOSTDEV CUMULO_INLINE Vec3 to_index(Vec3 X) const
+    {
+        const Vec3 d = X - origin;
+        const float z = dot(d, ez);
+        const float r = gamma == 0.f ? 1.f : 1.f / (gamma * z + 1.f);
+        return {dot(d, ex) * r + cx, dot(d, ey) * r + cy, z * kz};
+    }
+};
+
 /// The equivalent OpenVDB transform (NonlinearFrustumMap whose second map
 /// places the unit frustum in the world), for storing DSMs in .vdb files.
 openvdb::math::Transform::Ptr to_openvdb(const FrustumMap& m);

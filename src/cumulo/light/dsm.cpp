@@ -21,7 +21,7 @@ namespace fs = std::filesystem;
 
 namespace cumulo::light {
 
-using render::Trilinear;
+using render::BrickView;
 using render::Vec3;
 
 const char* to_string(LightType t)
@@ -82,11 +82,12 @@ bool clip_to_box(const render::Volume& v, Vec3 p, Vec3 u, float tmax, float& t0,
 /// Whether index point p can have density (its 8³ cell is occupied).
 inline bool occupied(const render::Volume& v, Vec3 p)
 {
-    return v.occupancy.at(int(std::floor(p.x * 0.125f)), int(std::floor(p.y * 0.125f)), int(std::floor(p.z * 0.125f)));
+    using render::floor_int;
+    return v.view().occupied(floor_int(p.x) >> 3, floor_int(p.y) >> 3, floor_int(p.z) >> 3);
 }
 
 /// ∫ρ ds from X toward the light (midpoint rule, fixed step).
-float optical_depth(const render::Volume& v, Trilinear& density, const LightDesc& light, Vec3 X, float step)
+float optical_depth(const render::Volume& v, const BrickView& density, const LightDesc& light, Vec3 X, float step)
 {
     Vec3 u;
     float tmax;
@@ -117,7 +118,7 @@ DeepShadowMap build_frustum(const render::Volume& v, const LightDesc& light, con
     dsm.frustum = light_frustum(v, light);
     const FrustumMap& F = dsm.frustum;
     const float step = float(opt.step_voxels * v.voxel_size);
-    const nanovdb::FloatGrid* nano = v.nano_grid();
+    const BrickView& density = v.view();
 
     // Blocks of 8x8 columns (one leaf's footprint); each block also sweeps a
     // one-column border so a voxel is stored wherever a trilinear lookup
@@ -125,7 +126,6 @@ DeepShadowMap build_frustum(const render::Volume& v, const LightDesc& light, con
     const int bx = (F.nx + 7) / 8, by = (F.ny + 7) / 8;
     std::vector<openvdb::FloatGrid::Ptr> parts(size_t(bx) * by);
     tbb::parallel_for(tbb::blocked_range2d<int>(0, by, 1, 0, bx, 1), [&](const tbb::blocked_range2d<int>& r) {
-        Trilinear density(nano);
         const int nz = F.nz;
         std::vector<float> tau(size_t(10) * 10 * nz);
         std::vector<int> first(100), last(100);
@@ -211,10 +211,9 @@ DeepShadowMap build_box(const render::Volume& v, const LightDesc& light, const D
                                        openvdb::tools::EXPAND_TILES);
     grid->tree().voxelizeActiveTiles();
     const float step = float(opt.step_voxels * v.voxel_size);
-    const nanovdb::FloatGrid* nano = v.nano_grid();
+    const BrickView& density = v.view();
     openvdb::tree::LeafManager<openvdb::FloatTree> leaves(grid->tree());
     leaves.foreach([&](openvdb::FloatTree::LeafNodeType& leaf, size_t) {
-        Trilinear density(nano);
         for (auto it = leaf.beginValueAll(); it; ++it) {
             if (!it.isValueOn()) { it.setValue(0.f); continue; }
             const openvdb::Vec3d w = xform->indexToWorld(it.getCoord());
@@ -231,7 +230,7 @@ void finish(DeepShadowMap& dsm, const render::Volume& v, const LightDesc& light)
     // in the cache key), so a cached grid gets it back the same way.
     if (dsm.kind == ShadowGrid::Frustum) dsm.frustum = light_frustum(v, light);
     else dsm.world_to_index = render::world_to_index(dsm.grid->transform());
-    dsm.nano = render::to_nano(*dsm.grid);
+    dsm.bricks = render::make_bricks(*dsm.grid, "the shadow map of light '" + light.name + "'");
 }
 
 } // namespace
@@ -263,8 +262,7 @@ std::uint64_t dsm_key(const render::Volume& volume, const LightDesc& light, cons
 
 double march_optical_depth(const render::Volume& volume, const LightDesc& light, const double X[3], double step_world)
 {
-    Trilinear density(volume.nano_grid());
-    return optical_depth(volume, density, light, Vec3{float(X[0]), float(X[1]), float(X[2])}, float(step_world));
+    return optical_depth(volume, volume.view(), light, Vec3{float(X[0]), float(X[1]), float(X[2])}, float(step_world));
 }
 
 DeepShadowMap build_dsm(const render::Volume& volume, const LightDesc& light, const DsmOptions& options)

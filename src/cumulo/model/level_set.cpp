@@ -196,7 +196,7 @@ void sanity_check(const openvdb::FloatGrid& grid, const Mesh& mesh, const std::s
             throw InputError("mesh → level set (" + method +
                              ") gave an inverted or leaking result; the mesh is not a usable solid");
     }
-    bool inside = false;
+    bool inside = false;  // any negative value, tile or voxel
     for (auto it = grid.cbeginValueAll(); it && !inside; ++it) inside = *it < 0.f;
     if (!inside) throw InputError("mesh encloses no volume at this voxel size");
 }
@@ -342,7 +342,10 @@ openvdb::FloatGrid::Ptr fog_from_level_set(const openvdb::FloatGrid& surface, do
 
 std::uint64_t content_hash(const openvdb::FloatGrid& grid)
 {
-    // FNV-1a over 64-bit words.
+    // FNV-1a over the header words; each leaf hashed on its own (origin,
+    // value mask, 512 values, a 64-bit multiply-rotate mix per word), in
+    // parallel, and the leaf hashes folded in leaf order, so the result
+    // does not depend on the thread count.
     std::uint64_t h = 1469598103934665603ull;
     auto mix = [&h](std::uint64_t v) {
         for (int i = 0; i < 8; ++i) { h ^= (v >> (8 * i)) & 0xffu; h *= 1099511628211ull; }
@@ -358,14 +361,40 @@ std::uint64_t content_hash(const openvdb::FloatGrid& grid)
         }
     mixf(grid.background());
     mix(std::uint64_t(grid.getGridClass()));
-    // Inactive values too: a level set's interior tiles carry its sign.
-    for (auto it = grid.cbeginValueAll(); it; ++it) {
-        const openvdb::Coord c = it.getCoord();
+    // Tiles (every level above the leaves), active or not: a level set's
+    // interior tiles carry its sign.
+    auto tile = grid.cbeginValueAll();
+    tile.setMaxDepth(openvdb::FloatTree::ValueAllCIter::LEAF_DEPTH - 1);
+    for (; tile; ++tile) {
+        const openvdb::Coord c = tile.getCoord();
         mix((std::uint64_t(std::uint32_t(c.x())) << 32) | std::uint32_t(c.y()));
-        mix((std::uint64_t(std::uint32_t(c.z())) << 16) | (std::uint64_t(it.getDepth()) << 1) |
-            std::uint64_t(it.isValueOn()));
-        mixf(*it);
+        mix((std::uint64_t(std::uint32_t(c.z())) << 16) | (std::uint64_t(tile.getDepth()) << 1) |
+            std::uint64_t(tile.isValueOn()));
+        mixf(*tile);
     }
+    using Leaf = openvdb::FloatTree::LeafNodeType;
+    openvdb::tree::LeafManager<const openvdb::FloatTree> leaves(grid.tree());
+    std::vector<std::uint64_t> lh(leaves.leafCount());
+    leaves.foreach([&lh](const Leaf& leaf, size_t i) {
+        std::uint64_t x = 0x9e3779b97f4a7c15ull;
+        auto step = [&x](std::uint64_t w) {
+            x ^= w * 0xbf58476d1ce4e5b9ull;
+            x = ((x << 27) | (x >> 37)) * 0x94d049bb133111ebull;
+        };
+        const openvdb::Coord o = leaf.origin();
+        step((std::uint64_t(std::uint32_t(o.x())) << 32) | std::uint32_t(o.y()));
+        step(std::uint32_t(o.z()));
+        const auto& mask = leaf.getValueMask();
+        for (openvdb::Index w = 0; w < Leaf::NodeMaskType::WORD_COUNT; ++w) step(mask.template getWord<openvdb::Index64>(w));
+        const float* v = leaf.buffer().data();
+        for (int k = 0; k < 512; k += 2) {
+            std::uint64_t w;
+            std::memcpy(&w, v + k, 8);
+            step(w);
+        }
+        lh[i] = x ^ (x >> 31);
+    });
+    for (std::uint64_t x : lh) mix(x);
     return h;
 }
 

@@ -1,5 +1,5 @@
 /// @file renderer.cpp
-/// @brief The frame loop: occupancy map, light views, TBB over tiles.
+/// @brief The frame loop: density and light views, TBB over tiles.
 #include "cumulo/render/renderer.h"
 #include "cumulo/error.h"
 #include "cumulo/model/level_set.h"
@@ -84,14 +84,13 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
 
     // The views the kernel reads.
     DensityView dv;
-    dv.grid = volume.nano_grid();
+    dv.bricks = volume.view();
     dv.world_to_index = volume.world_to_index;
     const openvdb::CoordBBox ib = volume.grid->evalActiveVoxelBoundingBox();
     for (int a = 0; a < 3; ++a) {
         dv.lo[a] = float(ib.min()[a]) - 1.f;
         dv.hi[a] = float(ib.max()[a]) + 1.f;
     }
-    dv.occupancy = volume.occupancy;
     std::vector<LightView> views(lights.size());
     for (size_t i = 0; i < lights.size(); ++i) {
         const light::LightDesc& D = lights[i].desc;
@@ -112,9 +111,9 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
         L.k_dsm = float(D.dsm_k);
         const light::DeepShadowMap* dsm = lights[i].dsm;
         if (D.shadow != light::ShadowGrid::None) {
-            if (!dsm || !dsm->nano) throw InputError("light '" + D.name + "': its shadow map was not built");
-            L.dsm = dsm->nano->grid<float>();
-            if (dsm->kind == light::ShadowGrid::Frustum) { L.shadow = LightView::Frustum; L.frustum = dsm->frustum; }
+            if (!dsm || !dsm->bricks) throw InputError("light '" + D.name + "': its shadow map was not built");
+            L.dsm = dsm->bricks->view;
+            if (dsm->kind == light::ShadowGrid::Frustum) { L.shadow = LightView::Frustum; L.frustum = dsm->frustum; L.frustum_lookup = light::FrustumLookup(dsm->frustum); }
             else { L.shadow = LightView::Box; L.box = dsm->world_to_index; }
         }
         if (const io::Gobo* g = lights[i].gobo) {
@@ -167,10 +166,6 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
     struct TileDeep { std::vector<float> data; std::vector<std::uint32_t> counts; };
     std::vector<TileDeep> tile_deep(DP.enabled ? size_t(tx) * ty : 0);
     tbb::parallel_for(tbb::blocked_range2d<int>(0, ty, 1, 0, tx, 1), [&](const tbb::blocked_range2d<int>& r) {
-        Trilinear density(dv.grid);
-        std::vector<Trilinear> dsms;
-        dsms.reserve(views.size() + 1);
-        for (const LightView& L : views) dsms.emplace_back(L.dsm ? L.dsm : dv.grid);
         PixelResult px;
         Counters& cnt = counters.local();
         for (int by = r.rows().begin(); by != r.rows().end(); ++by)
@@ -184,7 +179,7 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
                     for (int x = bx * tile; x < x1; ++x) {
                         px.samples = px.lookups = 0;
                         sink.count = 0;
-                        march_ray(camera, dv, views.data(), nl, density, dsms.data(), P, x, y, px,
+                        march_ray(camera, dv, views.data(), nl, P, x, y, px,
                                   td ? &DP : nullptr, td ? &sink : nullptr);
                         if (td) td->counts.push_back(std::uint32_t(sink.count));
                         float* o = &img.data[(size_t(y) * camera.width + x) * nc];

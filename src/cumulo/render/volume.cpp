@@ -1,10 +1,9 @@
 /// @file volume.cpp
-/// @brief Density grids prepared for the kernels (NanoVDB copies, maps).
+/// @brief Density grids prepared for the kernels (bricks, maps, bounds).
 #include "cumulo/render/volume.h"
 #include "cumulo/error.h"
 #include "cumulo/model/level_set.h"
 
-#include <nanovdb/util/OpenToNanoVDB.h>
 #include <openvdb/tree/LeafManager.h>
 #include <tbb/parallel_reduce.h>
 
@@ -22,64 +21,6 @@ Affine world_to_index(const openvdb::math::Transform& xform)
     }
     return a;
 }
-
-std::shared_ptr<nanovdb::GridHandle<nanovdb::HostBuffer>> to_nano(const openvdb::FloatGrid& grid)
-{
-    // A shallow copy (shared tree) in index space: NanoVDB maps are affine
-    // only, and the kernels apply their own (affine or frustum) maps.
-    openvdb::FloatGrid::Ptr index_space = std::const_pointer_cast<openvdb::FloatGrid>(grid.copy());
-    index_space->setTransform(openvdb::math::Transform::createLinearTransform(1.0));
-    return std::make_shared<nanovdb::GridHandle<nanovdb::HostBuffer>>(
-        nanovdb::openToNanoVDB(*index_space));
-}
-
-namespace {
-/// Which 8³ cells may hold density (leaves and non-zero tiles), dilated so a
-/// trilinear lookup anywhere in a cell reads only voxels of occupied cells.
-void make_occupancy(const openvdb::FloatGrid& grid, Volume& og)
-{
-    const openvdb::CoordBBox box = grid.evalActiveVoxelBoundingBox();
-    auto cell = [](int v) { return v >= 0 ? v / 8 : -((-v + 7) / 8); };
-    int lo[3], n[3];
-    for (int a = 0; a < 3; ++a) {
-        lo[a] = cell(box.min()[a]) - 2;
-        n[a] = cell(box.max()[a]) + 2 - lo[a] + 1;
-    }
-    std::vector<std::uint8_t> raw(size_t(n[0]) * n[1] * n[2], 0);
-    auto mark = [&](int cx, int cy, int cz) {
-        cx -= lo[0]; cy -= lo[1]; cz -= lo[2];
-        if (cx >= 0 && cy >= 0 && cz >= 0 && cx < n[0] && cy < n[1] && cz < n[2])
-            raw[(size_t(cz) * n[1] + cy) * n[0] + cx] = 1;
-    };
-    for (auto leaf = grid.tree().cbeginLeaf(); leaf; ++leaf) {
-        const openvdb::Coord o = leaf->origin();
-        mark(cell(o.x()), cell(o.y()), cell(o.z()));
-    }
-    for (auto it = grid.cbeginValueAll(); it; ++it) {
-        if (it.isVoxelValue() || *it == 0.f) continue;  // tiles with density
-        const openvdb::CoordBBox tb = it.getBoundingBox();
-        for (int z = cell(tb.min().z()); z <= cell(tb.max().z()); ++z)
-            for (int y = cell(tb.min().y()); y <= cell(tb.max().y()); ++y)
-                for (int x = cell(tb.min().x()); x <= cell(tb.max().x()); ++x) mark(x, y, z);
-    }
-    // A sample in cell c reads voxels of cells c and c + 1 (trilinear).
-    auto bits = std::make_shared<std::vector<std::uint8_t>>(raw.size(), 0);
-    for (int z = 0; z < n[2]; ++z)
-        for (int y = 0; y < n[1]; ++y)
-            for (int x = 0; x < n[0]; ++x) {
-                std::uint8_t v = 0;
-                for (int o = 0; o < 8 && !v; ++o) {
-                    const int xx = x + (o & 1), yy = y + ((o >> 1) & 1), zz = z + ((o >> 2) & 1);
-                    if (xx < n[0] && yy < n[1] && zz < n[2]) v = raw[(size_t(zz) * n[1] + yy) * n[0] + xx];
-                }
-                (*bits)[(size_t(z) * n[1] + y) * n[0] + x] = v;
-            }
-    for (int a = 0; a < 3; ++a) { og.occupancy.c0[a] = lo[a]; og.occupancy.n[a] = n[a]; }
-    og.occupancy.bits = bits->data();
-    og.occupancy_bits = bits;
-}
-
-} // namespace
 
 Volume make_volume(openvdb::FloatGrid::ConstPtr density)
 {
@@ -107,12 +48,13 @@ Volume make_volume(openvdb::FloatGrid::ConstPtr density)
             a.lo = std::min(a.lo, b.lo); a.hi = std::max(a.hi, b.hi); a.nan = a.nan || b.nan;
             return a;
         });
-    for (auto it = density->cbeginValueOn(); it; ++it)
-        if (!it.isVoxelValue()) {  // active tiles
-            const float v = *it;
-            if (!std::isfinite(v)) mm.nan = true;
-            else { mm.lo = std::min(mm.lo, v); mm.hi = std::max(mm.hi, v); }
-        }
+    auto tile = density->cbeginValueOn();  // active tiles: stop above the leaves
+    tile.setMaxDepth(openvdb::FloatTree::ValueOnCIter::LEAF_DEPTH - 1);
+    for (auto it = tile; it; ++it) {
+        const float v = *it;
+        if (!std::isfinite(v)) mm.nan = true;
+        else { mm.lo = std::min(mm.lo, v); mm.hi = std::max(mm.hi, v); }
+    }
     if (mm.nan) throw InputError(name + " has NaN or infinite values");
     if (mm.lo < 0.f) throw InputError(name + " has negative values (min " + std::to_string(mm.lo) + "); a density must be >= 0");
     if (!std::isfinite(density->background()) || density->background() != 0.f)
@@ -121,7 +63,6 @@ Volume make_volume(openvdb::FloatGrid::ConstPtr density)
 
     Volume v;
     v.grid = density;
-    v.nano = to_nano(*density);
     v.max_value = mm.hi;
     const auto& xf = density->transform();
     v.world_to_index = world_to_index(xf);
@@ -138,7 +79,7 @@ Volume make_volume(openvdb::FloatGrid::ConstPtr density)
     }
     for (int a = 0; a < 3; ++a) { v.lo[a] = lo[a]; v.hi[a] = hi[a]; }
     v.hash = model::content_hash(*density);
-    make_occupancy(*density, v);
+    v.bricks = make_bricks(*density, name);
     return v;
 }
 

@@ -11,10 +11,12 @@
 /// Henyey–Greenstein scaled by 4π (1 for isotropic: the thesis's model), g_l
 /// the gobo and the spot cone and decay. Samples sit at t = t_in + (n + ξ)Δs,
 /// ξ a per-pixel hash of the seed: no banding, and the same image whatever
-/// the tiling or thread count. Empty 8³ cells are skipped through an
-/// occupancy map of the tree's leaves and tiles.
+/// the tiling or thread count. Empty 8³ cells (no brick) are skipped by a
+/// DDA over the brick map.
 #pragma once
 #include "cumulo/light/frustum.h"
+#include "cumulo/render/kernels/bricks.h"
+#include "cumulo/render/kernels/fastmath.h"
 #include "cumulo/render/kernels/sampling.h"
 
 #include <cmath>
@@ -22,20 +24,6 @@
 #include <vector>
 
 namespace cumulo::render {
-
-/// Which 8³ cells may hold density, dilated so that a trilinear lookup
-/// anywhere in a cell only reads voxels of occupied cells.
-struct Occupancy {
-    int c0[3] = {0, 0, 0};   ///< first cell (index / 8)
-    int n[3] = {0, 0, 0};
-    const std::uint8_t* bits = nullptr;
-    CUMULO_HOSTDEV bool at(int cx, int cy, int cz) const
-    {
-        cx -= c0[0]; cy -= c0[1]; cz -= c0[2];
-        if (cx < 0 || cy < 0 || cz < 0 || cx >= n[0] || cy >= n[1] || cz >= n[2]) return false;
-        return bits[(size_t(cz) * n[1] + cy) * n[0] + cx] != 0;
-    }
-};
 
 struct LightView {
     enum Type { Distant = 0, Spot = 1, Point = 2 };
@@ -49,8 +37,9 @@ struct LightView {
     int decay = 0;        ///< 0 none, 1 linear, 2 quadratic
     float k_dsm = 1.f;
     int shadow = NoShadow;
-    const nanovdb::FloatGrid* dsm = nullptr;
+    BrickView dsm;        ///< optical depth, in the frustum's or the box's index space
     light::FrustumMap frustum;
+    light::FrustumLookup frustum_lookup;  ///< the same map, constants folded
     Affine box;
     int gobo_mode = NoGobo;
     const float* gobo = nullptr;
@@ -69,10 +58,9 @@ struct MarchParams {
 };
 
 struct DensityView {
-    const nanovdb::FloatGrid* grid = nullptr;
+    BrickView bricks;
     Affine world_to_index;
     float lo[3], hi[3];       ///< index-space box to clip rays to
-    Occupancy occupancy;
 };
 
 /// Deep output (thesis §4; OpenEXR "Interpreting Deep Pixels"): consecutive
@@ -129,10 +117,11 @@ CUMULO_HOSTDEV inline float bilinear(const float* img, int w, int h, float u, fl
     return a + fy * (b - a);
 }
 
-/// Light arriving at X from one light (before the phase function), and the
-/// direction it travels. `dsm` samples this light's map.
-template <typename DsmSampler>
-CUMULO_HOSTDEV inline Vec3 incident(const LightView& L, DsmSampler* dsm, Vec3 X, Vec3& wi, std::uint64_t& lookups)
+/// Light arriving at X from one light, apart from its shadow: the factor f
+/// of the spot cone, decay and gobo (the light's radiance times f times
+/// exp(−K_dsm τ) arrives), and wi, the direction the light travels. @a fi
+/// is X in the frustum's index space (used by a near-plane gobo).
+CUMULO_HOSTDEV CUMULO_INLINE float light_factor(const LightView& L, Vec3 X, Vec3 fi, Vec3& wi)
 {
     float f = 1.f;
     if (L.type == LightView::Distant) {
@@ -145,27 +134,14 @@ CUMULO_HOSTDEV inline Vec3 incident(const LightView& L, DsmSampler* dsm, Vec3 X,
         else if (L.decay == 2) f /= (dist > 1e-6f ? dist * dist : 1e-12f);
         if (L.type == LightView::Spot) {
             const float c = dot(wi, L.dir);
-            if (c <= L.cos_outer) return Vec3{};
+            if (c <= L.cos_outer) return 0.f;
             if (c < L.cos_inner) {
                 const float t = (c - L.cos_outer) / (L.cos_inner - L.cos_outer);
                 f *= t * t * (3.f - 2.f * t);
             }
         }
     }
-    Vec3 fi{0, 0, 0};
-    bool have_fi = false;
-    if (L.shadow == LightView::Frustum) {
-        fi = L.frustum.to_index(X);
-        have_fi = true;
-        if (fi.z > 0.f) {
-            ++lookups;
-            f *= std::exp(-L.k_dsm * (*dsm)(fi));
-        }
-    } else if (L.shadow == LightView::Box) {
-        ++lookups;
-        f *= std::exp(-L.k_dsm * (*dsm)(L.box.point(X)));
-    }
-    if (L.gobo_mode == LightView::NearPlane && have_fi) {
+    if (L.gobo_mode == LightView::NearPlane && L.shadow == LightView::Frustum) {
         const float u = fi.x / float(L.frustum.nx - 1), v = 1.f - fi.y / float(L.frustum.ny - 1);
         f *= bilinear(L.gobo, L.gobo_w, L.gobo_h, u, v);
     } else if (L.gobo_mode == LightView::WorldPlane) {
@@ -181,11 +157,48 @@ CUMULO_HOSTDEV inline Vec3 incident(const LightView& L, DsmSampler* dsm, Vec3 X,
             }
         }
     }
-    return L.radiance * f;
+    return f;
+}
+
+/// Optical depth toward light L at the points (x[j], y[j], z[j]), j < m,
+/// from its DSM into tau[], and their frustum index coordinates into
+/// (fx, fy, fz) for light_factor. Plain loops over the batch (vectorised).
+/// Returns the number of DSM lookups. Points in front of a frustum's near
+/// plane (fz ≤ 0) see no shadow.
+CUMULO_HOSTDEV CUMULO_INLINE int shadow_depths(const LightView& L, const float* __restrict x, const float* __restrict y,
+                                               const float* __restrict z, float* __restrict fx, float* __restrict fy,
+                                               float* __restrict fz, float* __restrict tau, int m)
+{
+    if (L.shadow == LightView::NoShadow) {
+        for (int j = 0; j < m; ++j) { tau[j] = 0.f; fx[j] = fy[j] = fz[j] = 0.f; }
+        return 0;
+    }
+    if (L.shadow == LightView::Frustum) {
+        const light::FrustumLookup F = L.frustum_lookup;
+        for (int j = 0; j < m; ++j) {
+            const Vec3 i = F.to_index(Vec3{x[j], y[j], z[j]});
+            fx[j] = i.x; fy[j] = i.y; fz[j] = i.z;
+        }
+    } else {
+        const Affine A = L.box;
+        for (int j = 0; j < m; ++j) {
+            const Vec3 i = A.point(Vec3{x[j], y[j], z[j]});
+            fx[j] = i.x; fy[j] = i.y; fz[j] = i.z;
+        }
+    }
+    L.dsm.points(fx, fy, fz, tau, m);
+    if (L.shadow == LightView::Box) return m;
+    int lookups = 0;
+    for (int j = 0; j < m; ++j) {
+        const bool front = fz[j] > 0.f;
+        tau[j] = front ? tau[j] : 0.f;
+        lookups += front;
+    }
+    return lookups;
 }
 
 /// Henyey–Greenstein × 4π for light travelling along wi scattered toward wo.
-CUMULO_HOSTDEV inline float phase(float g, Vec3 wi, Vec3 wo)
+CUMULO_HOSTDEV CUMULO_INLINE float phase(float g, Vec3 wi, Vec3 wo)
 {
     if (g == 0.f) return 1.f;
     const float c = dot(wi, wo);
@@ -193,8 +206,7 @@ CUMULO_HOSTDEV inline float phase(float g, Vec3 wi, Vec3 wo)
     return (1.f - g * g) / (d * std::sqrt(d));
 }
 
-/// Marches one camera ray. @a dsms[l] samples light l's map (may be unused).
-/// The sample being merged (see DeepParams).
+/// The deep sample being merged (see DeepParams).
 struct OpenSample {
     bool open = false;
     float T = 1.f;             ///< transmittance since the sample's front
@@ -218,10 +230,11 @@ inline void emit_sample(const DeepParams& D, DeepSink& sink, OpenSample& s, int 
     s.open = false;
 }
 
-/// Adds one march step (its transmittance dT, per-light radiance Lsum[l]
-/// constant over the step, camera depths [z0, z1)) to the deep samples.
+/// Adds one march step (its transmittance dT, light l's radiance
+/// L[3l..3l+2] constant over the step, camera depths [z0, z1)) to the deep
+/// samples.
 inline void deep_step(const DeepParams& D, DeepSink& sink, OpenSample& s, int nlights, long long index,
-                      float dT, const Vec3* L, float z0, float z1)
+                      float dT, const float* L, float z0, float z1)
 {
     const float a = 1.f - dT;
     if (!(a > 0.f)) return;  // rounds to transparent: no sample
@@ -246,8 +259,9 @@ inline void deep_step(const DeepParams& D, DeepSink& sink, OpenSample& s, int nl
         const float w = s.T * (1.f - dTp);
         Vec3 sum{};
         for (int l = 0; l < nlights; ++l) {
-            s.c[1 + l] = s.c[1 + l] + L[l] * w;
-            sum = sum + L[l] * w;
+            const Vec3 c = Vec3{L[3 * l], L[3 * l + 1], L[3 * l + 2]} * w;
+            s.c[1 + l] = s.c[1 + l] + c;
+            sum = sum + c;
         }
         s.c[0] = s.c[0] + sum;
         s.T *= dTp;
@@ -257,13 +271,16 @@ inline void deep_step(const DeepParams& D, DeepSink& sink, OpenSample& s, int nl
     }
 }
 
-template <typename DensitySampler, typename DsmSampler>
+/// Marches one camera ray through the density and every light.
 inline void march_ray(const Camera& cam, const DensityView& vol, const LightView* lights, int nlights,
-                      DensitySampler& density, DsmSampler* dsms, const MarchParams& P, int px, int py,
+                      const MarchParams& P, int px, int py,
                       PixelResult& out, const DeepParams* deep = nullptr, DeepSink* sink = nullptr)
 {
     OpenSample open_sample;
-    Vec3 Lstep[PixelResult::kMaxLights];
+    constexpr int kBatch = 16;
+    // Per-light radiance (3 floats per light) of each lit sample of a batch,
+    // for the deep samples; left uninitialised (it is 6 KiB).
+    float Lbatch[kBatch][3 * PixelResult::kMaxLights];
     const bool want_deep = deep && deep->enabled && sink;
     for (int l = 0; l < nlights; ++l) out.light[l] = Vec3{};
     out.alpha = 0.f;
@@ -291,9 +308,8 @@ inline void march_ray(const Camera& cam, const DensityView& vol, const LightView
     const float cos_fwd = dot(d, cam.forward);
     float T = 1.f, wsum = 0.f, zsum = 0.f;
     // 3D DDA over 8³ cells in index space.
-    const float inv8 = 0.125f;
     Vec3 p = oi + di * t0;
-    int cell[3] = {int(std::floor(p.x * inv8)), int(std::floor(p.y * inv8)), int(std::floor(p.z * inv8))};
+    int cell[3] = {floor_int(p.x) >> 3, floor_int(p.y) >> 3, floor_int(p.z) >> 3};
     int stepc[3];
     float tmax[3], tdelta[3];
     const float pv[3] = {p.x, p.y, p.z};
@@ -312,44 +328,102 @@ inline void march_ray(const Camera& cam, const DensityView& vol, const LightView
             tdelta[a] = 3.4e38f;
         }
     }
+    // Samples are taken in batches of up to kBatch along the ray: their
+    // densities, the step transmittances and each light's shadow
+    // exponentials are computed in plain loops over the batch (which the
+    // compiler vectorises), then accumulated in ray order, so the result is
+    // the same as one sample at a time.
+    float bt[kBatch], brho[kBatch], bdT[kBatch];
+    long long bn[kBatch];
+    int lit[kBatch];
+    float lw[kBatch], lf[kBatch], ltau[kBatch];
+    float lx[kBatch], ly[kBatch], lz[kBatch], fx[kBatch], fy[kBatch], fz[kBatch];
+    int nb = 0;
+    bool done = false;
+    // Local copies: the batch loops store to arrays the compiler cannot
+    // prove apart from P, and would reload them every iteration.
+    const float dscale = P.density_scale, Kds = P.K * ds;
+    auto flush = [&]() {
+        vol.bricks.along(oi, di, bt, brho, nb);
+        for (int k = 0; k < nb; ++k) {
+            brho[k] *= dscale;
+            bdT[k] = exp_fast(-Kds * brho[k]);
+        }
+        out.samples += std::uint64_t(nb);
+        // Which samples are lit, up to where the ray becomes opaque.
+        int m = 0;
+        float Tk = T;
+        for (int k = 0; k < nb; ++k) {
+            if (brho[k] <= 0.f) continue;
+            lit[m] = k;
+            lw[m] = Tk * (1.f - bdT[k]);
+            ++m;
+            Tk *= bdT[k];
+            if (Tk < P.cutoff) { done = true; break; }
+        }
+        for (int j = 0; j < m; ++j) {
+            const float tk = bt[lit[j]];
+            lx[j] = o.x + d.x * tk; ly[j] = o.y + d.y * tk; lz[j] = o.z + d.z * tk;
+        }
+        for (int l = 0; l < nlights; ++l) {
+            const LightView& L = lights[l];
+            out.lookups += std::uint64_t(shadow_depths(L, lx, ly, lz, fx, fy, fz, ltau, m));
+            const float kd = L.k_dsm;
+            for (int j = 0; j < m; ++j) lf[j] = exp_fast(-kd * ltau[j]);
+            // A distant light without a gobo, seen through an isotropic
+            // phase function, has nothing more to add.
+            if (L.type != LightView::Distant || L.gobo_mode != LightView::NoGobo || P.phase_g != 0.f)
+                for (int j = 0; j < m; ++j) {
+                    Vec3 wi;
+                    const float f = light_factor(L, Vec3{lx[j], ly[j], lz[j]}, Vec3{fx[j], fy[j], fz[j]}, wi);
+                    lf[j] *= f * phase(P.phase_g, wi, wo);
+                }
+            Vec3 acc = out.light[l];
+            for (int j = 0; j < m; ++j) acc = acc + L.radiance * (lf[j] * lw[j]);
+            out.light[l] = acc;
+            if (want_deep)
+                for (int j = 0; j < m; ++j) {
+                    Lbatch[j][3 * l] = L.radiance.x * lf[j];
+                    Lbatch[j][3 * l + 1] = L.radiance.y * lf[j];
+                    Lbatch[j][3 * l + 2] = L.radiance.z * lf[j];
+                }
+        }
+        for (int j = 0; j < m; ++j) {
+            const int k = lit[j];
+            if (want_deep)
+                deep_step(*deep, *sink, open_sample, nlights, bn[k], bdT[k], Lbatch[j],
+                          (bt[k] - 0.5f * ds) * cos_fwd, (bt[k] + 0.5f * ds) * cos_fwd);
+            wsum += lw[j];
+            zsum += lw[j] * bt[k] * cos_fwd;
+            T *= bdT[k];
+        }
+        nb = 0;
+    };
     float t = t0;
     long long n = 0;  // next sample index: t_n = t0 + (n + xi) ds
-    while (t < t1 && T >= P.cutoff) {
+    while (t < t1 && !done) {
         const int axis = tmax[0] < tmax[1] ? (tmax[0] < tmax[2] ? 0 : 2) : (tmax[1] < tmax[2] ? 1 : 2);
         const float tnext = tmax[axis] < t1 ? tmax[axis] : t1;
-        if (vol.occupancy.at(cell[0], cell[1], cell[2])) {
+        if (vol.bricks.occupied(cell[0], cell[1], cell[2])) {
             const float first = std::ceil((t - t0) / ds - xi);
             if (float(n) < first) n = (long long)first;
             for (;;) {
                 const float ts = t0 + (float(n) + xi) * ds;
                 if (ts >= tnext) break;
+                bt[nb] = ts;
+                bn[nb] = n;
                 ++n;
-                ++out.samples;
-                const float rho = P.density_scale * density(oi + di * ts);
-                if (rho <= 0.f) continue;
-                const float dT = std::exp(-P.K * rho * ds);
-                const float w = T * (1.f - dT);
-                const Vec3 X = o + d * ts;
-                for (int l = 0; l < nlights; ++l) {
-                    Vec3 wi;
-                    const Vec3 Li = incident(lights[l], &dsms[l], X, wi, out.lookups);
-                    const float ph = phase(P.phase_g, wi, wo);
-                    out.light[l] = out.light[l] + Li * (w * ph);
-                    Lstep[l] = Li * ph;
+                if (++nb == kBatch) {
+                    flush();
+                    if (done) break;
                 }
-                if (want_deep)
-                    deep_step(*deep, *sink, open_sample, nlights, n - 1, dT, Lstep,
-                              (ts - 0.5f * ds) * cos_fwd, (ts + 0.5f * ds) * cos_fwd);
-                wsum += w;
-                zsum += w * ts * cos_fwd;
-                T *= dT;
-                if (T < P.cutoff) break;
             }
         }
         t = tnext;
         cell[axis] += stepc[axis];
         tmax[axis] += tdelta[axis];
     }
+    if (nb > 0 && !done) flush();
     out.alpha = 1.f - T;
     out.depth = wsum > 0.f ? zsum / wsum : 0.f;
     if (want_deep) emit_sample(*deep, *sink, open_sample, nlights);

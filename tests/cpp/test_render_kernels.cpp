@@ -1,0 +1,125 @@
+/// @file test_render_kernels.cpp
+/// @brief The marcher's building blocks against their references: apron
+///        bricks vs OpenVDB's BoxSampler, exp_fast vs std::exp, the folded
+///        frustum lookup vs FrustumMap::to_index.
+
+#include "cumulo/light/frustum.h"
+#include "cumulo/render/bricks.h"
+#include "cumulo/render/kernels/fastmath.h"
+
+#include <gtest/gtest.h>
+
+#include <openvdb/openvdb.h>
+#include <openvdb/tools/Interpolation.h>
+
+#include <cmath>
+#include <random>
+
+using namespace cumulo;
+using render::Vec3;
+
+namespace {
+
+/// A grid with leaves of random values, a constant active tile (a cloud's
+/// interior), a tile of another value, and negative coordinates.
+openvdb::FloatGrid::Ptr mixed_grid(float background)
+{
+    openvdb::initialize();
+    auto g = openvdb::FloatGrid::create(background);
+    auto acc = g->getAccessor();
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<float> u(0.f, 2.f);
+    for (int x = -20; x < 13; ++x)
+        for (int y = -5; y < 9; ++y)
+            for (int z = -9; z < 30; z += 3) acc.setValue(openvdb::Coord(x, y, z), u(rng));
+    g->tree().addTile(2, openvdb::Coord(128, 0, 0), 1.f, true);    // 128³ of 1
+    g->tree().addTile(1, openvdb::Coord(256, 0, 0), 0.25f, false); // 8³, inactive, not background
+    acc.setValue(openvdb::Coord(127, 5, 5), 3.f);                    // a leaf beside the tile
+    return g;
+}
+
+} // namespace
+
+TEST(Bricks, MatchBoxSamplerEverywhere)
+{
+    for (float bg : {0.f, 0.5f}) {
+        auto g = mixed_grid(bg);
+        auto map = render::make_bricks(*g, "test grid");
+        const openvdb::tools::GridSampler<openvdb::FloatGrid, openvdb::tools::BoxSampler> ref(*g);
+        std::mt19937 rng(11);
+        std::uniform_real_distribution<float> x(-40.f, 400.f), y(-30.f, 140.f), z(-30.f, 140.f);
+        double worst = 0.0;
+        for (int i = 0; i < 200000; ++i) {
+            const Vec3 p{x(rng), y(rng), z(rng)};
+            const double want = ref.isSample(openvdb::Vec3d(p.x, p.y, p.z));
+            worst = std::max(worst, std::fabs(double(map->view(p)) - want));
+        }
+        EXPECT_LT(worst, 2e-6) << "background " << bg;
+        // Exactly on voxel centres the value is the voxel's own.
+        auto acc = g->getConstAccessor();
+        for (int i = -22; i < 300; i += 3) {
+            const openvdb::Coord c(i, i % 17 - 3, (i * 7) % 31 - 9);
+            EXPECT_EQ(map->view(Vec3{float(c.x()), float(c.y()), float(c.z())}), acc.getValue(c)) << c;
+        }
+    }
+}
+
+TEST(Bricks, ConstantCellsShareOneBrickAndEmptyCellsHaveNone)
+{
+    auto g = mixed_grid(0.f);
+    auto map = render::make_bricks(*g, "test grid");
+    // The 128³ tile alone is 16³ = 4096 cells; they must not get 4096 bricks.
+    EXPECT_GT(map->cells, 4096u);
+    EXPECT_LT(map->bricks, map->cells - 3000);
+    const render::BrickView& v = map->view;
+    EXPECT_FALSE(v.occupied(1000 >> 3, 0, 0));   // far outside
+    EXPECT_FALSE(v.occupied(60 >> 3, 60 >> 3, 60 >> 3));  // inside the bbox, empty
+    EXPECT_TRUE(v.occupied(200 >> 3, 10 >> 3, 10 >> 3));  // in the tile
+    EXPECT_TRUE(v.occupied(-3, 0, 0));   // holds a leaf (x -24..-17)
+    EXPECT_TRUE(v.occupied(-4, 0, 0));   // its lookups reach that leaf
+    EXPECT_FALSE(v.occupied(-5, 0, 0));
+    // An empty grid has only the background's brick and samples to it.
+    auto empty = openvdb::FloatGrid::create(0.25f);
+    auto em = render::make_bricks(*empty, "empty");
+    EXPECT_EQ(em->bricks, 1u);
+    EXPECT_EQ(em->cells, 0u);
+    EXPECT_EQ(em->view(Vec3{1.f, 2.f, 3.f}), 0.25f);
+}
+
+TEST(FastMath, ExpMatchesStdExp)
+{
+    double worst = 0.0;
+    for (int i = 0; i <= 2000000; ++i) {
+        const float x = -87.f + 97.f * float(i) / 2000000.f;  // [-87, 10]
+        const double want = std::exp(double(x));
+        worst = std::max(worst, std::fabs(double(render::exp_fast(x)) - want) / want);
+    }
+    EXPECT_LT(worst, 2.5e-7);
+    EXPECT_EQ(render::exp_fast(0.f), 1.f);
+    EXPECT_GE(render::exp_fast(-1000.f), 0.f);
+    EXPECT_LT(render::exp_fast(-1000.f), 1e-37f);
+}
+
+TEST(FrustumLookup, MatchesFrustumMapToIndex)
+{
+    const double lo[3] = {-2, -1, -3}, hi[3] = {3, 2, 1};
+    const double spot_pos[3] = {0, 12, 4}, spot_dir[3] = {0, -1, -0.3}, zero[3] = {0, 0, 0};
+    const double sun[3] = {-0.5, -0.7, -0.4};
+    const light::FrustumMap maps[] = {
+        light::fit_frustum(true, zero, sun, lo, hi, 256, 200, 300),
+        light::fit_frustum(false, spot_pos, spot_dir, lo, hi, 128, 128, 256, 40.0),
+    };
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<float> u(0.f, 1.f);
+    for (const auto& m : maps) {
+        const light::FrustumLookup f(m);
+        for (int i = 0; i < 10000; ++i) {
+            const Vec3 X{float(lo[0] + u(rng) * (hi[0] - lo[0])), float(lo[1] + u(rng) * (hi[1] - lo[1])),
+                         float(lo[2] + u(rng) * (hi[2] - lo[2]))};
+            const Vec3 a = m.to_index(X), b = f.to_index(X);
+            EXPECT_NEAR(a.x, b.x, 2e-3f);
+            EXPECT_NEAR(a.y, b.y, 2e-3f);
+            EXPECT_NEAR(a.z, b.z, 2e-3f);
+        }
+    }
+}
