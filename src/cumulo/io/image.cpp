@@ -5,7 +5,16 @@
 #include "cumulo/io/atomic_file.h"
 #include "cumulo/error.h"
 
+#include <OpenEXR/ImfChannelList.h>
+#include <OpenEXR/ImfFrameBuffer.h>
+#include <OpenEXR/ImfHeader.h>
+#include <OpenEXR/ImfOutputFile.h>
+#include <OpenEXR/ImfStringAttribute.h>
+#include <OpenEXR/ImfThreading.h>
 #include <OpenImageIO/imageio.h>
+#include <Imath/half.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
 
 #include <algorithm>
 #include <atomic>
@@ -136,31 +145,68 @@ void write_exr(const std::string& path, const Image& image, const ExrOptions& op
         if (!seen.insert(name).second)
             throw InputError(file_message(path, "channel '" + name + "' appears twice"));
     }
+    static const std::pair<const char*, Imf::Compression> kinds[] = {
+        {"none", Imf::NO_COMPRESSION}, {"rle", Imf::RLE_COMPRESSION},   {"zips", Imf::ZIPS_COMPRESSION},
+        {"zip", Imf::ZIP_COMPRESSION}, {"piz", Imf::PIZ_COMPRESSION},   {"pxr24", Imf::PXR24_COMPRESSION},
+        {"b44", Imf::B44_COMPRESSION}, {"b44a", Imf::B44A_COMPRESSION}, {"dwaa", Imf::DWAA_COMPRESSION},
+        {"dwab", Imf::DWAB_COMPRESSION}};
+    Imf::Compression compression = Imf::NUM_COMPRESSION_METHODS;
+    std::string known;
+    for (const auto& [name, c] : kinds) {
+        if (options.compression == name) compression = c;
+        known += std::string(known.empty() ? "" : ", ") + name;
+    }
+    if (compression == Imf::NUM_COMPRESSION_METHODS)
+        throw InputError(file_message(path, "unknown EXR compression '" + options.compression + "' (one of " + known + ")"));
 
-    const int nch = image.channel_count();
-    OIIO::ImageSpec spec(image.width, image.height, nch, OIIO::TypeDesc::FLOAT);
-    spec.channelnames = image.channels;
-    spec.alpha_channel = image.channel_index("A");
-    spec.z_channel = image.channel_index("Z");
-    // Half for colour when asked, float always for depth. spec.format is the
-    // first channel's (set_format clears channelformats, so it comes first);
-    // the per-channel list only when the formats differ.
-    std::vector<OIIO::TypeDesc> formats;
-    for (const std::string& name : image.channels)
-        formats.push_back((options.half && !is_depth_channel(name)) ? OIIO::TypeDesc::HALF
-                                                                    : OIIO::TypeDesc::FLOAT);
-    spec.set_format(formats.front());
-    if (std::any_of(formats.begin(), formats.end(), [&](OIIO::TypeDesc t) { return t != formats.front(); }))
-        spec.channelformats = formats;
-    spec.attribute("compression", options.compression);
-    spec.attribute("oiio:ColorSpace", "Linear");
-    // OIIO stamps the wall-clock time when DateTime is missing; a fixed value
-    // keeps identical renders byte-identical (determinism across runs and
-    // thread counts). The caller may pass a real one in attributes.
-    spec.attribute("DateTime", "1970:01:01 00:00:00");
-    for (const auto& [key, value] : options.attributes) spec.attribute(key, value);
-
-    write_atomically(path, "openexr", spec, OIIO::TypeDesc::FLOAT, image.data.data());
+    // Written through OpenEXR itself: OIIO's writer converted and
+    // interleaved the channels on one thread (about 1 s for an HD frame of
+    // 32 channels); OpenEXR converts float to half and compresses its
+    // blocks of scanlines on its own thread pool (the output bytes do not
+    // depend on the thread count). No wall-clock attribute is written, so
+    // identical renders give identical files.
+    const int threads = std::max(1, tbb::this_task_arena::max_concurrency());
+    if (Imf::globalThreadCount() != threads) Imf::setGlobalThreadCount(threads);
+    const fs::path tmp = temporary_for(path);
+    const size_t nch = image.channels.size();
+    try {
+        Imf::Header header(image.width, image.height);
+        header.compression() = compression;
+        for (const auto& [key, value] : options.attributes) header.insert(key, Imf::StringAttribute(value));
+        // OpenEXR writes a slice only in the file's own pixel type: the half
+        // channels are converted here (in parallel), interleaved as given.
+        std::vector<size_t> half_of(nch, size_t(-1));
+        size_t nh = 0;
+        for (size_t c = 0; c < nch; ++c)
+            if (options.half && !is_depth_channel(image.channels[c])) half_of[c] = nh++;
+        const size_t npix = size_t(image.width) * size_t(image.height);
+        std::vector<Imath::half> halves(npix * nh);
+        if (nh > 0)
+            tbb::parallel_for(tbb::blocked_range<size_t>(0, npix, 4096), [&](const tbb::blocked_range<size_t>& r) {
+                for (size_t i = r.begin(); i != r.end(); ++i)
+                    for (size_t c = 0; c < nch; ++c)
+                        if (half_of[c] != size_t(-1)) halves[i * nh + half_of[c]] = Imath::half(image.data[i * nch + c]);
+            });
+        Imf::FrameBuffer fb;
+        const size_t xs = sizeof(float) * nch, ys = xs * size_t(image.width);
+        const size_t hxs = sizeof(Imath::half) * nh, hys = hxs * size_t(image.width);
+        for (size_t c = 0; c < nch; ++c) {
+            const std::string& name = image.channels[c];
+            const bool half = half_of[c] != size_t(-1);
+            header.channels().insert(name, Imf::Channel(half ? Imf::HALF : Imf::FLOAT));
+            if (half)
+                fb.insert(name, Imf::Slice(Imf::HALF, reinterpret_cast<char*>(halves.data() + half_of[c]), hxs, hys));
+            else
+                fb.insert(name, Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(const_cast<float*>(image.data.data()) + c), xs, ys));
+        }
+        Imf::OutputFile file(tmp.c_str(), header, threads);
+        file.setFrameBuffer(fb);
+        file.writePixels(image.height);
+    } catch (const std::exception& e) {
+        discard_temporary(tmp);
+        throw IoError(file_message(path, std::string("could not write: ") + e.what()));
+    }
+    commit_temporary(tmp, path);
 }
 
 void write_png(const std::string& path, const Image& image, const float background[3])

@@ -15,6 +15,7 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <mutex>
 #include <sstream>
 
 namespace fs = std::filesystem;
@@ -79,11 +80,21 @@ bool clip_to_box(const render::Volume& v, Vec3 p, Vec3 u, float tmax, float& t0,
     return t1 > t0;
 }
 
-/// Whether index point p can have density (its 8³ cell is occupied).
-inline bool occupied(const render::Volume& v, Vec3 p)
+/// Σ ρ over samples at index points a + dv·t, t = (q + 0.5)·h for q in
+/// [q0, q1): batches of lookups along the line (vectorised; empty cells read
+/// the background brick, 0).
+float sum_along(const BrickView& density, Vec3 a, Vec3 dv, float h, long q0, long q1)
 {
-    using render::floor_int;
-    return v.view().occupied(floor_int(p.x) >> 3, floor_int(p.y) >> 3, floor_int(p.z) >> 3);
+    constexpr int kBatch = 64;
+    float t[kBatch], rho[kBatch];
+    float sum = 0.f;
+    for (long q = q0; q < q1; q += kBatch) {
+        const int n = int(std::min<long>(kBatch, q1 - q));
+        for (int k = 0; k < n; ++k) t[k] = (float(q + k) + 0.5f) * h;
+        density.along(a, dv, t, rho, n);
+        for (int k = 0; k < n; ++k) sum += rho[k];
+    }
+    return sum;
 }
 
 /// ∫ρ ds from X toward the light (midpoint rule, fixed step).
@@ -103,12 +114,9 @@ float optical_depth(const render::Volume& v, const BrickView& density, const Lig
     if (!clip_to_box(v, X, u, tmax, t0, t1)) return 0.f;
     const int n = std::max(1, int(std::ceil((t1 - t0) / step)));
     const float ds = (t1 - t0) / float(n);
-    float tau = 0.f;
-    for (int s = 0; s < n; ++s) {
-        const Vec3 p = v.world_to_index.point(X + u * (t0 + (float(s) + 0.5f) * ds));
-        if (occupied(v, p)) tau += density(p);
-    }
-    return tau * ds;
+    // Index-space line through the clipped segment, parameter in steps.
+    const Vec3 a = v.world_to_index.point(X + u * t0), dv = v.world_to_index.vector(u * ds);
+    return sum_along(density, a, dv, 1.f, 0, n) * ds;
 }
 
 DeepShadowMap build_frustum(const render::Volume& v, const LightDesc& light, const DsmOptions& opt)
@@ -119,63 +127,75 @@ DeepShadowMap build_frustum(const render::Volume& v, const LightDesc& light, con
     const FrustumMap& F = dsm.frustum;
     const float step = float(opt.step_voxels * v.voxel_size);
     const BrickView& density = v.view();
+    const int nz = F.nz;
 
-    // Blocks of 8x8 columns (one leaf's footprint); each block also sweeps a
-    // one-column border so a voxel is stored wherever a trilinear lookup
-    // around density might reach it.
-    const int bx = (F.nx + 7) / 8, by = (F.ny + 7) / 8;
+    // Blocks of kB×kB columns; each block also sweeps a one-column border so
+    // a voxel is stored wherever a trilinear lookup around density might
+    // reach it (the border costs (kB+2)²/kB², 1.27× at 16).
+    constexpr int kB = 16, kC = kB + 2;
+    const int bx = (F.nx + kB - 1) / kB, by = (F.ny + kB - 1) / kB;
     std::vector<openvdb::FloatGrid::Ptr> parts(size_t(bx) * by);
     tbb::parallel_for(tbb::blocked_range2d<int>(0, by, 1, 0, bx, 1), [&](const tbb::blocked_range2d<int>& r) {
-        const int nz = F.nz;
-        std::vector<float> tau(size_t(10) * 10 * nz);
-        std::vector<int> first(100), last(100);
+        std::vector<float> tau(size_t(kC) * kC * nz);
+        std::vector<int> first(kC * kC), last(kC * kC);
+        std::vector<float> seg;
         for (int b_j = r.rows().begin(); b_j != r.rows().end(); ++b_j)
             for (int b_i = r.cols().begin(); b_i != r.cols().end(); ++b_i) {
                 auto grid = openvdb::FloatGrid::create(0.f);
                 auto acc = grid->getAccessor();
-                const int i0 = b_i * 8 - 1, j0 = b_j * 8 - 1;
+                const int i0 = b_i * kB - 1, j0 = b_j * kB - 1;
                 bool any = false;
-                for (int cj = 0; cj < 10; ++cj)
-                    for (int ci = 0; ci < 10; ++ci) {
-                        const int c = cj * 10 + ci, i = i0 + ci, j = j0 + cj;
+                for (int cj = 0; cj < kC; ++cj)
+                    for (int ci = 0; ci < kC; ++ci) {
+                        const int c = cj * kC + ci, i = i0 + ci, j = j0 + cj;
                         first[c] = nz; last[c] = -1;
                         float* col = &tau[size_t(c) * nz];
                         if (i < 0 || j < 0 || i >= F.nx || j >= F.ny) { std::fill(col, col + nz, 0.f); continue; }
+                        // A frustum ray is a straight line and the map is
+                        // affine in k along it: X(k) = X(0) + k·V. Every
+                        // segment [k−1, k] has the same length and the same
+                        // m midpoint samples.
+                        const Vec3 X0 = F.to_world(float(i), float(j), 0.f);
+                        const Vec3 V = F.to_world(float(i), float(j), float(nz - 1)) - X0;
+                        const Vec3 Vk = V * (1.f / float(nz - 1));
+                        const float len = render::length(Vk);
+                        const int m = std::max(1, int(std::ceil(len / step)));
+                        const Vec3 a = v.world_to_index.point(X0), dv = v.world_to_index.vector(Vk);
+                        // Index-space samples along the column: a + dv·(q + 0.5)/m.
+                        const long nq = long(nz - 1) * m;
+                        seg.assign(size_t(nz), 0.f);
+                        constexpr int kBatch = 64;
+                        float t[kBatch], rho[kBatch];
+                        for (long q = 0; q < nq; q += kBatch) {
+                            const int n = int(std::min<long>(kBatch, nq - q));
+                            for (int k = 0; k < n; ++k) t[k] = (float(q + k) + 0.5f) / float(m);
+                            density.along(a, dv, t, rho, n);
+                            for (int k = 0; k < n; ++k) seg[size_t((q + k) / m) + 1] += rho[k];
+                        }
                         float acc_tau = 0.f;
                         col[0] = 0.f;
-                        Vec3 prev = F.to_world(float(i), float(j), 0.f);
+                        const float w = len / float(m);
                         for (int k = 1; k < nz; ++k) {
-                            const Vec3 X = F.to_world(float(i), float(j), float(k));
-                            const Vec3 seg = X - prev;
-                            const float len = render::length(seg);
-                            const int m = std::max(1, int(std::ceil(len / step)));
-                            float sum = 0.f;
-                            for (int s = 0; s < m; ++s) {
-                                const Vec3 ijk = v.world_to_index.point(prev + seg * ((float(s) + 0.5f) / float(m)));
-                                // Empty 8³ cells (and all outside the cloud) hold no density.
-                                if (occupied(v, ijk)) sum += density(ijk);
-                            }
-                            if (sum > 0.f) { first[c] = std::min(first[c], k - 1); last[c] = k; }
-                            acc_tau += sum * (len / float(m));
+                            if (seg[k] > 0.f) { first[c] = std::min(first[c], k - 1); last[c] = k; }
+                            acc_tau += seg[k] * w;
                             col[k] = acc_tau;
-                            prev = X;
                         }
                     }
-                for (int cj = 1; cj < 9; ++cj)
-                    for (int ci = 1; ci < 9; ++ci) {
+                for (int cj = 1; cj <= kB; ++cj)
+                    for (int ci = 1; ci <= kB; ++ci) {
                         const int i = i0 + ci, j = j0 + cj;
                         if (i >= F.nx || j >= F.ny) continue;
                         int k0 = nz, k1 = -1;
                         for (int dj = -1; dj <= 1; ++dj)
                             for (int di = -1; di <= 1; ++di) {
-                                const int c = (cj + dj) * 10 + (ci + di);
+                                const int c = (cj + dj) * kC + (ci + di);
                                 k0 = std::min(k0, first[c]);
                                 k1 = std::max(k1, last[c]);
                             }
                         if (k1 < 0) continue;
                         k0 = std::max(0, k0 - 1);
                         k1 = std::min(nz - 1, k1 + 1);
-                        const float* col = &tau[size_t(cj * 10 + ci) * nz];
+                        const float* col = &tau[size_t(cj * kC + ci) * nz];
                         for (int k = k0; k <= k1; ++k) acc.setValue(openvdb::Coord(i, j, k), col[k]);
                         any = true;
                     }
@@ -190,6 +210,59 @@ DeepShadowMap build_frustum(const render::Volume& v, const LightDesc& light, con
     return dsm;
 }
 
+/// The box grid's active voxels: the density resampled to voxel size @a b
+/// (resampleToMatch), its interior voxelised and a two-voxel skin added so
+/// lookups just outside the surface see the shadow too. The same for every
+/// box light of a cloud at one voxel size, and the resampling is most of a
+/// box DSM's cost, so the last result is kept (a copy is returned).
+openvdb::FloatGrid::Ptr box_topology(const render::Volume& v, double b)
+{
+    static std::mutex mutex;
+    static std::uint64_t memo_hash = 0;
+    static double memo_b = 0.0;
+    static openvdb::FloatGrid::Ptr memo;
+    std::lock_guard<std::mutex> lock(mutex);
+    if (!memo || memo_hash != v.hash || memo_b != b) {
+        auto grid = openvdb::FloatGrid::create(0.f);
+        grid->setTransform(openvdb::math::Transform::createLinearTransform(b));
+        // Only the active set is used (the values are marched afresh), so
+        // the cheapest sampler will do.
+        openvdb::tools::resampleToMatch<openvdb::tools::PointSampler>(*v.grid, *grid);
+        // Point samples can step over a wisp thinner than a box voxel: every
+        // box voxel that overlaps a density leaf or tile is made active too.
+        auto acc = grid->getAccessor();
+        const openvdb::math::Transform& src = v.grid->transform();
+        const openvdb::math::Transform& dst = grid->transform();
+        auto cover = [&](const openvdb::CoordBBox& ib) {
+            openvdb::Vec3d lo(1e300), hi(-1e300);
+            for (int c = 0; c < 8; ++c) {
+                const openvdb::Vec3d corner((c & 1) ? ib.max().x() + 1.0 : ib.min().x() - 1.0,
+                                            (c & 2) ? ib.max().y() + 1.0 : ib.min().y() - 1.0,
+                                            (c & 4) ? ib.max().z() + 1.0 : ib.min().z() - 1.0);
+                const openvdb::Vec3d d = dst.worldToIndex(src.indexToWorld(corner));
+                lo = openvdb::math::minComponent(lo, d);
+                hi = openvdb::math::maxComponent(hi, d);
+            }
+            const openvdb::Coord a = openvdb::Coord::floor(lo), z = openvdb::Coord::ceil(hi);
+            for (int x = a.x(); x <= z.x(); ++x)
+                for (int y = a.y(); y <= z.y(); ++y)
+                    for (int k = a.z(); k <= z.z(); ++k) acc.setActiveState(openvdb::Coord(x, y, k), true);
+        };
+        for (auto leaf = v.grid->tree().cbeginLeaf(); leaf; ++leaf) cover(leaf->getNodeBoundingBox());
+        auto tile = v.grid->cbeginValueOn();
+        tile.setMaxDepth(openvdb::FloatTree::ValueOnCIter::LEAF_DEPTH - 1);
+        for (; tile; ++tile) cover(tile.getBoundingBox());
+        grid->tree().voxelizeActiveTiles();
+        openvdb::tools::dilateActiveValues(grid->tree(), 2, openvdb::tools::NN_FACE_EDGE_VERTEX,
+                                           openvdb::tools::EXPAND_TILES);
+        grid->tree().voxelizeActiveTiles();
+        memo = grid;
+        memo_hash = v.hash;
+        memo_b = b;
+    }
+    return memo->deepCopy();
+}
+
 DeepShadowMap build_box(const render::Volume& v, const LightDesc& light, const DsmOptions& opt)
 {
     DeepShadowMap dsm;
@@ -200,16 +273,8 @@ DeepShadowMap build_box(const render::Volume& v, const LightDesc& light, const D
     if (extent / b > 4096.0)
         throw InputError("light '" + light.name + "': box_voxel_size " + std::to_string(b) +
                          " gives more than 4096 voxels across the cloud");
-    auto xform = openvdb::math::Transform::createLinearTransform(b);
-    // The density at the DSM's voxel size; then the interior and a two-voxel
-    // skin are active so lookups just outside the surface see the shadow too.
-    auto grid = openvdb::FloatGrid::create(0.f);
-    grid->setTransform(xform);
-    openvdb::tools::resampleToMatch<openvdb::tools::BoxSampler>(*v.grid, *grid);
-    grid->tree().voxelizeActiveTiles();
-    openvdb::tools::dilateActiveValues(grid->tree(), 2, openvdb::tools::NN_FACE_EDGE_VERTEX,
-                                       openvdb::tools::EXPAND_TILES);
-    grid->tree().voxelizeActiveTiles();
+    auto grid = box_topology(v, b);
+    const openvdb::math::Transform::Ptr xform = grid->transformPtr();
     const float step = float(opt.step_voxels * v.voxel_size);
     const BrickView& density = v.view();
     openvdb::tree::LeafManager<openvdb::FloatTree> leaves(grid->tree());

@@ -370,9 +370,9 @@ inline void march_ray(const Camera& cam, const DensityView& vol, const LightView
             out.lookups += std::uint64_t(shadow_depths(L, lx, ly, lz, fx, fy, fz, ltau, m));
             const float kd = L.k_dsm;
             for (int j = 0; j < m; ++j) lf[j] = exp_fast(-kd * ltau[j]);
-            // A distant light without a gobo, seen through an isotropic
-            // phase function, has nothing more to add.
-            if (L.type != LightView::Distant || L.gobo_mode != LightView::NoGobo || P.phase_g != 0.f)
+            // Without a spot cone, decay or gobo, seen through an isotropic
+            // phase function, the light has nothing more to add.
+            if (L.type == LightView::Spot || L.decay != 0 || L.gobo_mode != LightView::NoGobo || P.phase_g != 0.f)
                 for (int j = 0; j < m; ++j) {
                     Vec3 wi;
                     const float f = light_factor(L, Vec3{lx[j], ly[j], lz[j]}, Vec3{fx[j], fy[j], fz[j]}, wi);
