@@ -26,8 +26,6 @@ if(_oiio_inc)
   list(FILTER _oiio_inc EXCLUDE REGEX "opencv")
   set_target_properties(OpenImageIO::OpenImageIO PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${_oiio_inc}")
 endif()
-# NanoVDB is header-only with no CMake package (BUILD-NOTES 7).
-find_path(NANOVDB_INCLUDE_DIR nanovdb/NanoVDB.h REQUIRED)
 
 # ---- the C++ core -----------------------------------------------------------
 add_library(cumulo_core STATIC
@@ -51,7 +49,7 @@ add_library(cumulo_core STATIC
   src/cumulo/render/volume.cpp
   src/cumulo/render/renderer.cpp
 )
-target_include_directories(cumulo_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include ${NANOVDB_INCLUDE_DIR})
+target_include_directories(cumulo_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(cumulo_core PUBLIC OpenVDB::openvdb OpenImageIO::OpenImageIO OpenEXR::OpenEXR Threads::Threads)
 target_compile_options(cumulo_core PRIVATE -Wall -Wextra -Wno-unused-parameter)
 if(CUMULO_NATIVE)

@@ -98,12 +98,21 @@ def main() -> int:
                   "-translate", CAMERA["position"].replace(" ", ","), "-lookat", CAMERA["aim"].replace(" ", ","),
                   "-fov", CAMERA["fov"], "-absorb", "0,0,0", "-scatter", "8,8,8", "-light", f"{ld},1,1,1"]
         t_vr, _ = run(vr_cmd)
+        # The same at 16x9: what each command costs before and after its
+        # pixels (start-up, reading the grid, shadows, writing), so the
+        # per-pixel work can be compared apart from it.
+        tiny_cmd = list(vr_cmd)
+        tiny_cmd[tiny_cmd.index("-res") + 1] = "16x9"
+        t_vr_tiny, _ = run(tiny_cmd)
         # --- cumulo at its defaults -------------------------------------------------
         xml = os.path.join(tmp, "one.xml")
         out = os.path.join(tmp, "one.exr")
         scene_xml(xml, vdb, out, w, h, [key_light()])
         t_cu, p = run(CUMULO + ["render", xml, "--quiet"])
         log = p.stderr
+        tiny_xml = os.path.join(tmp, "tiny.xml")
+        scene_xml(tiny_xml, vdb, os.path.join(tmp, "tiny.exr"), 16, 9, [key_light()])
+        t_cu_tiny, _ = run(CUMULO + ["render", tiny_xml, "--quiet"])
         # --- converged reference --------------------------------------------------
         ref_xml = os.path.join(tmp, "ref.xml")
         ref = os.path.join(tmp, "ref.exr")
@@ -130,7 +139,12 @@ def main() -> int:
         print(f"| cumulo render | defaults: step 1 voxel, DSM 256³ frustum, DSM step ½ voxel | {t_cu:.2f} s |")
         print(f"| cumulo render | converged reference: step ¼ voxel, DSM 1024²×512, DSM step ¼ voxel | {t_ref:.2f} s |")
         print()
+        print(f"| vdb_render | the same at 16x9 (start-up, read, write) | {t_vr_tiny:.2f} s |")
+        print(f"| cumulo render | the same at 16x9 (start-up, read, DSM, write) | {t_cu_tiny:.2f} s |")
+        print()
         print(f"- speed-up over vdb_render at its defaults: **{t_vr / t_cu:.1f}×** (same grid, resolution, one distant light, one run)")
+        print(f"- per-pixel work (HD minus 16x9): vdb_render {t_vr - t_vr_tiny:.2f} s, cumulo {t_cu - t_cu_tiny:.2f} s: "
+              f"**{(t_vr - t_vr_tiny) / max(t_cu - t_cu_tiny, 1e-3):.1f}×**")
         print(f"- cumulo default vs converged: mean luminance ratio {ratio:.4f}, per-pixel |Δ|/ref mean "
               f"{rel.mean() * 100:.2f} %, 95th pct {np.percentile(rel, 95) * 100:.2f} %, max |ΔA| {alpha_err:.2e}")
         print(f"- cumulo phases: DSM build {dsm_s:.2f} s, march {march_s:.2f} s on {threads} threads; "

@@ -7,7 +7,7 @@ cd "$(dirname "$0")/.."
 
 PKGS=(
   cmake ninja-build g++ pkg-config
-  libopenvdb-dev libnanovdb-dev libboost-iostreams-dev libblosc-dev zlib1g-dev
+  libopenvdb-dev libboost-iostreams-dev libblosc-dev zlib1g-dev
   libtbb-dev libopenexr-dev libimath-dev libopenimageio-dev
   openimageio-tools libopenvdb-tools libgtest-dev
   libllvm19

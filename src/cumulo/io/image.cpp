@@ -221,17 +221,19 @@ void write_png(const std::string& path, const Image& image, const float backgrou
     const size_t npix = size_t(image.width) * size_t(image.height);
     const size_t nch = image.channels.size();
     std::vector<uint8_t> pixels(npix * 3);
-    for (size_t i = 0; i < npix; ++i) {
-        const float* p = &image.data[i * nch];
-        float alpha = a >= 0 ? p[a] : 1.0f;
-        if (!std::isfinite(alpha)) alpha = 1.0f;
-        alpha = std::clamp(alpha, 0.0f, 1.0f);
-        for (int c = 0; c < 3; ++c) {
-            // Premultiplied "over": colour + (1 - alpha) * background.
-            const float linear = p[src[c]] + (1.0f - alpha) * background[c];
-            pixels[i * 3 + c] = uint8_t(std::lround(srgb_encode(linear) * 255.0f));
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, npix, 8192), [&](const tbb::blocked_range<size_t>& r) {
+        for (size_t i = r.begin(); i != r.end(); ++i) {
+            const float* p = &image.data[i * nch];
+            float alpha = a >= 0 ? p[a] : 1.0f;
+            if (!std::isfinite(alpha)) alpha = 1.0f;
+            alpha = std::clamp(alpha, 0.0f, 1.0f);
+            for (int c = 0; c < 3; ++c) {
+                // Premultiplied "over": colour + (1 - alpha) * background.
+                const float linear = p[src[c]] + (1.0f - alpha) * background[c];
+                pixels[i * 3 + c] = uint8_t(std::lround(srgb_encode(linear) * 255.0f));
+            }
         }
-    }
+    });
 
     OIIO::ImageSpec spec(image.width, image.height, 3, OIIO::TypeDesc::UINT8);
     spec.channelnames = {"R", "G", "B"};

@@ -80,12 +80,6 @@ struct DeepParams {
     int max_gap = 2;
 };
 
-/// Where a pixel's deep samples go: channel-interleaved floats
-/// R, G, B, A, Z, ZBack [, light l R, G, B ...].
-struct DeepSink {
-    std::vector<float>* out = nullptr;
-    int count = 0;
-};
 
 /// Per-pixel result.
 struct PixelResult {
@@ -217,6 +211,15 @@ struct OpenSample {
     Vec3 c[PixelResult::kMaxLights + 1];  ///< [0] beauty, [1 + l] light l
 };
 
+/// Where a pixel's deep samples go: channel-interleaved floats
+/// R, G, B, A, Z, ZBack [, light l R, G, B ...].
+struct DeepSink {
+    std::vector<float>* out = nullptr;
+    int count = 0;
+    /// The sample being merged; reused from ray to ray (it is ~400 bytes).
+    OpenSample state;
+};
+
 inline void emit_sample(const DeepParams& D, DeepSink& sink, OpenSample& s, int nlights)
 {
     if (!s.open) return;
@@ -276,12 +279,19 @@ inline void march_ray(const Camera& cam, const DensityView& vol, const LightView
                       const MarchParams& P, int px, int py,
                       PixelResult& out, const DeepParams* deep = nullptr, DeepSink* sink = nullptr)
 {
-    OpenSample open_sample;
     constexpr int kBatch = 16;
     // Per-light radiance (3 floats per light) of each lit sample of a batch,
     // for the deep samples; left uninitialised (it is 6 KiB).
     float Lbatch[kBatch][3 * PixelResult::kMaxLights];
     const bool want_deep = deep && deep->enabled && sink;
+    OpenSample* open_sample = want_deep ? &sink->state : nullptr;
+    if (open_sample) {
+        open_sample->open = false;
+        open_sample->T = 1.f;
+        open_sample->steps = 0;
+        open_sample->last = -1;
+        open_sample->prev_z1 = -3.4e38f;
+    }
     for (int l = 0; l < nlights; ++l) out.light[l] = Vec3{};
     out.alpha = 0.f;
     out.depth = 0.f;
@@ -391,7 +401,7 @@ inline void march_ray(const Camera& cam, const DensityView& vol, const LightView
         for (int j = 0; j < m; ++j) {
             const int k = lit[j];
             if (want_deep)
-                deep_step(*deep, *sink, open_sample, nlights, bn[k], bdT[k], Lbatch[j],
+                deep_step(*deep, *sink, *open_sample, nlights, bn[k], bdT[k], Lbatch[j],
                           (bt[k] - 0.5f * ds) * cos_fwd, (bt[k] + 0.5f * ds) * cos_fwd);
             wsum += lw[j];
             zsum += lw[j] * bt[k] * cos_fwd;
@@ -426,7 +436,7 @@ inline void march_ray(const Camera& cam, const DensityView& vol, const LightView
     if (nb > 0 && !done) flush();
     out.alpha = 1.f - T;
     out.depth = wsum > 0.f ? zsum / wsum : 0.f;
-    if (want_deep) emit_sample(*deep, *sink, open_sample, nlights);
+    if (want_deep) emit_sample(*deep, *sink, *open_sample, nlights);
 }
 
 } // namespace cumulo::render
