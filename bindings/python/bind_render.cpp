@@ -165,10 +165,11 @@ void bind_render(nb::module_& m)
         .def_prop_ro("grid", [](const light::DeepShadowMap& d) { return Grid{d.grid}; })
         .def("sample", [](const light::DeepShadowMap& d, Points pts) {
             const render::BrickView& tri = d.bricks->view;
+            const light::FrustumLookup frustum(d.frustum);
             std::vector<float> out(pts.shape(0));
             for (size_t i = 0; i < out.size(); ++i) {
                 const render::Vec3 X{pts(i, 0), pts(i, 1), pts(i, 2)};
-                const render::Vec3 ijk = d.kind == light::ShadowGrid::Frustum ? d.frustum.to_index(X)
+                const render::Vec3 ijk = d.kind == light::ShadowGrid::Frustum ? frustum.to_index(X)
                                                                                : d.world_to_index.point(X);
                 out[i] = tri(ijk);
             }

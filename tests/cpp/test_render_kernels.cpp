@@ -1,7 +1,7 @@
 /// @file test_render_kernels.cpp
 /// @brief The marcher's building blocks against their references: apron
-///        bricks vs OpenVDB's BoxSampler, exp_fast vs std::exp, the folded
-///        frustum lookup vs FrustumMap::to_index.
+///        bricks vs OpenVDB's BoxSampler, exp_fast vs std::exp, the frustum
+///        lookup as the inverse of FrustumMap::to_world.
 
 #include "cumulo/light/frustum.h"
 #include "cumulo/render/bricks.h"
@@ -100,7 +100,7 @@ TEST(FastMath, ExpMatchesStdExp)
     EXPECT_LT(render::exp_fast(-1000.f), 1e-37f);
 }
 
-TEST(FrustumLookup, MatchesFrustumMapToIndex)
+TEST(FrustumLookup, InvertsFrustumMapToWorld)
 {
     const double lo[3] = {-2, -1, -3}, hi[3] = {3, 2, 1};
     const double spot_pos[3] = {0, 12, 4}, spot_dir[3] = {0, -1, -0.3}, zero[3] = {0, 0, 0};
@@ -114,9 +114,8 @@ TEST(FrustumLookup, MatchesFrustumMapToIndex)
     for (const auto& m : maps) {
         const light::FrustumLookup f(m);
         for (int i = 0; i < 10000; ++i) {
-            const Vec3 X{float(lo[0] + u(rng) * (hi[0] - lo[0])), float(lo[1] + u(rng) * (hi[1] - lo[1])),
-                         float(lo[2] + u(rng) * (hi[2] - lo[2]))};
-            const Vec3 a = m.to_index(X), b = f.to_index(X);
+            const Vec3 a{u(rng) * float(m.nx - 1), u(rng) * float(m.ny - 1), u(rng) * float(m.nz - 1)};
+            const Vec3 b = f.to_index(m.to_world(a.x, a.y, a.z));
             EXPECT_NEAR(a.x, b.x, 2e-3f);
             EXPECT_NEAR(a.y, b.y, 2e-3f);
             EXPECT_NEAR(a.z, b.z, 2e-3f);

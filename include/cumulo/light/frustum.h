@@ -28,17 +28,6 @@ struct FrustumMap {
     float depth = 1.f;     ///< D, near-plane widths
     int nx = 2, ny = 2, nz = 2;
 
-    /// World → continuous index (i, j, k).
-    CUMULO_HOSTDEV Vec3 to_index(Vec3 X) const
-    {
-        const Vec3 d = X - origin;
-        const float inv_w = 1.f / width;
-        const float x = dot(d, ax) * inv_w, y = dot(d, ay) * inv_w, z = dot(d, az) * inv_w;
-        const float lx = float(nx - 1);
-        const float s = (gamma * z + 1.f) / lx;
-        return {x / s + 0.5f * lx, y / s + 0.5f * float(ny - 1), z * float(nz - 1) / depth};
-    }
-
     /// Continuous index → world.
     CUMULO_HOSTDEV Vec3 to_world(float i, float j, float k) const
     {
@@ -50,8 +39,10 @@ struct FrustumMap {
     }
 };
 
-/// FrustumMap::to_index with its constants folded: one division per lookup
-/// (none for a distant light's box frustum), for the marcher's hot loop.
+/// World → continuous index (i, j, k) of a FrustumMap, the inverse of
+/// to_world, with its constants folded: one division per lookup (none for a
+/// distant light's box frustum). The one world → frustum-index map: the
+/// marcher and DeepShadowMap sampling both use it.
 struct FrustumLookup {
     Vec3 origin, ex, ey, ez;  ///< ex, ey = ax, ay · (nx−1)/W;  ez = az / W
     float gamma = 0.f, kz = 1.f, cx = 0.f, cy = 0.f;
