@@ -127,11 +127,13 @@ void bind_model(nb::module_& m)
         nb::gil_scoped_release release;
         return Grid{sphere_cluster_level_set(c, vs, hw)};
     }, arg("cluster"), arg("voxel_size"), arg("half_width") = 3.0);
-    m.def("displace", [](const Grid& g, const NoiseLayer& layer, const NoiseLayer* prev, double hw) {
+    m.def("displace", [](const Grid& g, const NoiseLayer& layer, const NoiseLayer* prev, double hw,
+                         const NoiseLayer* next) {
         auto fg = float_grid(g, "displace");
         nb::gil_scoped_release release;
-        return Grid{displace(*fg, layer, prev, hw)};
-    }, arg("surface"), arg("layer"), arg("previous").none() = nb::none(), arg("half_width") = 3.0);
+        return Grid{displace(*fg, layer, prev, hw, next)};
+    }, arg("surface"), arg("layer"), arg("previous").none() = nb::none(), arg("half_width") = 3.0,
+       arg("next").none() = nb::none());
     m.def("validate_layer", &validate, arg("layer"), arg("where"));
     m.def("advect", [](const Grid& g, const Advection& a, double hw) {
         auto fg = float_grid(g, "advect");

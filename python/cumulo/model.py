@@ -405,14 +405,20 @@ def build(source: Source, settings: Optional[ModelSettings] = None, *,
     step(f"level set from {desc}: voxel {vs:.4g}, {surface.active_voxel_count} voxels{extra} "
          f"({time.perf_counter() - t0:.2f} s)")
     prev = None
+    core_layers = []
     for i, L in enumerate(applied.layers):
+        core_layers.append(layer_to_core(L))
+        _core.validate_layer(core_layers[-1], f"layer {i + 1}")
+    for i, core_layer in enumerate(core_layers):
         t = time.perf_counter()
-        core_layer = layer_to_core(L)
-        _core.validate_layer(core_layer, f"layer {i + 1}")
-        surface = _core.displace(surface, core_layer, prev, applied.half_width)
+        # Each layer hands the next one the band that one needs (one sweep
+        # per layer); the last one a narrow band.
+        nxt = core_layers[i + 1] if i + 1 < len(core_layers) else None
+        surface = _core.displace(surface, core_layer, prev, applied.half_width, nxt)
         prev = core_layer
-        step(f"layer {i + 1}/{len(applied.layers)}: amplitude {L.amplitude:.4g}, "
-             f"{surface.active_voxel_count} voxels ({time.perf_counter() - t:.2f} s)")
+        band = f", band widened for layer {i + 2}" if nxt is not None else ""
+        step(f"layer {i + 1}/{len(applied.layers)}: amplitude {applied.layers[i].amplitude:.4g}, "
+             f"{surface.active_voxel_count} voxels{band} ({time.perf_counter() - t:.2f} s)")
     if applied.advection.enabled and applied.advection.strength > 0 and applied.advection.time > 0:
         t = time.perf_counter()
         adv = advection_to_core(applied.advection, (lo, hi))

@@ -15,6 +15,7 @@
 
 #include <gtest/gtest.h>
 
+#include <openvdb/tools/FastSweeping.h>
 #include <openvdb/math/Proximity.h>
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/Interpolation.h>
@@ -570,6 +571,85 @@ TEST_F(Model, RebuildRestoresUnitGradient)
     EXPECT_NEAR(mean(coarse_norms), 1.0, 0.05);
 }
 
+TEST_F(Model, RedistanceRestoresUnitGradientAndKeepsTheSurface)
+{
+    // The same distorted sphere as above: redistance() (fast sweeping, no
+    // mesh) must give a signed distance field of the same zero surface.
+    auto distorted = sphere();
+    for (auto it = distorted->beginValueOn(); it; ++it) {
+        const Vec3d w = distorted->transform().indexToWorld(it.getCoord());
+        it.setValue(float(*it * (1.6 + 0.6 * std::sin(2.3 * w.x() + 1.1 * w.y()))));
+    }
+    distorted->insertMeta("note", openvdb::StringMetadata("kept"));
+    distorted->setName("distorted");
+    auto fixed = redistance(*distorted, 3.0, 3.0);
+    const auto norms = gradient_norms(*fixed, 2.0);
+    ASSERT_GT(norms.size(), 1000u);
+    EXPECT_NEAR(mean(norms), 1.0, 0.05);
+    EXPECT_GE(fraction_within(norms, 1.0, 0.2), 0.95);
+    for (const Vec3d& p : zero_surface_points(*fixed)) ASSERT_LT(std::fabs(sphere_sdf(p)), 0.25 * kVs);
+    // The values are distances: against the analytic sphere within 0.15
+    // voxel over the whole band (measured 0.08; levelSetRebuild: 0.66 at the
+    // band's edge), and the band is the one asked for.
+    double worst = 0.0;
+    size_t n = 0;
+    for (auto it = fixed->cbeginValueOn(); it; ++it, ++n) {
+        const Vec3d w = fixed->transform().indexToWorld(it.getCoord());
+        worst = std::max(worst, std::fabs(double(*it) - sphere_sdf(w)));
+        ASSERT_LT(std::fabs(*it), 3.0 * kVs + 1e-6);
+    }
+    EXPECT_LT(worst, 0.15 * kVs);
+    const auto reference = rebuild(*distorted, 3.0, 3.0);
+    EXPECT_NEAR(double(n), double(reference->activeVoxelCount()), 0.02 * double(n));
+    EXPECT_EQ(fixed->getName(), "distorted");
+    EXPECT_EQ(fixed->getGridClass(), openvdb::GRID_LEVEL_SET);
+    ASSERT_TRUE(fixed->getMetadata<openvdb::StringMetadata>("note"));
+    EXPECT_NEAR(fixed->background(), 3.0 * kVs, 1e-6);
+    EXPECT_LT(sample(*fixed, Vec3d(0.0)), 0.f) << "the inside stays inside";
+    EXPECT_GT(sample(*fixed, Vec3d(0.0, 0.0, 10.0)), 0.f);
+}
+
+TEST_F(Model, WidenedBandIsADistanceFieldAndKeepsTheNarrowBand)
+{
+    // widen_band solves the far band on a grid twice as coarse: against the
+    // analytic sphere within 0.4 voxel on average and 1 voxel at worst
+    // (measured 0.26 / 0.67; the fine fast sweep: 0.12 / 0.33), the input's
+    // own values kept where it had them, the band the one asked for.
+    auto s = sphere();
+    auto w = widen_band(*s, 20.0, 4.0);
+    double worst = 0.0, sum = 0.0, lo = 0.0, hi = 0.0;
+    size_t n = 0;
+    auto in = s->getConstAccessor();
+    for (auto it = w->cbeginValueOn(); it; ++it, ++n) {
+        const Vec3d p = w->transform().indexToWorld(it.getCoord());
+        const double e = std::fabs(double(*it) - sphere_sdf(p));
+        worst = std::max(worst, e);
+        sum += e;
+        lo = std::min(lo, double(*it));
+        hi = std::max(hi, double(*it));
+        float v;
+        if (in.probeValue(it.getCoord(), v)) ASSERT_EQ(v, *it);
+    }
+    EXPECT_LT(sum / double(n), 0.4 * kVs);
+    EXPECT_LT(worst, 1.0 * kVs);
+    EXPECT_GT(hi, 19.0 * kVs);
+    EXPECT_LT(hi, 20.0 * kVs);
+    EXPECT_LT(lo, -3.0 * kVs);
+    EXPECT_GT(lo, -4.0 * kVs);
+    EXPECT_NEAR(w->background(), 20.0 * kVs, 1e-6);
+    EXPECT_LT(sample(*w, kCenter), 0.f) << "the inside stays inside";
+    EXPECT_GT(sample(*w, kCenter + Vec3d(0.0, 0.0, 2.0)), 0.f);
+    // Every voxel within the band of the sphere is there.
+    size_t missing = 0;
+    const openvdb::CoordBBox box = w->evalActiveVoxelBoundingBox();
+    auto acc = w->getConstAccessor();
+    for (auto c = box.begin(); c; ++c) {
+        const double d = sphere_sdf(w->transform().indexToWorld(*c));
+        if (d < 18.5 * kVs && d > -2.5 * kVs && !acc.isValueOn(*c)) ++missing;
+    }
+    EXPECT_EQ(missing, 0u);
+}
+
 TEST_F(Model, DisplacedSurfaceIsASignedDistanceField)
 {
     NoiseLayer L = noise_layer(0.3f, 0.05f);
@@ -610,7 +690,11 @@ TEST_F(Model, ZeroLayerLeavesTheSurfaceUnchanged)
 
 TEST_F(Model, DisplacedSurfaceLiesBetweenOffsetAndOffsetPlusAmplitude)
 {
-    const float A = 0.25f, O = 0.1f;
+  // 0.25: a band of 13 voxels, swept on the grid; 0.8: 27, widened on the
+  // coarse grid (widen_band).
+  for (const float A : {0.25f, 0.8f}) {
+    SCOPED_TRACE(A);
+    const float O = 0.1f;
     auto d = displace(*sphere(), noise_layer(A, O));
     const auto pts = zero_surface_points(*d);
     ASSERT_GT(pts.size(), 1000u);
@@ -636,6 +720,7 @@ TEST_F(Model, DisplacedSurfaceLiesBetweenOffsetAndOffsetPlusAmplitude)
         close += std::fabs(sphere_sdf(p) - D(x)) < kVs;
     }
     EXPECT_GE(double(close) / pts.size(), 0.9);
+  }
 }
 
 TEST_F(Model, NegativeOffsetErodes)

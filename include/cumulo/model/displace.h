@@ -47,12 +47,27 @@ struct LayerDisplacement {
 
     LayerDisplacement(const NoiseLayer& layer, const NoiseLayer* previous);
     float operator()(const float x[3]) const;
+    /// The largest D can be anywhere (offset + amplitude, less where eq. 4.2
+    /// caps the previous layer's pull): how far out the surface can move.
+    float max_push() const;
 };
 
-/// Applies one layer: widen the exterior band to (amplitude + offset)/voxel
-/// (eq. 4.1) by fast sweeping, displace every active voxel by D(x_cpt), rebuild with a band of
-/// @a half_width voxels. Multi-threaded (TBB), deterministic.
+/// Band (voxels each side of the surface) a layer's input needs: eq. 4.1,
+/// room outside for max_push(), inside for a negative offset, plus the
+/// half width and one voxel.
+struct Band {
+    int exterior = 0, interior = 0;
+};
+Band layer_band(const LayerDisplacement& D, double voxel_size, double half_width);
+
+/// Applies one layer: widen the band to layer_band() (eq. 4.1) by fast
+/// sweeping unless it is that wide already, displace every active voxel by
+/// D(x_cpt), re-distance the new surface (redistance()) on a band of
+/// @a half_width voxels — or, given the @a next layer, on the band that one
+/// needs, so a stack of layers sweeps once per layer. Multi-threaded (TBB),
+/// deterministic.
 openvdb::FloatGrid::Ptr displace(const openvdb::FloatGrid& surface, const NoiseLayer& layer,
-                                 const NoiseLayer* previous = nullptr, double half_width = 3.0);
+                                 const NoiseLayer* previous = nullptr, double half_width = 3.0,
+                                 const NoiseLayer* next = nullptr);
 
 } // namespace cumulo::model

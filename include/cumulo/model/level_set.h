@@ -60,6 +60,24 @@ openvdb::FloatGrid::Ptr rebuild(const openvdb::FloatGrid& surface, double exteri
                                 double interior_voxels, double isovalue = 0.0,
                                 double voxel_size = 0.0);
 
+/// Makes a narrow-band signed distance field of the zero crossing of any
+/// field whose sign is right (a displaced level set, say): the voxels next
+/// to the crossing and those within the band of them are solved by fast
+/// sweeping (openvdb::tools::sdfToSdf), the rest dropped. Much cheaper than
+/// rebuild() — no mesh — and the zero crossing stays where it was (the
+/// linear crossings along the axes), so it is what displace() ends with.
+/// Bands in voxels; keeps name and metadata; class level set.
+openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& field, double exterior_voxels,
+                                   double interior_voxels);
+
+/// Widens a narrow-band level set to a band of @a exterior_voxels outside
+/// and @a interior_voxels inside: solved by fast sweeping on a grid twice as
+/// coarse (an eighth of the voxels; the distance far from a surface varies
+/// slowly) and interpolated, the input's own values kept near the surface.
+/// What a wide displacement layer (eq. 4.1) needs, for a fraction of the cost.
+openvdb::FloatGrid::Ptr widen_band(const openvdb::FloatGrid& level_set, double exterior_voxels,
+                                   double interior_voxels);
+
 /// Fog density in [0, 1] from a level set (openvdb::tools::sdfToFogVolume):
 /// 0 at the surface rising linearly to 1 at depth @a falloff (world units),
 /// 1 beyond (active). Named "density".

@@ -84,7 +84,19 @@ openvdb::FloatGrid::Ptr advect(const openvdb::FloatGrid& surface, const Advectio
     openvdb::tools::volumeToMesh(surface, mesh.points, mesh.triangles, mesh.quads, 0.0, 0.0);
     if (mesh.points.empty()) return surface.deepCopy();
 
-    const float vmax = max_speed(surface, vel);
+    // The fastest point of the surface (what moves) sets the substeps.
+    const float vmax = tbb::parallel_reduce(
+        tbb::blocked_range<size_t>(0, mesh.points.size(), 4096), 0.f,
+        [&](const tbb::blocked_range<size_t>& r, float m) {
+            for (size_t i = r.begin(); i != r.end(); ++i) {
+                const float x[3] = {mesh.points[i].x(), mesh.points[i].y(), mesh.points[i].z()};
+                float u[3];
+                vel.eval(x, u);
+                m = std::max(m, std::sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]));
+            }
+            return m;
+        },
+        [](float a, float b) { return std::max(a, b); });
     int steps = adv.substeps;
     if (steps == 0) {
         // A substep moves at most a quarter of the finest base feature.

@@ -5,10 +5,12 @@
 #include "cumulo/model/level_set.h"
 
 #include <openvdb/math/Operators.h>
-#include <openvdb/tools/FastSweeping.h>
 #include <openvdb/tree/LeafManager.h>
 
+#include <tbb/parallel_reduce.h>
+
 #include <cmath>
+#include <limits>
 #include <sstream>
 
 namespace cumulo::model {
@@ -69,58 +71,158 @@ float LayerDisplacement::operator()(const float x[3]) const
     return layer.offset + n;
 }
 
+float LayerDisplacement::max_push() const
+{
+    // |f| <= 1 (FractalNoise clamps), so n <= amplitude, and eq. 4.2's
+    // modulation m <= min(1, previous amplitude / Q).
+    float m = 1.f;
+    if (has_previous && layer.billow > 0.f)
+        m = std::pow(std::min(1.f, previous.amplitude / layer.scale), layer.billow);
+    return layer.offset + layer.amplitude * m;
+}
+
+Band layer_band(const LayerDisplacement& D, double voxel_size, double half_width)
+{
+    // Eq. 4.1: room outside for the largest outward push, and inside for a
+    // negative offset (D >= offset everywhere).
+    Band b;
+    b.exterior = int(std::ceil(std::max(0.f, D.max_push()) / voxel_size + half_width)) + 1;
+    b.interior = int(std::ceil(std::max(0.f, -D.layer.offset) / voxel_size + half_width)) + 1;
+    return b;
+}
+
+namespace {
+
+/// Width in voxels of a level set's band inside the surface (from its most
+/// negative active value).
+int interior_band(const openvdb::FloatGrid& g)
+{
+    openvdb::tree::LeafManager<const openvdb::FloatTree> leaves(g.tree());
+    const float lo = tbb::parallel_reduce(
+        leaves.leafRange(), 0.f,
+        [](const openvdb::tree::LeafManager<const openvdb::FloatTree>::LeafRange& r, float m) {
+            for (auto leaf = r.begin(); leaf; ++leaf)
+                for (auto it = leaf->cbeginValueOn(); it; ++it) m = std::min(m, *it);
+            return m;
+        },
+        [](float a, float b) { return std::min(a, b); });
+    return int(std::floor(-lo / g.voxelSize().x() + 1e-3)) + 1;
+}
+
+/// The largest D at the closest surface points of the voxels next to the
+/// surface (|φ| < one voxel).
+float sampled_max_push(const openvdb::FloatGrid& g, const LayerDisplacement& D)
+{
+    openvdb::tree::LeafManager<const openvdb::FloatTree> leaves(g.tree());
+    const float vs = float(g.voxelSize().x());
+    const openvdb::math::Transform& xf = g.transform();
+    return tbb::parallel_reduce(
+        leaves.leafRange(), -std::numeric_limits<float>::max(),
+        [&](const openvdb::tree::LeafManager<const openvdb::FloatTree>::LeafRange& r, float m) {
+            auto acc = g.getConstAccessor();
+            for (auto leaf = r.begin(); leaf; ++leaf)
+                for (auto it = leaf->cbeginValueOn(); it; ++it) {
+                    const float phi = *it;
+                    if (std::fabs(phi) >= vs) continue;
+                    openvdb::Vec3f n = openvdb::math::ISGradient<openvdb::math::CD_2ND>::result(acc, it.getCoord());
+                    const float len = n.length();
+                    if (len > 1e-6f) n /= len;
+                    const openvdb::Vec3d w = xf.indexToWorld(it.getCoord());
+                    const float cpt[3] = {float(w.x()) - phi * n.x(), float(w.y()) - phi * n.y(),
+                                          float(w.z()) - phi * n.z()};
+                    m = std::max(m, D(cpt));
+                }
+            return m;
+        },
+        [](float a, float b) { return std::max(a, b); });
+}
+
+} // namespace
+
 openvdb::FloatGrid::Ptr displace(const openvdb::FloatGrid& surface, const NoiseLayer& layer,
-                                 const NoiseLayer* previous, double half_width)
+                                 const NoiseLayer* previous, double half_width, const NoiseLayer* next)
 {
     validate(layer, "noise layer");
+    if (next) validate(*next, "next noise layer");
     const double vs = surface.voxelSize().x();
-    // Eq. 4.1: room outside for the largest outward push, and inside for a
-    // negative offset. The band is widened by fast sweeping (Zhao 2004,
-    // openvdb::tools::dilateSdf): an Eikonal solve over the new voxels,
-    // about twice as fast as a full levelSetRebuild at this width.
-    const int ex = int(std::ceil((layer.amplitude + std::max(0.f, layer.offset)) / vs + half_width)) + 1;
-    const int in = int(std::ceil(std::max(0.f, -layer.offset) / vs + half_width)) + 1;
-    // The input is already a narrow-band level set (a rebuild or a previous
-    // layer's output): widen it in place of a full rebuild. Both sides when
-    // a negative offset needs room inside.
+    const LayerDisplacement D(layer, previous);
+    const Band need = layer_band(D, vs, half_width);
+    // The input is a narrow-band level set (a rebuild), or the previous
+    // layer's output already as wide as this layer needs (displace with
+    // `next`): widen it only when it is not.
     int have = int(std::floor(surface.background() / vs + 1e-3));
-    openvdb::FloatGrid::Ptr narrowed;
+    openvdb::FloatGrid::Ptr narrowed, wide;
     const openvdb::FloatGrid* src = &surface;
-    if (have < 1 || have > 4.0 * half_width) {  // not a narrow band: make it one
+    if (have < 1) {  // not a narrow band: make it one
         narrowed = rebuild(surface, half_width, half_width);
         src = narrowed.get();
         have = int(half_width);
     }
-    const int grow = std::max(1, std::max(ex, in) - have);
-    // NN_FACE_EDGE_VERTEX: a box-shaped dilation, which contains the
-    // Euclidean ball of the same radius (face-only dilation would not).
-    openvdb::FloatGrid::Ptr wide = openvdb::tools::dilateSdf(
-        *src, grow, openvdb::tools::NN_FACE_EDGE_VERTEX, 1,
-        layer.offset < 0.f ? openvdb::tools::FastSweepingDomain::SWEEP_ALL
-                           : openvdb::tools::FastSweepingDomain::SWEEP_GREATER_THAN_ISOVALUE);
-    openvdb::FloatGrid::Ptr out = wide->deepCopy();
-    const LayerDisplacement D(layer, previous);
-    const openvdb::math::Transform& xf = wide->transform();
+    const int have_in = std::min(have, interior_band(*src));
+    if (have < need.exterior || have_in < need.interior) {
+        // Widen the band to what the layer needs, by fast sweeping
+        // (redistance: an Eikonal solve from the surface). The exterior only
+        // as far as D reaches on this surface: its largest value at the
+        // surface voxels (one voxel of margin; D is smooth at its maximum),
+        // often well under the bound.
+        Band widen = need;
+        const float reach = std::min(D.max_push(), sampled_max_push(*src, D) + float(vs));
+        widen.exterior = int(std::ceil(std::max(0.f, reach) / vs + half_width)) + 1;
+        const int wex = std::max(widen.exterior, have), win = std::max(widen.interior, have_in);
+        // Wide bands (a layer's full amplitude) on the coarse grid: an eighth
+        // of the sweep, the far field of the (smooth) input interpolated.
+        wide = wex > 16 ? widen_band(*src, wex, win) : redistance(*src, wex, win);
+        src = wide.get();
+    }
+    openvdb::FloatGrid::Ptr out = src->deepCopy();
+    const openvdb::math::Transform& xf = src->transform();
     const float inv_vs = float(1.0 / vs);
 
     openvdb::tree::LeafManager<openvdb::FloatTree> leaves(out->tree());
+    const bool affine = xf.isLinear();
     leaves.foreach([&](openvdb::FloatTree::LeafNodeType& leaf, size_t) {
-        auto acc = wide->getConstAccessor();
+        using Leaf = openvdb::FloatTree::LeafNodeType;
+        auto acc = src->getConstAccessor();
+        const Leaf* in = src->tree().probeConstLeaf(leaf.origin());  // out is src's copy
+        const float* data = in->buffer().data();
+        // World position of a voxel: affine in its index (one matrix per leaf).
+        const openvdb::Vec3d w0 = xf.indexToWorld(leaf.origin());
+        const openvdb::Vec3d dx_ = xf.indexToWorld(leaf.origin().offsetBy(1, 0, 0)) - w0;
+        const openvdb::Vec3d dy_ = xf.indexToWorld(leaf.origin().offsetBy(0, 1, 0)) - w0;
+        const openvdb::Vec3d dz_ = xf.indexToWorld(leaf.origin().offsetBy(0, 0, 1)) - w0;
         for (auto it = leaf.beginValueOn(); it; ++it) {
-            const openvdb::Coord ijk = it.getCoord();
-            const float phi = acc.getValue(ijk);
-            // Central differences in index space → world gradient.
-            openvdb::Vec3f g = openvdb::math::ISGradient<openvdb::math::CD_2ND>::result(acc, ijk) * inv_vs;
+            const openvdb::Index n = it.pos();
+            const openvdb::Coord l = Leaf::offsetToLocalCoord(n), ijk = it.getCoord();
+            const float phi = data[n];
+            // Central differences in index space (neighbours in the leaf
+            // straight from its buffer) → world gradient.
+            const float xm = l.x() > 0 ? data[n - 64] : acc.getValue(ijk.offsetBy(-1, 0, 0));
+            const float xp = l.x() < 7 ? data[n + 64] : acc.getValue(ijk.offsetBy(1, 0, 0));
+            const float ym = l.y() > 0 ? data[n - 8] : acc.getValue(ijk.offsetBy(0, -1, 0));
+            const float yp = l.y() < 7 ? data[n + 8] : acc.getValue(ijk.offsetBy(0, 1, 0));
+            const float zm = l.z() > 0 ? data[n - 1] : acc.getValue(ijk.offsetBy(0, 0, -1));
+            const float zp = l.z() < 7 ? data[n + 1] : acc.getValue(ijk.offsetBy(0, 0, 1));
+            openvdb::Vec3f g = openvdb::Vec3f(xp - xm, yp - ym, zp - zm) * (0.5f * inv_vs);
             const float len = g.length();
             if (len > 1e-6f) g /= len;
-            const openvdb::Vec3d w = xf.indexToWorld(ijk);
+            const openvdb::Vec3d w = affine ? w0 + dx_ * l.x() + dy_ * l.y() + dz_ * l.z() : xf.indexToWorld(ijk);
             const float cpt[3] = {float(w.x()) - phi * g.x(), float(w.y()) - phi * g.y(),
                                   float(w.z()) - phi * g.z()};
             it.setValue(phi - D(cpt));
         }
     });
-    openvdb::FloatGrid::Ptr result = rebuild(*out, half_width, half_width);
-    return result;
+    // φ − D is no distance any more, but its sign is right: re-distance its
+    // zero crossing by fast sweeping (no mesh; the mesh-based
+    // levelSetRebuild was ~60% of a layer) — on the band the next layer
+    // needs when there is one, so that it need not widen it again.
+    Band band{int(std::ceil(half_width)), int(std::ceil(half_width))};
+    double ex = half_width, in = half_width;
+    if (next) {
+        band = layer_band(LayerDisplacement(*next, &layer), vs, half_width);
+        ex = band.exterior;
+        in = band.interior;
+    }
+    return redistance(*out, ex, in);
 }
 
 } // namespace cumulo::model

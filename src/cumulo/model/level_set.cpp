@@ -8,8 +8,12 @@
 #include <openvdb/tools/LevelSetRebuild.h>
 #include <openvdb/tools/LevelSetUtil.h>
 #include <openvdb/tools/MeshToVolume.h>
+#include <openvdb/tools/Morphology.h>
+#include <openvdb/tools/Prune.h>
 #include <openvdb/tools/VolumeToMesh.h>
 #include <openvdb/tree/LeafManager.h>
+
+#include <tbb/parallel_for.h>
 
 #include <algorithm>
 #include <cmath>
@@ -299,6 +303,255 @@ openvdb::FloatGrid::Ptr rebuild(const openvdb::FloatGrid& surface, double exteri
     out->setGridClass(openvdb::GRID_LEVEL_SET);
     for (auto it = surface.beginMeta(); it != surface.endMeta(); ++it)
         if (it->second) out->insertMeta(it->first, *it->second);
+    return out;
+}
+
+openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& field, double exterior_voxels,
+                                   double interior_voxels)
+{
+    using openvdb::Coord;
+    using openvdb::Index;
+    using FloatLeaf = openvdb::FloatTree::LeafNodeType;
+    const double vs = field.voxelSize().x();
+    if (!(exterior_voxels > 0.0) || !(interior_voxels > 0.0))
+        throw InputError("redistance: band widths must be > 0 voxels");
+    // Beyond any distance the sweep computes.
+    const float far = float((std::ceil(std::max(exterior_voxels, interior_voxels)) + 3.0) * vs);  // beyond any distance the sweep computes
+
+    // 1. The interface: active voxels with a face neighbour (active or not)
+    //    on the other side of zero, each given its distance to the crossing
+    //    — |φ|/|∇φ| (central differences: right whatever the direction of
+    //    the surface and whatever φ's scale), never more than the distance
+    //    to the linear crossings along the axes (OpenVDB's own FastSweeping
+    //    initialisation, which alone overestimates a diagonal surface's
+    //    distance by up to 0.4 voxel). Only leaves holding some are made:
+    //    the work follows the surface, not the (possibly wide) input band.
+    openvdb::tree::LeafManager<const openvdb::FloatTree> in_leaves(field.tree());
+    std::vector<FloatLeaf*> made(in_leaves.leafCount(), nullptr);
+    in_leaves.foreach([&](const FloatLeaf& leaf, size_t idx) {
+        auto acc = field.getConstAccessor();
+        const float* data = leaf.buffer().data();
+        FloatLeaf* out = nullptr;
+        for (auto it = leaf.cbeginValueOn(); it; ++it) {
+            const Index n = it.pos();
+            const float v = data[n];
+            const bool above = v > 0.f;
+            const Coord l = FloatLeaf::offsetToLocalCoord(n), c = it.getCoord();
+            // Neighbours in the leaf straight from its buffer (strides 64, 8, 1).
+            float nb[6];
+            nb[0] = l.x() > 0 ? data[n - 64] : acc.getValue(c.offsetBy(-1, 0, 0));
+            nb[1] = l.x() < 7 ? data[n + 64] : acc.getValue(c.offsetBy(1, 0, 0));
+            nb[2] = l.y() > 0 ? data[n - 8] : acc.getValue(c.offsetBy(0, -1, 0));
+            nb[3] = l.y() < 7 ? data[n + 8] : acc.getValue(c.offsetBy(0, 1, 0));
+            nb[4] = l.z() > 0 ? data[n - 1] : acc.getValue(c.offsetBy(0, 0, -1));
+            nb[5] = l.z() < 7 ? data[n + 1] : acc.getValue(c.offsetBy(0, 0, 1));
+            bool crossing = false;
+            for (int f = 0; f < 6; ++f) crossing |= (nb[f] > 0.f) != above;
+            if (!crossing) continue;
+            float inv_d2 = 0.f;
+            for (int axis = 0; axis < 3; ++axis) {
+                float d = 2.f;  // in voxels; 2 = no crossing on this axis
+                for (int f = 2 * axis; f < 2 * axis + 2; ++f)
+                    if ((nb[f] > 0.f) != above) d = std::min(d, std::fabs(v / (v - nb[f])));
+                if (d < 2.f) inv_d2 += 1.f / std::max(d * d, 1e-12f);
+            }
+            float dist = 1.f / std::sqrt(inv_d2);  // voxels, from the axes' crossings
+            const float gx = 0.5f * (nb[1] - nb[0]), gy = 0.5f * (nb[3] - nb[2]), gz = 0.5f * (nb[5] - nb[4]);
+            const float g = std::sqrt(gx * gx + gy * gy + gz * gz);  // per voxel
+            if (g > 0.f) dist = std::min(dist, std::fabs(v) / g);
+            if (!out) {
+                out = new FloatLeaf(leaf.origin(), far, false);
+                for (Index i = 0; i < FloatLeaf::SIZE; ++i) out->setValueOnly(i, data[i] > 0.f ? far : -far);
+            }
+            out->setValueOn(n, above ? float(dist * vs) : -float(dist * vs));
+        }
+        made[idx] = out;
+    });
+    openvdb::FloatGrid::Ptr seed = openvdb::FloatGrid::create(far);
+    seed->setTransform(field.transform().copy());
+    for (FloatLeaf* leaf : made)
+        if (leaf) seed->tree().addLeaf(leaf);
+    if (seed->tree().leafCount() == 0)  // no surface left: levelSetRebuild makes the empty level set
+        return rebuild(field, exterior_voxels, interior_voxels);
+
+    // 2. The voxels to solve: within the band of the interface on each side
+    //    (box dilations, which hold the Euclidean balls; one voxel more for
+    //    surfaces on the far side of their interface voxel). The wider side
+    //    is dilated on, then cut to that side's voxels.
+    const int r_ex = int(std::ceil(exterior_voxels)) + 1, r_in = int(std::ceil(interior_voxels)) + 1;
+    openvdb::BoolGrid::Ptr solve = openvdb::BoolGrid::create(false);
+    solve->setTransform(field.transform().copy());
+    solve->tree().topologyUnion(seed->tree());
+    openvdb::tools::dilateActiveValues(solve->tree(), std::min(r_ex, r_in),
+                                       openvdb::tools::NN_FACE_EDGE_VERTEX, openvdb::tools::IGNORE_TILES);
+    if (r_ex != r_in) {
+        // Dilated in steps of a few voxels, each cut back to the wider side,
+        // so the dilation does not also fill the other side's (often solid)
+        // interior. A voxel on the wider side within the box distance of the
+        // interface is still reached: through voxels of its own side.
+        const bool outside = r_ex > r_in;
+        openvdb::BoolTree wider(solve->tree());
+        auto cut = [&](openvdb::BoolTree& t) {
+            openvdb::tree::LeafManager<openvdb::BoolTree> wl(t);
+            wl.foreach([&](openvdb::BoolTree::LeafNodeType& leaf, size_t) {
+                auto acc = field.getConstAccessor();
+                const FloatLeaf* src = field.tree().probeConstLeaf(leaf.origin());
+                if (!src) {  // a tile of the field: one side for the whole leaf
+                    if ((acc.getValue(leaf.origin()) > 0.f) != outside) leaf.setValuesOff();
+                    return;
+                }
+                for (auto it = leaf.beginValueOn(); it; ++it)
+                    if ((src->getValue(it.pos()) > 0.f) != outside) it.setValueOff();
+            });
+            openvdb::tools::pruneInactive(t);
+        };
+        cut(wider);
+        for (int left = std::abs(r_ex - r_in); left > 0;) {
+            const int step = std::min(left, 6);
+            openvdb::tools::dilateActiveValues(wider, step, openvdb::tools::NN_FACE_EDGE_VERTEX,
+                                               openvdb::tools::IGNORE_TILES);
+            cut(wider);
+            left -= step;
+        }
+        solve->tree().topologyUnion(wider);
+    }
+    // Leaves the sweep reaches that hold no interface, with the field's sign
+    // (a solved voxel takes its sign from the value it finds there).
+    {
+        std::vector<Coord> origins;
+        for (auto it = solve->tree().cbeginLeaf(); it; ++it)
+            if (!seed->tree().probeConstLeaf(it->origin())) origins.push_back(it->origin());
+        std::vector<FloatLeaf*> extra(origins.size(), nullptr);
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, origins.size(), 64), [&](const tbb::blocked_range<size_t>& r) {
+            auto acc = field.getConstAccessor();
+            for (size_t i = r.begin(); i != r.end(); ++i) {
+                auto* leaf = new FloatLeaf(origins[i], far, false);
+                if (const FloatLeaf* src = field.tree().probeConstLeaf(origins[i])) {
+                    const float* data = src->buffer().data();
+                    for (Index k = 0; k < FloatLeaf::SIZE; ++k) leaf->setValueOnly(k, data[k] > 0.f ? far : -far);
+                } else if (acc.getValue(origins[i]) <= 0.f) {
+                    leaf->fill(-far, false);
+                }
+                extra[i] = leaf;
+            }
+        });
+        for (FloatLeaf* leaf : extra) seed->tree().addLeaf(leaf);
+    }
+
+    // 3. Eikonal solve over those voxels from the fixed interface (fast
+    //    sweeping, Zhao 2004: openvdb::tools::maskSdf).
+    openvdb::FloatGrid::Ptr out = openvdb::tools::maskSdf(*seed, *solve);
+    // 4. Clip to the requested band: values beyond it inactive, ±background;
+    //    tiles (never swept) take the field's sign.
+    const float ex = float(exterior_voxels * vs), in = float(interior_voxels * vs);
+    openvdb::tree::LeafManager<openvdb::FloatTree> out_leaves(out->tree());
+    out_leaves.foreach([&](FloatLeaf& leaf, size_t) {
+        for (auto it = leaf.beginValueOn(); it; ++it)
+            if (!(*it < ex && *it > -in)) it.setValueOff();
+    });
+    openvdb::tools::changeAsymmetricLevelSetBackground(out_leaves, ex, -in);
+    {
+        auto acc = field.getConstAccessor();
+        auto tile = out->tree().beginValueOff();
+        tile.setMaxDepth(openvdb::FloatTree::ValueOffIter::LEAF_DEPTH - 1);
+        for (; tile; ++tile) tile.setValue(acc.getValue(tile.getCoord()) > 0.f ? ex : -in);
+    }
+    // (Asymmetric: pruned leaves inside take -in, not -background.)
+    openvdb::tools::pruneLevelSet(out->tree(), ex, -in);
+    out->setName(field.getName());
+    out->setGridClass(openvdb::GRID_LEVEL_SET);
+    for (auto it = field.beginMeta(); it != field.endMeta(); ++it)
+        if (it->second) out->insertMeta(it->first, *it->second);
+    return out;
+}
+
+openvdb::FloatGrid::Ptr widen_band(const openvdb::FloatGrid& level_set, double exterior_voxels,
+                                   double interior_voxels)
+{
+    using openvdb::Coord;
+    using openvdb::Index;
+    using FloatLeaf = openvdb::FloatTree::LeafNodeType;
+    const double vs = level_set.voxelSize().x();
+    if (!level_set.transform().isLinear())
+        return redistance(level_set, exterior_voxels, interior_voxels);
+    const float bg = level_set.background();
+    // 1. The coarse level set: the fine values at even voxels (coarse voxel
+    //    I sits on fine voxel 2I), so its surface is the fine one, sampled.
+    openvdb::math::Transform::Ptr cxf = level_set.transform().copy();
+    cxf->preScale(2.0);
+    std::vector<Coord> corigins;
+    {
+        std::vector<Coord> all;
+        for (auto it = level_set.tree().cbeginLeaf(); it; ++it) {
+            const Coord o = it->origin();
+            // floor(o / 2) rounded down to the coarse leaf's origin
+            all.emplace_back((o.x() >> 4) << 3, (o.y() >> 4) << 3, (o.z() >> 4) << 3);
+        }
+        std::sort(all.begin(), all.end());
+        all.erase(std::unique(all.begin(), all.end()), all.end());
+        corigins.swap(all);
+    }
+    std::vector<FloatLeaf*> cleaves(corigins.size(), nullptr);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, corigins.size(), 16), [&](const tbb::blocked_range<size_t>& r) {
+        auto acc = level_set.getConstAccessor();
+        for (size_t i = r.begin(); i != r.end(); ++i) {
+            auto* leaf = new FloatLeaf(corigins[i], bg, false);
+            for (Index n = 0; n < FloatLeaf::SIZE; ++n) {
+                const Coord g = leaf->offsetToGlobalCoord(n), fine(2 * g.x(), 2 * g.y(), 2 * g.z());
+                float v;
+                if (acc.probeValue(fine, v)) leaf->setValueOn(n, v);
+                else leaf->setValueOnly(n, v > 0.f ? bg : -bg);
+            }
+            cleaves[i] = leaf;
+        }
+    });
+    openvdb::FloatGrid::Ptr coarse = openvdb::FloatGrid::create(bg);
+    coarse->setTransform(cxf);
+    coarse->setGridClass(openvdb::GRID_LEVEL_SET);
+    for (FloatLeaf* leaf : cleaves) coarse->tree().addLeaf(leaf);
+    openvdb::tools::signedFloodFill(coarse->tree());  // inside tiles negative
+    // 2. The wide band on the coarse grid (an eighth of the voxels).
+    openvdb::FloatGrid::Ptr cwide = redistance(*coarse, std::ceil(exterior_voxels / 2.0) + 1.0,
+                                               std::ceil(interior_voxels / 2.0) + 1.0);
+    // 3. Back on the fine grid: the fine values where the input has them
+    //    (near the surface), trilinear from the coarse band elsewhere.
+    openvdb::FloatGrid::Ptr out = level_set.deepCopy();
+    const float ex = float(exterior_voxels * vs), in = float(interior_voxels * vs);
+    std::vector<Coord> forigins;
+    for (auto it = cwide->tree().cbeginLeaf(); it; ++it)
+        for (int a = 0; a < 2; ++a)
+            for (int b = 0; b < 2; ++b)
+                for (int c = 0; c < 2; ++c)
+                    forigins.emplace_back(2 * it->origin().x() + 8 * a, 2 * it->origin().y() + 8 * b,
+                                         2 * it->origin().z() + 8 * c);
+    std::vector<FloatLeaf*> fleaves(forigins.size(), nullptr);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, forigins.size(), 16), [&](const tbb::blocked_range<size_t>& r) {
+        auto facc = level_set.getConstAccessor();
+        auto cacc = cwide->getConstAccessor();
+        for (size_t i = r.begin(); i != r.end(); ++i) {
+            const FloatLeaf* have = level_set.tree().probeConstLeaf(forigins[i]);
+            auto* leaf = have ? new FloatLeaf(*have) : new FloatLeaf(forigins[i], facc.getValue(forigins[i]), false);
+            bool any = have != nullptr;
+            for (Index n = 0; n < FloatLeaf::SIZE; ++n) {
+                if (leaf->isValueOn(n)) continue;  // the input's own value
+                const Coord f = leaf->offsetToGlobalCoord(n);
+                // Coarse index space: fine voxel f is at f / 2.
+                const openvdb::Vec3d ci(0.5 * f.x(), 0.5 * f.y(), 0.5 * f.z());
+                const float v = openvdb::tools::BoxSampler::sample(cacc, ci);
+                if (v < ex && v > -in) {
+                    leaf->setValueOn(n, v);
+                    any = true;
+                } else {
+                    leaf->setValueOnly(n, v > 0.f ? std::max(v, ex) : std::min(v, -in));
+                }
+            }
+            if (any) fleaves[i] = leaf;
+            else delete leaf;
+        }
+    });
+    for (FloatLeaf* leaf : fleaves)
+        if (leaf) out->tree().addLeaf(leaf);
+    openvdb::tools::changeAsymmetricLevelSetBackground(out->tree(), ex, -in);
     return out;
 }
 

@@ -66,10 +66,12 @@ openvdb::FloatGrid::Ptr sphere_cluster_level_set(const SphereCluster& cluster, d
         auto box = openvdb::tools::createLevelSetBox<openvdb::FloatGrid>(keep, grid->transform(), hw);
         openvdb::tools::csgIntersection(*grid, *box);
     }
-    // CSG of SDFs is not an SDF near the seams; rebuild makes it one, into
-    // a transform with the exact (double) voxel size: createLevelSetSphere
-    // takes a float, and grids of equal voxel size should share a transform.
-    openvdb::FloatGrid::Ptr out = rebuild(*grid, hw, hw, 0.0, voxel_size);
+    // CSG of SDFs is not an SDF near the seams; redistance (fast sweeping
+    // from the zero crossing) makes it one. The transform first gets the
+    // exact (double) voxel size: createLevelSetSphere takes a float, and
+    // grids of equal voxel size should share a transform.
+    grid->setTransform(openvdb::math::Transform::createLinearTransform(voxel_size));
+    openvdb::FloatGrid::Ptr out = redistance(*grid, hw, hw);
     if (out->activeVoxelCount() == 0)
         throw InputError("sphere cluster: the base plane removes every sphere");
     out->setGridClass(openvdb::GRID_LEVEL_SET);
