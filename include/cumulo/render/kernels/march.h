@@ -279,7 +279,7 @@ inline void march_ray(const Camera& cam, const DensityView& vol, const LightView
                       const MarchParams& P, int px, int py,
                       PixelResult& out, const DeepParams* deep = nullptr, DeepSink* sink = nullptr)
 {
-    constexpr int kBatch = 16;
+    constexpr int kBatch = 64;
     // Per-light radiance (3 floats per light) of each lit sample of a batch,
     // for the deep samples; left uninitialised (it is 6 KiB).
     float Lbatch[kBatch][3 * PixelResult::kMaxLights];
