@@ -528,10 +528,10 @@ TEST_F(Model, DefaultCloudIsAFlatBottomedSolid)
 
 // ---- rebuild -----------------------------------------------------------------
 
-TEST_F(Model, RebuildRestoresUnitGradient)
+/// The sphere with its values scaled by a positive, varying factor: the same
+/// zero surface, |∇φ| far from 1; named "distorted", with a "note".
+FloatGrid::Ptr distorted_sphere()
 {
-    // A sphere whose values are scaled by a positive, varying factor: same
-    // zero surface, |∇φ| far from 1.
     auto distorted = sphere();
     for (auto it = distorted->beginValueOn(); it; ++it) {
         const Vec3d w = distorted->transform().indexToWorld(it.getCoord());
@@ -539,6 +539,14 @@ TEST_F(Model, RebuildRestoresUnitGradient)
     }
     distorted->insertMeta("note", openvdb::StringMetadata("kept"));
     distorted->setName("distorted");
+    return distorted;
+}
+
+TEST_F(Model, RebuildRestoresUnitGradient)
+{
+    // A sphere whose values are scaled by a positive, varying factor: same
+    // zero surface, |∇φ| far from 1.
+    auto distorted = distorted_sphere();
     const auto before = gradient_norms(*distorted, 2.0);
     ASSERT_GT(before.size(), 1000u);
     ASSERT_GT(std::fabs(mean(before) - 1.0), 0.3) << "the precondition: a field that is not an SDF";
@@ -575,13 +583,7 @@ TEST_F(Model, RedistanceRestoresUnitGradientAndKeepsTheSurface)
 {
     // The same distorted sphere as above: redistance() (fast sweeping, no
     // mesh) must give a signed distance field of the same zero surface.
-    auto distorted = sphere();
-    for (auto it = distorted->beginValueOn(); it; ++it) {
-        const Vec3d w = distorted->transform().indexToWorld(it.getCoord());
-        it.setValue(float(*it * (1.6 + 0.6 * std::sin(2.3 * w.x() + 1.1 * w.y()))));
-    }
-    distorted->insertMeta("note", openvdb::StringMetadata("kept"));
-    distorted->setName("distorted");
+    auto distorted = distorted_sphere();
     auto fixed = redistance(*distorted, 3.0, 3.0);
     const auto norms = gradient_norms(*fixed, 2.0);
     ASSERT_GT(norms.size(), 1000u);

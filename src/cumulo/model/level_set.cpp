@@ -82,6 +82,16 @@ openvdb::math::Transform::Ptr linear_transform(double voxel_size)
     return openvdb::math::Transform::createLinearTransform(voxel_size);
 }
 
+/// A level set made from @a from keeps its name and metadata.
+openvdb::FloatGrid::Ptr as_level_set_of(openvdb::FloatGrid::Ptr out, const openvdb::FloatGrid& from)
+{
+    out->setName(from.getName());
+    out->setGridClass(openvdb::GRID_LEVEL_SET);
+    for (auto it = from.beginMeta(); it != from.endMeta(); ++it)
+        if (it->second) out->insertMeta(it->first, *it->second);
+    return out;
+}
+
 /// Union-find over polygon vertices: connected components of a mesh.
 struct Components {
     std::vector<openvdb::Index32> parent;
@@ -297,13 +307,9 @@ openvdb::FloatGrid::Ptr rebuild(const openvdb::FloatGrid& surface, double exteri
         check_voxel_size(voxel_size, "voxel_size");
         xform = linear_transform(voxel_size);
     }
-    auto out = openvdb::tools::levelSetRebuild(surface, float(isovalue), float(exterior_voxels),
-                                               float(interior_voxels), xform.get());
-    out->setName(surface.getName());
-    out->setGridClass(openvdb::GRID_LEVEL_SET);
-    for (auto it = surface.beginMeta(); it != surface.endMeta(); ++it)
-        if (it->second) out->insertMeta(it->first, *it->second);
-    return out;
+    return as_level_set_of(openvdb::tools::levelSetRebuild(surface, float(isovalue), float(exterior_voxels),
+                                                           float(interior_voxels), xform.get()),
+                           surface);
 }
 
 openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& field, double exterior_voxels,
@@ -458,11 +464,7 @@ openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& field, double exter
     }
     // (Asymmetric: pruned leaves inside take -in, not -background.)
     openvdb::tools::pruneLevelSet(out->tree(), ex, -in);
-    out->setName(field.getName());
-    out->setGridClass(openvdb::GRID_LEVEL_SET);
-    for (auto it = field.beginMeta(); it != field.endMeta(); ++it)
-        if (it->second) out->insertMeta(it->first, *it->second);
-    return out;
+    return as_level_set_of(out, field);
 }
 
 openvdb::FloatGrid::Ptr widen_band(const openvdb::FloatGrid& level_set, double exterior_voxels,
