@@ -6,6 +6,8 @@
 #include "cumulo/model/displace.h"
 #include <openvdb/openvdb.h>
 
+#include <vector>
+
 namespace cumulo::model {
 
 /// Velocity v(x) = strength · m(x) · (∇f_a × ∇f_b) / (freq_a · freq_b).
@@ -66,7 +68,8 @@ CurlNoiseVelocity make_velocity(const Advection& adv);
 openvdb::FloatGrid::Ptr advect(const openvdb::FloatGrid& surface, const Advection& adv,
                                double half_width = 3.0);
 
-/// The largest |v| over the active voxels of @a surface (deterministic).
-float max_speed(const openvdb::FloatGrid& surface, const CurlNoiseVelocity& v);
+/// The largest |v| at @a points (the surface's: what advect moves, and
+/// what sets its substeps). Deterministic.
+float max_speed(const std::vector<openvdb::Vec3s>& points, const CurlNoiseVelocity& v);
 
 } // namespace cumulo::model

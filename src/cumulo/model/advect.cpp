@@ -8,7 +8,6 @@
 
 #include <openvdb/tools/MeshToVolume.h>
 #include <openvdb/tools/VolumeToMesh.h>
-#include <openvdb/tree/LeafManager.h>
 
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
@@ -47,21 +46,18 @@ CurlNoiseVelocity make_velocity(const Advection& adv)
     return v;
 }
 
-float max_speed(const openvdb::FloatGrid& surface, const CurlNoiseVelocity& v)
+float max_speed(const std::vector<openvdb::Vec3s>& points, const CurlNoiseVelocity& v)
 {
-    openvdb::tree::LeafManager<const openvdb::FloatTree> leaves(surface.tree());
-    const openvdb::math::Transform& xf = surface.transform();
     // max is order-independent: the same whatever the split.
     return tbb::parallel_reduce(
-        leaves.leafRange(), 0.f,
-        [&](const openvdb::tree::LeafManager<const openvdb::FloatTree>::LeafRange& r, float m) {
-            for (auto leaf = r.begin(); leaf; ++leaf)
-                for (auto it = leaf->cbeginValueOn(); it; ++it) {
-                    const openvdb::Vec3d w = xf.indexToWorld(it.getCoord());
-                    const float x[3] = {float(w.x()), float(w.y()), float(w.z())}; float u[3];
-                    v.eval(x, u);
-                    m = std::max(m, std::sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]));
-                }
+        tbb::blocked_range<size_t>(0, points.size(), 4096), 0.f,
+        [&](const tbb::blocked_range<size_t>& r, float m) {
+            for (size_t i = r.begin(); i != r.end(); ++i) {
+                const float x[3] = {points[i].x(), points[i].y(), points[i].z()};
+                float u[3];
+                v.eval(x, u);
+                m = std::max(m, std::sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]));
+            }
             return m;
         },
         [](float a, float b) { return std::max(a, b); });
@@ -85,18 +81,7 @@ openvdb::FloatGrid::Ptr advect(const openvdb::FloatGrid& surface, const Advectio
     if (mesh.points.empty()) return surface.deepCopy();
 
     // The fastest point of the surface (what moves) sets the substeps.
-    const float vmax = tbb::parallel_reduce(
-        tbb::blocked_range<size_t>(0, mesh.points.size(), 4096), 0.f,
-        [&](const tbb::blocked_range<size_t>& r, float m) {
-            for (size_t i = r.begin(); i != r.end(); ++i) {
-                const float x[3] = {mesh.points[i].x(), mesh.points[i].y(), mesh.points[i].z()};
-                float u[3];
-                vel.eval(x, u);
-                m = std::max(m, std::sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2]));
-            }
-            return m;
-        },
-        [](float a, float b) { return std::max(a, b); });
+    const float vmax = max_speed(mesh.points, vel);
     int steps = adv.substeps;
     if (steps == 0) {
         // A substep moves at most a quarter of the finest base feature.
