@@ -725,6 +725,36 @@ TEST_F(Model, DisplacedSurfaceLiesBetweenOffsetAndOffsetPlusAmplitude)
   }
 }
 
+TEST_F(Model, ChainedLayersMatchLayersOneAtATime)
+{
+    // displace(..., next) hands the next layer the band it needs instead of
+    // a narrow one; the next layer then skips its own widening. The cloud
+    // must be the same: zero surfaces within a fifth of a voxel on average.
+    const NoiseLayer A = noise_layer(0.3f, 0.05f);
+    NoiseLayer B = noise_layer(0.15f, 0.f, 8);
+    B.fractal.frequency = 3.f;
+    B.billow = 0.8f;
+    B.scale = 0.2f;
+    auto chained_first = displace(*sphere(), A, nullptr, 3.0, &B);
+    const Band need = layer_band(LayerDisplacement(B, &A), kVs, 3.0);
+    EXPECT_NEAR(chained_first->background(), need.exterior * kVs, 1e-6) << "the band B needs";
+    auto chained = displace(*chained_first, B, &A);
+    auto single = displace(*displace(*sphere(), A), B, &A);
+    EXPECT_NEAR(chained->background(), 3.0 * kVs, 1e-6);
+    openvdb::tools::GridSampler<FloatGrid, openvdb::tools::BoxSampler> at(*single);
+    double sum = 0.0;
+    size_t n = 0, far = 0;
+    for (const Vec3d& p : zero_surface_points(*chained)) {
+        const double e = std::fabs(at.wsSample(p));
+        sum += e;
+        far += e > kVs;
+        ++n;
+    }
+    ASSERT_GT(n, 1000u);
+    EXPECT_LT(sum / double(n), 0.2 * kVs);
+    EXPECT_LT(double(far), 0.01 * double(n));
+}
+
 TEST_F(Model, NegativeOffsetErodes)
 {
     const float O = -0.2f;
@@ -976,13 +1006,16 @@ TEST_F(Model, ResultsDoNotDependOnThreadCount)
     const double kvs = longest_side(k) / 50.0;
     const double bvs = longest_side(bunny()) / 40.0;
 
-    struct Hashes { std::uint64_t d1, d2, adv, kit, bun; };
+    NoiseLayer wide = noise_layer(0.8f, 0.f, 9);  // a band of 24 voxels: widen_band's coarse grid
+    struct Hashes { std::uint64_t d1, d2, wide, adv, kit, bun; };
     auto run = [&](int threads) {
         tbb::global_control limit(tbb::global_control::max_allowed_parallelism, size_t(threads));
         Hashes h;
         auto d1 = displace(*s, L);
         h.d1 = content_hash(*d1);
         h.d2 = content_hash(*displace(*d1, L2, &L));
+        // Chained: the output carries the band layer L2 needs.
+        h.wide = content_hash(*displace(*s, wide, nullptr, 3.0, &L2));
         h.adv = content_hash(*advect(*s, advection(0.2f)));
         h.kit = content_hash(*mesh_to_level_set(k, kvs));
         h.bun = content_hash(*mesh_to_level_set(bunny(), bvs));
@@ -992,6 +1025,7 @@ TEST_F(Model, ResultsDoNotDependOnThreadCount)
     for (const Hashes* h : {&two, &again, &four}) {
         EXPECT_EQ(h->d1, one.d1) << "displace";
         EXPECT_EQ(h->d2, one.d2) << "displace, second layer";
+        EXPECT_EQ(h->wide, one.wide) << "displace, coarse widening, band for the next layer";
         EXPECT_EQ(h->adv, one.adv) << "advect";
         EXPECT_EQ(h->kit, one.kit) << "mesh_to_level_set (kitten)";
         EXPECT_EQ(h->bun, one.bun) << "mesh_to_level_set (bunny, closing)";
