@@ -5,6 +5,7 @@
 ///
 /// Every test writes into its own fresh temporary directory.
 
+#include "temp_dir.h"
 #include "cumulo/error.h"
 #include "cumulo/io/image.h"
 
@@ -14,8 +15,6 @@
 
 #include <algorithm>
 #include <array>
-#include <atomic>
-#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -23,7 +22,6 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
-#include <random>
 #include <set>
 #include <string>
 #include <vector>
@@ -64,25 +62,9 @@ std::string run_capture(const std::string& command)
     return out;
 }
 
-class ImageIo : public ::testing::Test {
+class ImageIo : public cumulo::test::TempDirTest {
 protected:
-    void SetUp() override
-    {
-        static std::atomic<unsigned> counter{0};
-        std::random_device rd;
-        const auto stamp = std::chrono::steady_clock::now().time_since_epoch().count();
-        dir_ = fs::temp_directory_path() /
-               ("cumulo_test_image_" + std::to_string(stamp) + "_" + std::to_string(rd()) + "_" +
-                std::to_string(counter++));
-        fs::create_directories(dir_);
-    }
-    void TearDown() override
-    {
-        std::error_code ec;
-        fs::permissions(dir_, fs::perms::owner_all, fs::perm_options::add, ec);
-        fs::remove_all(dir_, ec);
-    }
-    std::string path(const std::string& name) const { return (dir_ / name).string(); }
+    ImageIo() : TempDirTest("image") {}
     /// Names of everything in the test directory (hidden files included).
     std::set<std::string> listing() const
     {
@@ -90,8 +72,6 @@ protected:
         for (const auto& e : fs::directory_iterator(dir_)) names.insert(e.path().filename().string());
         return names;
     }
-
-    fs::path dir_;
 };
 
 const std::vector<std::string> aov_channels = {"R", "G", "B", "A", "key.R", "key.G", "key.B", "Z"};

@@ -5,21 +5,19 @@
 /// can run in parallel; two real scans from shared data cover what writers in
 /// the wild produce.
 
+#include "temp_dir.h"
 #include "cumulo/error.h"
 #include "cumulo/model/mesh.h"
 
 #include <gtest/gtest.h>
 
 #include <algorithm>
-#include <atomic>
-#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
-#include <random>
 #include <string>
 #include <vector>
 
@@ -31,36 +29,9 @@ using cumulo::model::read_mesh;
 
 namespace {
 
-class MeshIo : public ::testing::Test {
+class MeshIo : public cumulo::test::TempDirTest {
 protected:
-    void SetUp() override
-    {
-        // Time, a random number and a counter: unique across test processes
-        // running at once (ctest -j) and across tests of one process.
-        static std::atomic<unsigned> counter{0};
-        std::random_device rd;
-        const auto stamp = std::chrono::steady_clock::now().time_since_epoch().count();
-        dir_ = fs::temp_directory_path() /
-               ("cumulo_test_mesh_io_" + std::to_string(stamp) + "_" + std::to_string(rd()) + "_" +
-                std::to_string(counter++));
-        fs::create_directories(dir_);
-    }
-    void TearDown() override
-    {
-        std::error_code ec;
-        fs::remove_all(dir_, ec);
-    }
-
-    /// Writes `content` verbatim (binary-safe) and returns the file's path.
-    std::string write(const std::string& name, const std::string& content) const
-    {
-        const fs::path p = dir_ / name;
-        std::ofstream out(p, std::ios::binary);
-        out.write(content.data(), std::streamsize(content.size()));
-        return p.string();
-    }
-
-    fs::path dir_;
+    MeshIo() : TempDirTest("mesh_io") {}
 };
 
 /// Appends `value` in little- or big-endian byte order.

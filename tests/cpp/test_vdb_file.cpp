@@ -2,6 +2,7 @@
 /// @brief read_vdb / read_vdb_grid / write_vdb / describe_grid (io/vdb_file.h)
 ///        on the shared .vdb files and on broken copies of them.
 
+#include "temp_dir.h"
 #include "cumulo/error.h"
 #include "cumulo/io/vdb_file.h"
 #include "cumulo/model/level_set.h"
@@ -13,12 +14,9 @@
 #include <openvdb/points/PointDataGrid.h>
 
 #include <algorithm>
-#include <atomic>
-#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
-#include <random>
 #include <string>
 #include <vector>
 
@@ -33,31 +31,13 @@ namespace {
 
 const std::string kVdbDir = CUMULO_SHARED_DATA "/vdb/";
 
-class VdbFile : public ::testing::Test {
+class VdbFile : public cumulo::test::TempDirTest {
 protected:
+    VdbFile() : TempDirTest("vdb_file") {}
     void SetUp() override
     {
         cumulo::io::initialize();
-        static std::atomic<unsigned> counter{0};
-        std::random_device rd;
-        const auto stamp = std::chrono::steady_clock::now().time_since_epoch().count();
-        dir_ = fs::temp_directory_path() /
-               ("cumulo_test_vdb_file_" + std::to_string(stamp) + "_" + std::to_string(rd()) + "_" +
-                std::to_string(counter++));
-        fs::create_directories(dir_);
-    }
-    void TearDown() override
-    {
-        std::error_code ec;
-        fs::remove_all(dir_, ec);
-    }
-
-    std::string write(const std::string& name, const std::string& content) const
-    {
-        const fs::path p = dir_ / name;
-        std::ofstream out(p, std::ios::binary);
-        out.write(content.data(), std::streamsize(content.size()));
-        return p.string();
+        TempDirTest::SetUp();
     }
 
     static std::string slurp(const std::string& path)
@@ -73,8 +53,6 @@ protected:
         std::sort(names.begin(), names.end());
         return names;
     }
-
-    fs::path dir_;
 };
 
 std::vector<std::string> shared_vdb_files()
