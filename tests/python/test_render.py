@@ -421,6 +421,31 @@ def test_one_and_two_threads_identical(blob, tmp_path, reset_threads):
     assert [r.stats.threads for r in results] == [1, 2]
 
 
+@pytest.mark.parametrize("decay", ["none", "quadratic"])
+def test_packed_box_lights_equal_each_alone(blob, decay):
+    """Box lights whose DSMs share one map and brick layout (interior lights
+    of one cloud at one voxel size) are looked up together, as a pack
+    (march.h: packed_sums when they need only their shadow, packed_depths
+    when decay goes through light_factor). Each light's pass must be what
+    the light renders alone, and the passes must still sum to the beauty."""
+    cam = rn.Camera(**BLOB_CAMERA)
+    spots = [((0.3, 0.2, -0.1), 1.0), ((-0.4, 0.1, 0.2), 4.0), ((0.0, -0.3, 0.4), 2.0)]
+    inner = [light(f"in{i}", type="point", position=p, shadow="box", box_voxel_size=0.3, dsm_k=k,
+                   decay=decay, intensity=0.5) for i, (p, k) in enumerate(spots)]
+    both = do_render(blob, cam, inner, half=False)
+    rgb = np.zeros(both.array.shape[:2] + (3,), dtype=np.float64)
+    for L in inner:
+        alone = do_render(blob, cam, [L], half=False)
+        for c, comp in enumerate("RGB"):
+            mine = both.array[..., both.channels.index(f"{L.name}.{comp}")]
+            ref = alone.array[..., alone.channels.index(f"{L.name}.{comp}")]
+            assert ref.max() > 1e-3
+            np.testing.assert_allclose(mine, ref, rtol=1e-5, atol=1e-7)
+            rgb[..., c] += mine
+    for c, comp in enumerate("RGB"):
+        np.testing.assert_allclose(both.array[..., both.channels.index(comp)], rgb[..., c], rtol=1e-5, atol=1e-6)
+
+
 # ---- 6. placement of the density grid ---------------------------------------------------
 
 ROT_Y90 = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])

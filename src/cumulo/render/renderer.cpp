@@ -12,6 +12,7 @@
 #include <tbb/task_arena.h>
 
 #include <chrono>
+#include <cstring>
 #include <cmath>
 #include <set>
 #include <sstream>
@@ -134,6 +135,56 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
                 L.plane_n = n;
                 L.plane_u = right * float(1.0 / D.gobo_size[0]);
                 L.plane_v = up * float(1.0 / D.gobo_size[1]);
+            }
+        }
+    }
+    // Box lights sharing one map and brick layout are packed (kPack per
+    // voxel): one lookup serves them all (march.h, packed_depths).
+    std::vector<std::vector<float>> packs, pack_ks;
+    packs.reserve(views.size());
+    pack_ks.reserve(views.size());
+    {
+        auto same_layout = [](const LightView& a, const LightView& b) {
+            if (std::memcmp(&a.box, &b.box, sizeof(Affine)) != 0) return false;
+            for (int k = 0; k < 3; ++k)
+                if (a.dsm.c0[k] != b.dsm.c0[k] || a.dsm.n[k] != b.dsm.n[k]) return false;
+            const size_t cells = size_t(a.dsm.n[0]) * size_t(a.dsm.n[1]) * size_t(a.dsm.n[2]);
+            return a.dsm.index == b.dsm.index ||
+                   std::memcmp(a.dsm.index, b.dsm.index, cells * sizeof(std::int32_t)) == 0;
+        };
+        std::vector<bool> taken(views.size(), false);
+        for (size_t i = 0; i < views.size(); ++i) {
+            if (views[i].shadow != LightView::Box || taken[i]) continue;
+            std::vector<size_t> members = {i};
+            for (size_t j = i + 1; j < views.size() && members.size() < size_t(kPack); ++j)
+                if (views[j].shadow == LightView::Box && !taken[j] && same_layout(views[i], views[j]))
+                    members.push_back(j);
+            if (members.size() < 2) continue;
+            const size_t nvals = lights[i].dsm->bricks->data.size();
+            if (double(nvals) * kPack * 4.0 > 256.0 * 1024 * 1024) continue;  // keep packs small
+            std::vector<float> packed(nvals * kPack, 0.f);
+            for (size_t g = 0; g < members.size(); ++g) {
+                const std::vector<float>& src = lights[members[g]].dsm->bricks->data;
+                if (src.size() != nvals) { packed.clear(); break; }
+                for (size_t v = 0; v < nvals; ++v) packed[v * kPack + g] = src[v];
+            }
+            if (packed.empty()) continue;
+            packs.push_back(std::move(packed));
+            // Shadow only (isotropic phase, no cone, decay or gobo): the
+            // pack's sums are formed in its lookup pass.
+            bool plain = S.phase_g == 0.0;
+            std::vector<float> ks(kPack, 0.f);
+            for (size_t g = 0; g < members.size(); ++g) {
+                const LightView& V = views[members[g]];
+                plain = plain && V.type != LightView::Spot && V.decay == 0 && V.gobo_mode == LightView::NoGobo;
+                ks[g] = V.k_dsm;
+            }
+            pack_ks.push_back(std::move(ks));
+            for (size_t g = 0; g < members.size(); ++g) {
+                taken[members[g]] = true;
+                views[members[g]].packed = packs.back().data();
+                views[members[g]].pack_slot = int(g);
+                views[members[g]].pack_k = plain ? pack_ks.back().data() : nullptr;
             }
         }
     }

@@ -41,11 +41,25 @@ struct LightView {
     light::FrustumMap frustum;
     light::FrustumLookup frustum_lookup;  ///< the same map, constants folded
     Affine box;
+    /// Box lights whose DSMs share one map and one brick layout (interior
+    /// lights of one cloud at one voxel size) are looked up together: their
+    /// optical depths interleaved, kPack per voxel (unused slots 0), so one
+    /// index computation and eight 8-wide loads serve them all. The first
+    /// light of a pack (slot 0) fills the pack's depths for the batch, the
+    /// others read theirs. nullptr: looked up alone.
+    const float* packed = nullptr;
+    int pack_slot = 0;
+    /// When no light of the pack needs light_factor (no cone, decay or
+    /// gobo): the pack's K_dsm per slot, and the shadowed sums
+    /// Σ exp(−K τ)·w are formed in the same pass. nullptr otherwise.
+    const float* pack_k = nullptr;
     int gobo_mode = NoGobo;
     const float* gobo = nullptr;
     int gobo_w = 0, gobo_h = 0;
     Vec3 plane_point, plane_u, plane_v, plane_n;  ///< u, v scaled by 1/size
 };
+
+constexpr int kPack = 8;
 
 struct MarchParams {
     float step = 0.05f;        ///< world units
@@ -189,6 +203,70 @@ CUMULO_HOSTDEV CUMULO_INLINE int shadow_depths(const LightView& L, const float* 
         lookups += front;
     }
     return lookups;
+}
+
+/// Optical depths of every light of L's pack at the m points: tau[g][j]
+/// for slot g; the box index coordinates into (fx, fy, fz). The same
+/// values as shadow_depths on each light's own bricks (the same arithmetic
+/// on the same numbers), one index computation for all of them.
+template <int Batch>
+CUMULO_HOSTDEV CUMULO_INLINE void packed_depths(const LightView& L, const float* __restrict x, const float* __restrict y,
+                                                const float* __restrict z, float* __restrict fx, float* __restrict fy,
+                                                float* __restrict fz, float (*__restrict tau)[Batch], int m)
+{
+    const Affine A = L.box;
+    const BrickView b = L.dsm;
+    const float* __restrict P = L.packed;
+    constexpr int S = BrickView::kSide, Y = S, X = S * S;
+    for (int j = 0; j < m; ++j) {
+        const Vec3 p = A.point(Vec3{x[j], y[j], z[j]});
+        fx[j] = p.x; fy[j] = p.y; fz[j] = p.z;
+        const int ix = floor_int(p.x), iy = floor_int(p.y), iz = floor_int(p.z);
+        const float u = p.x - float(ix), v = p.y - float(iy), w = p.z - float(iz);
+        const std::int32_t id = b.cell(ix >> 3, iy >> 3, iz >> 3);
+        const std::int64_t q = std::int64_t(id) * BrickView::kSize + ((ix & 7) * S + (iy & 7)) * S + (iz & 7);
+        const float* D = P + q * kPack;
+        for (int g = 0; g < kPack; ++g) {
+            const float c00 = BrickView::lerp(D[g], D[kPack + g], w);
+            const float c01 = BrickView::lerp(D[Y * kPack + g], D[(Y + 1) * kPack + g], w);
+            const float c10 = BrickView::lerp(D[X * kPack + g], D[(X + 1) * kPack + g], w);
+            const float c11 = BrickView::lerp(D[(X + Y) * kPack + g], D[(X + Y + 1) * kPack + g], w);
+            tau[g][j] = BrickView::lerp(BrickView::lerp(c00, c01, v), BrickView::lerp(c10, c11, v), u);
+        }
+    }
+}
+
+/// For a pack whose lights need nothing but their shadow: the sums over
+/// the m samples of exp(−K_g τ_g)·w for every slot g, in one pass (the
+/// lookup, the exponential and the sum vectorised across the pack).
+CUMULO_HOSTDEV CUMULO_INLINE void packed_sums(const LightView& L, const float* __restrict x, const float* __restrict y,
+                                              const float* __restrict z, const float* __restrict wgt,
+                                              float* __restrict sums, int m)
+{
+    const Affine A = L.box;
+    const BrickView b = L.dsm;
+    const float* __restrict P = L.packed;
+    float k[kPack], acc[kPack];
+    for (int g = 0; g < kPack; ++g) { k[g] = -L.pack_k[g]; acc[g] = 0.f; }
+    constexpr int S = BrickView::kSide, Y = S, X = S * S;
+    for (int j = 0; j < m; ++j) {
+        const Vec3 p = A.point(Vec3{x[j], y[j], z[j]});
+        const int ix = floor_int(p.x), iy = floor_int(p.y), iz = floor_int(p.z);
+        const float u = p.x - float(ix), v = p.y - float(iy), w = p.z - float(iz);
+        const std::int32_t id = b.cell(ix >> 3, iy >> 3, iz >> 3);
+        const std::int64_t q = std::int64_t(id) * BrickView::kSize + ((ix & 7) * S + (iy & 7)) * S + (iz & 7);
+        const float* D = P + q * kPack;
+        const float wj = wgt[j];
+        for (int g = 0; g < kPack; ++g) {
+            const float c00 = BrickView::lerp(D[g], D[kPack + g], w);
+            const float c01 = BrickView::lerp(D[Y * kPack + g], D[(Y + 1) * kPack + g], w);
+            const float c10 = BrickView::lerp(D[X * kPack + g], D[(X + 1) * kPack + g], w);
+            const float c11 = BrickView::lerp(D[(X + Y) * kPack + g], D[(X + Y + 1) * kPack + g], w);
+            const float tau = BrickView::lerp(BrickView::lerp(c00, c01, v), BrickView::lerp(c10, c11, v), u);
+            acc[g] += exp_fast(k[g] * tau) * wj;
+        }
+    }
+    for (int g = 0; g < kPack; ++g) sums[g] = acc[g];
 }
 
 /// Henyey–Greenstein × 4π for light travelling along wi scattered toward wo.
@@ -348,6 +426,8 @@ inline void march_ray(const Camera& cam, const DensityView& vol, const LightView
     int lit[kBatch];
     float lw[kBatch], lf[kBatch], ltau[kBatch];
     float lx[kBatch], ly[kBatch], lz[kBatch], fx[kBatch], fy[kBatch], fz[kBatch];
+    float ptau[kPack][kBatch], px_[kBatch], py_[kBatch], pz_[kBatch];  // a light pack's depths
+    float psum[kPack];  // a light pack's shadowed sums
     int nb = 0;
     bool done = false;
     // Local copies: the batch loops store to arrays the compiler cannot
@@ -377,7 +457,23 @@ inline void march_ray(const Camera& cam, const DensityView& vol, const LightView
         }
         for (int l = 0; l < nlights; ++l) {
             const LightView& L = lights[l];
-            out.lookups += std::uint64_t(shadow_depths(L, lx, ly, lz, fx, fy, fz, ltau, m));
+            if (L.pack_k && !want_deep) {
+                // Only its shadow: the pack's sums, formed by its first light.
+                if (L.pack_slot == 0) packed_sums(L, lx, ly, lz, lw, psum, m);
+                out.light[l] = out.light[l] + L.radiance * psum[L.pack_slot];
+                out.lookups += std::uint64_t(m);
+                continue;
+            }
+            if (L.packed) {
+                if (L.pack_slot == 0) packed_depths<kBatch>(L, lx, ly, lz, px_, py_, pz_, ptau, m);
+                for (int j = 0; j < m; ++j) {
+                    ltau[j] = ptau[L.pack_slot][j];
+                    fx[j] = px_[j]; fy[j] = py_[j]; fz[j] = pz_[j];
+                }
+                out.lookups += std::uint64_t(m);
+            } else {
+                out.lookups += std::uint64_t(shadow_depths(L, lx, ly, lz, fx, fy, fz, ltau, m));
+            }
             const float kd = L.k_dsm;
             for (int j = 0; j < m; ++j) lf[j] = exp_fast(-kd * ltau[j]);
             // Without a spot cone, decay or gobo, seen through an isotropic
