@@ -45,23 +45,39 @@ struct BrickView {
 
     CUMULO_HOSTDEV static float lerp(float a, float b, float t) { return a + t * (b - a); }
 
-    /// Trilinear value at index point p (voxel centres at integers).
-    CUMULO_HOSTDEV CUMULO_INLINE float operator()(Vec3 p) const
+    /// Where a trilinear lookup at index point p reads: q, the value index
+    /// of its first corner (one offset from data, not a pointer per lookup:
+    /// GCC turns a loop of lookups into gathers only for base + index), and
+    /// the weights.
+    struct Corner {
+        std::int64_t q;
+        float u, v, w;
+    };
+
+    CUMULO_HOSTDEV CUMULO_INLINE Corner locate(Vec3 p) const
     {
         const int ix = floor_int(p.x), iy = floor_int(p.y), iz = floor_int(p.z);
-        const float fx = float(ix), fy = float(iy), fz = float(iz);
         const std::int32_t id = cell(ix >> 3, iy >> 3, iz >> 3);
-        const float u = p.x - fx, v = p.y - fy, w = p.z - fz;
-        // One offset from data (not a pointer per lookup): GCC turns a loop
-        // of lookups into gathers only for base + index.
-        const std::int64_t q = std::int64_t(id) * kSize + ((ix & 7) * kSide + (iy & 7)) * kSide + (iz & 7);
-        const float* D = data;
-        constexpr int Y = kSide, X = kSide * kSide;
-        // Same operation order as the leaf-walking sampler it replaced.
-        const float c00 = lerp(D[q], D[q + 1], w), c01 = lerp(D[q + Y], D[q + Y + 1], w);
-        const float c10 = lerp(D[q + X], D[q + X + 1], w), c11 = lerp(D[q + X + Y], D[q + X + Y + 1], w);
-        return lerp(lerp(c00, c01, v), lerp(c10, c11, v), u);
+        return {std::int64_t(id) * kSize + ((ix & 7) * kSide + (iy & 7)) * kSide + (iz & 7),
+                p.x - float(ix), p.y - float(iy), p.z - float(iz)};
     }
+
+    /// The trilinear blend at c of values laid out as bricks, Stride values
+    /// per voxel (1: a brick map's own data; more: several maps of one
+    /// layout interleaved), slot g of them. Same operation order as the
+    /// leaf-walking sampler the bricks replaced.
+    template <int Stride>
+    CUMULO_HOSTDEV static CUMULO_INLINE float blend(const float* D, const Corner& c, int g = 0)
+    {
+        constexpr int Y = kSide, X = kSide * kSide;
+        auto at = [&](int off) { return D[(c.q + off) * Stride + g]; };
+        const float c00 = lerp(at(0), at(1), c.w), c01 = lerp(at(Y), at(Y + 1), c.w);
+        const float c10 = lerp(at(X), at(X + 1), c.w), c11 = lerp(at(X + Y), at(X + Y + 1), c.w);
+        return lerp(lerp(c00, c01, c.v), lerp(c10, c11, c.v), c.u);
+    }
+
+    /// Trilinear value at index point p (voxel centres at integers).
+    CUMULO_HOSTDEV CUMULO_INLINE float operator()(Vec3 p) const { return blend<1>(data, locate(p)); }
 
     /// out[k] = value at o + d·t[k], k < count: a batch of lookups along a
     /// ray, which the compiler vectorises (AVX2/AVX-512 gathers).

@@ -205,34 +205,6 @@ CUMULO_HOSTDEV CUMULO_INLINE int shadow_depths(const LightView& L, const float* 
     return lookups;
 }
 
-/// Where a pack's depths at point x are: the first of the cell's 8×kPack
-/// values, and the trilinear weights (the arithmetic of BrickView).
-struct PackedCell {
-    const float* D;
-    float u, v, w;
-};
-
-CUMULO_HOSTDEV CUMULO_INLINE PackedCell packed_cell(const LightView& L, Vec3 p)
-{
-    constexpr int S = BrickView::kSide;
-    const int ix = floor_int(p.x), iy = floor_int(p.y), iz = floor_int(p.z);
-    const std::int32_t id = L.dsm.cell(ix >> 3, iy >> 3, iz >> 3);
-    const std::int64_t q = std::int64_t(id) * BrickView::kSize + ((ix & 7) * S + (iy & 7)) * S + (iz & 7);
-    return {L.packed + q * kPack, p.x - float(ix), p.y - float(iy), p.z - float(iz)};
-}
-
-/// Slot g's trilinear depth in a PackedCell (BrickView::operator()'s order).
-CUMULO_HOSTDEV CUMULO_INLINE float packed_tau(const PackedCell& c, int g)
-{
-    constexpr int Y = BrickView::kSide, X = Y * Y;
-    const float* D = c.D;
-    const float c00 = BrickView::lerp(D[g], D[kPack + g], c.w);
-    const float c01 = BrickView::lerp(D[Y * kPack + g], D[(Y + 1) * kPack + g], c.w);
-    const float c10 = BrickView::lerp(D[X * kPack + g], D[(X + 1) * kPack + g], c.w);
-    const float c11 = BrickView::lerp(D[(X + Y) * kPack + g], D[(X + Y + 1) * kPack + g], c.w);
-    return BrickView::lerp(BrickView::lerp(c00, c01, c.v), BrickView::lerp(c10, c11, c.v), c.u);
-}
-
 /// Optical depths of every light of L's pack at the m points: tau[g][j]
 /// for slot g; the box index coordinates into (fx, fy, fz). The same values
 /// as shadow_depths on each light's own bricks, one index computation for
@@ -246,8 +218,8 @@ CUMULO_HOSTDEV CUMULO_INLINE void packed_depths(const LightView& L, const float*
     for (int j = 0; j < m; ++j) {
         const Vec3 p = A.point(Vec3{x[j], y[j], z[j]});
         fx[j] = p.x; fy[j] = p.y; fz[j] = p.z;
-        const PackedCell c = packed_cell(L, p);
-        for (int g = 0; g < kPack; ++g) tau[g][j] = packed_tau(c, g);
+        const BrickView::Corner c = L.dsm.locate(p);
+        for (int g = 0; g < kPack; ++g) tau[g][j] = BrickView::blend<kPack>(L.packed, c, g);
     }
 }
 
@@ -262,9 +234,9 @@ CUMULO_HOSTDEV CUMULO_INLINE void packed_sums(const LightView& L, const float* _
     float k[kPack], acc[kPack];
     for (int g = 0; g < kPack; ++g) { k[g] = -L.pack_k[g]; acc[g] = 0.f; }
     for (int j = 0; j < m; ++j) {
-        const PackedCell c = packed_cell(L, A.point(Vec3{x[j], y[j], z[j]}));
+        const BrickView::Corner c = L.dsm.locate(A.point(Vec3{x[j], y[j], z[j]}));
         const float wj = wgt[j];
-        for (int g = 0; g < kPack; ++g) acc[g] += exp_fast(k[g] * packed_tau(c, g)) * wj;
+        for (int g = 0; g < kPack; ++g) acc[g] += exp_fast(k[g] * BrickView::blend<kPack>(L.packed, c, g)) * wj;
     }
     for (int g = 0; g < kPack; ++g) sums[g] = acc[g];
 }
