@@ -3,8 +3,8 @@
 #include "cumulo/model/displace.h"
 #include "cumulo/error.h"
 #include "cumulo/model/level_set.h"
+#include "stencil.h"
 
-#include <openvdb/math/Operators.h>
 #include <openvdb/tree/LeafManager.h>
 
 #include <tbb/parallel_reduce.h>
@@ -114,24 +114,24 @@ int interior_band(const openvdb::FloatGrid& g)
 float sampled_max_push(const openvdb::FloatGrid& g, const LayerDisplacement& D)
 {
     openvdb::tree::LeafManager<const openvdb::FloatTree> leaves(g.tree());
-    const float vs = float(g.voxelSize().x());
+    const float vs = float(g.voxelSize().x()), inv_vs = 1.f / vs;
     const openvdb::math::Transform& xf = g.transform();
     return tbb::parallel_reduce(
         leaves.leafRange(), -std::numeric_limits<float>::max(),
         [&](const openvdb::tree::LeafManager<const openvdb::FloatTree>::LeafRange& r, float m) {
             auto acc = g.getConstAccessor();
-            for (auto leaf = r.begin(); leaf; ++leaf)
+            for (auto leaf = r.begin(); leaf; ++leaf) {
+                const float* data = leaf->buffer().data();
                 for (auto it = leaf->cbeginValueOn(); it; ++it) {
                     const float phi = *it;
                     if (std::fabs(phi) >= vs) continue;
-                    openvdb::Vec3f n = openvdb::math::ISGradient<openvdb::math::CD_2ND>::result(acc, it.getCoord());
-                    const float len = n.length();
-                    if (len > 1e-6f) n /= len;
-                    const openvdb::Vec3d w = xf.indexToWorld(it.getCoord());
-                    const float cpt[3] = {float(w.x()) - phi * n.x(), float(w.y()) - phi * n.y(),
-                                          float(w.z()) - phi * n.z()};
+                    float nb[6];
+                    face_neighbours(data, it.pos(), it.getCoord(), acc, nb);
+                    const openvdb::Vec3f c = closest_point(xf.indexToWorld(it.getCoord()), phi, nb, inv_vs);
+                    const float cpt[3] = {c.x(), c.y(), c.z()};
                     m = std::max(m, D(cpt));
                 }
+            }
             return m;
         },
         [](float a, float b) { return std::max(a, b); });
@@ -165,10 +165,9 @@ openvdb::FloatGrid::Ptr displace(const openvdb::FloatGrid& surface, const NoiseL
         // as far as D reaches on this surface: its largest value at the
         // surface voxels (one voxel of margin; D is smooth at its maximum),
         // often well under the bound.
-        Band widen = need;
         const float reach = std::min(D.max_push(), sampled_max_push(*src, D) + float(vs));
-        widen.exterior = int(std::ceil(std::max(0.f, reach) / vs + half_width)) + 1;
-        const int wex = std::max(widen.exterior, have), win = std::max(widen.interior, have_in);
+        const int wex = std::max(int(std::ceil(std::max(0.f, reach) / vs + half_width)) + 1, have);
+        const int win = std::max(need.interior, have_in);
         // Wide bands (a layer's full amplitude) on the coarse grid: an eighth
         // of the sweep, the far field of the (smooth) input interpolated.
         wide = wex > 16 ? widen_band(*src, wex, win) : redistance(*src, wex, win);
@@ -194,20 +193,11 @@ openvdb::FloatGrid::Ptr displace(const openvdb::FloatGrid& surface, const NoiseL
             const openvdb::Index n = it.pos();
             const openvdb::Coord l = Leaf::offsetToLocalCoord(n), ijk = it.getCoord();
             const float phi = data[n];
-            // Central differences in index space (neighbours in the leaf
-            // straight from its buffer) → world gradient.
-            const float xm = l.x() > 0 ? data[n - 64] : acc.getValue(ijk.offsetBy(-1, 0, 0));
-            const float xp = l.x() < 7 ? data[n + 64] : acc.getValue(ijk.offsetBy(1, 0, 0));
-            const float ym = l.y() > 0 ? data[n - 8] : acc.getValue(ijk.offsetBy(0, -1, 0));
-            const float yp = l.y() < 7 ? data[n + 8] : acc.getValue(ijk.offsetBy(0, 1, 0));
-            const float zm = l.z() > 0 ? data[n - 1] : acc.getValue(ijk.offsetBy(0, 0, -1));
-            const float zp = l.z() < 7 ? data[n + 1] : acc.getValue(ijk.offsetBy(0, 0, 1));
-            openvdb::Vec3f g = openvdb::Vec3f(xp - xm, yp - ym, zp - zm) * (0.5f * inv_vs);
-            const float len = g.length();
-            if (len > 1e-6f) g /= len;
+            float nb[6];
+            face_neighbours(data, n, ijk, acc, nb);
             const openvdb::Vec3d w = affine ? w0 + dx_ * l.x() + dy_ * l.y() + dz_ * l.z() : xf.indexToWorld(ijk);
-            const float cpt[3] = {float(w.x()) - phi * g.x(), float(w.y()) - phi * g.y(),
-                                  float(w.z()) - phi * g.z()};
+            const openvdb::Vec3f c = closest_point(w, phi, nb, inv_vs);
+            const float cpt[3] = {c.x(), c.y(), c.z()};
             it.setValue(phi - D(cpt));
         }
     });
@@ -215,14 +205,9 @@ openvdb::FloatGrid::Ptr displace(const openvdb::FloatGrid& surface, const NoiseL
     // zero crossing by fast sweeping (no mesh; the mesh-based
     // levelSetRebuild was ~60% of a layer) — on the band the next layer
     // needs when there is one, so that it need not widen it again.
-    Band band{int(std::ceil(half_width)), int(std::ceil(half_width))};
-    double ex = half_width, in = half_width;
-    if (next) {
-        band = layer_band(LayerDisplacement(*next, &layer), vs, half_width);
-        ex = band.exterior;
-        in = band.interior;
-    }
-    return redistance(*out, ex, in);
+    if (!next) return redistance(*out, half_width, half_width);
+    const Band band = layer_band(LayerDisplacement(*next, &layer), vs, half_width);
+    return redistance(*out, band.exterior, band.interior);
 }
 
 } // namespace cumulo::model

@@ -2,6 +2,7 @@
 /// @brief Mesh → level set (direct or by morphological closing), rebuilds, fog.
 #include "cumulo/model/level_set.h"
 #include "cumulo/error.h"
+#include "stencil.h"
 
 #include <openvdb/tools/FastSweeping.h>
 #include <openvdb/tools/Interpolation.h>
@@ -80,6 +81,21 @@ namespace {
 openvdb::math::Transform::Ptr linear_transform(double voxel_size)
 {
     return openvdb::math::Transform::createLinearTransform(voxel_size);
+}
+
+/// A leaf of inactive ±far holding the sign of every value of @a src, or
+/// without one (a tile there) the sign of @a tile: what a fast sweep takes
+/// a new voxel's sign from.
+openvdb::FloatTree::LeafNodeType* sign_leaf(const openvdb::Coord& origin, const openvdb::FloatTree::LeafNodeType* src,
+                                            float tile, float far)
+{
+    auto* leaf = new openvdb::FloatTree::LeafNodeType(origin, tile > 0.f ? far : -far, false);
+    if (src) {
+        const float* data = src->buffer().data();
+        for (openvdb::Index i = 0; i < openvdb::FloatTree::LeafNodeType::SIZE; ++i)
+            leaf->setValueOnly(i, data[i] > 0.f ? far : -far);
+    }
+    return leaf;
 }
 
 /// A level set made from @a from keeps its name and metadata.
@@ -322,7 +338,7 @@ openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& field, double exter
     if (!(exterior_voxels > 0.0) || !(interior_voxels > 0.0))
         throw InputError("redistance: band widths must be > 0 voxels");
     // Beyond any distance the sweep computes.
-    const float far = float((std::ceil(std::max(exterior_voxels, interior_voxels)) + 3.0) * vs);  // beyond any distance the sweep computes
+    const float far = float((std::ceil(std::max(exterior_voxels, interior_voxels)) + 3.0) * vs);
 
     // 1. The interface: active voxels with a face neighbour (active or not)
     //    on the other side of zero, each given its distance to the crossing
@@ -342,15 +358,8 @@ openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& field, double exter
             const Index n = it.pos();
             const float v = data[n];
             const bool above = v > 0.f;
-            const Coord l = FloatLeaf::offsetToLocalCoord(n), c = it.getCoord();
-            // Neighbours in the leaf straight from its buffer (strides 64, 8, 1).
             float nb[6];
-            nb[0] = l.x() > 0 ? data[n - 64] : acc.getValue(c.offsetBy(-1, 0, 0));
-            nb[1] = l.x() < 7 ? data[n + 64] : acc.getValue(c.offsetBy(1, 0, 0));
-            nb[2] = l.y() > 0 ? data[n - 8] : acc.getValue(c.offsetBy(0, -1, 0));
-            nb[3] = l.y() < 7 ? data[n + 8] : acc.getValue(c.offsetBy(0, 1, 0));
-            nb[4] = l.z() > 0 ? data[n - 1] : acc.getValue(c.offsetBy(0, 0, -1));
-            nb[5] = l.z() < 7 ? data[n + 1] : acc.getValue(c.offsetBy(0, 0, 1));
+            face_neighbours(data, n, it.getCoord(), acc, nb);
             bool crossing = false;
             for (int f = 0; f < 6; ++f) crossing |= (nb[f] > 0.f) != above;
             if (!crossing) continue;
@@ -365,10 +374,7 @@ openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& field, double exter
             const float gx = 0.5f * (nb[1] - nb[0]), gy = 0.5f * (nb[3] - nb[2]), gz = 0.5f * (nb[5] - nb[4]);
             const float g = std::sqrt(gx * gx + gy * gy + gz * gz);  // per voxel
             if (g > 0.f) dist = std::min(dist, std::fabs(v) / g);
-            if (!out) {
-                out = new FloatLeaf(leaf.origin(), far, false);
-                for (Index i = 0; i < FloatLeaf::SIZE; ++i) out->setValueOnly(i, data[i] > 0.f ? far : -far);
-            }
+            if (!out) out = sign_leaf(leaf.origin(), &leaf, 0.f, far);
             out->setValueOn(n, above ? float(dist * vs) : -float(dist * vs));
         }
         made[idx] = out;
@@ -430,16 +436,9 @@ openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& field, double exter
         std::vector<FloatLeaf*> extra(origins.size(), nullptr);
         tbb::parallel_for(tbb::blocked_range<size_t>(0, origins.size(), 64), [&](const tbb::blocked_range<size_t>& r) {
             auto acc = field.getConstAccessor();
-            for (size_t i = r.begin(); i != r.end(); ++i) {
-                auto* leaf = new FloatLeaf(origins[i], far, false);
-                if (const FloatLeaf* src = field.tree().probeConstLeaf(origins[i])) {
-                    const float* data = src->buffer().data();
-                    for (Index k = 0; k < FloatLeaf::SIZE; ++k) leaf->setValueOnly(k, data[k] > 0.f ? far : -far);
-                } else if (acc.getValue(origins[i]) <= 0.f) {
-                    leaf->fill(-far, false);
-                }
-                extra[i] = leaf;
-            }
+            for (size_t i = r.begin(); i != r.end(); ++i)
+                extra[i] = sign_leaf(origins[i], field.tree().probeConstLeaf(origins[i]),
+                                     acc.getValue(origins[i]), far);
         });
         for (FloatLeaf* leaf : extra) seed->tree().addLeaf(leaf);
     }
@@ -482,17 +481,13 @@ openvdb::FloatGrid::Ptr widen_band(const openvdb::FloatGrid& level_set, double e
     openvdb::math::Transform::Ptr cxf = level_set.transform().copy();
     cxf->preScale(2.0);
     std::vector<Coord> corigins;
-    {
-        std::vector<Coord> all;
-        for (auto it = level_set.tree().cbeginLeaf(); it; ++it) {
-            const Coord o = it->origin();
-            // floor(o / 2) rounded down to the coarse leaf's origin
-            all.emplace_back((o.x() >> 4) << 3, (o.y() >> 4) << 3, (o.z() >> 4) << 3);
-        }
-        std::sort(all.begin(), all.end());
-        all.erase(std::unique(all.begin(), all.end()), all.end());
-        corigins.swap(all);
+    for (auto it = level_set.tree().cbeginLeaf(); it; ++it) {
+        const Coord o = it->origin();
+        // floor(o / 2) rounded down to the coarse leaf's origin
+        corigins.emplace_back((o.x() >> 4) << 3, (o.y() >> 4) << 3, (o.z() >> 4) << 3);
     }
+    std::sort(corigins.begin(), corigins.end());
+    corigins.erase(std::unique(corigins.begin(), corigins.end()), corigins.end());
     std::vector<FloatLeaf*> cleaves(corigins.size(), nullptr);
     tbb::parallel_for(tbb::blocked_range<size_t>(0, corigins.size(), 16), [&](const tbb::blocked_range<size_t>& r) {
         auto acc = level_set.getConstAccessor();
