@@ -292,7 +292,7 @@ def test_light_follows_track(tmp_path):
 GOOD_HEAD = "# cumulo track v1\nframe px py pz ax ay az\n"
 
 
-@pytest.mark.parametrize("text, line, message", [
+TRACK_ERRORS = [
     ("", 1, "empty file"),
     ("\n\n", 1, "empty file"),
     ("frame px py pz ax ay az\n1 0 0 0 0 0 0\n", 1, "not a cumulo track"),
@@ -317,16 +317,9 @@ GOOD_HEAD = "# cumulo track v1\nframe px py pz ax ay az\n"
     (GOOD_HEAD + "1 0 0 0 0 0 0\n2 0 0 0 0 0 0\n1.0 1 0 0 0 0 0\n", 5, "frame 1 appears twice (first on line 3)"),
     ("# cumulo track v1\nframe px py pz ax ay az fov\n1 0 0 0 0 0 0 190\n", 3, "column 'fov': 190 must be in (0, 180)"),
     ("# cumulo track v1\nframe px py pz ax ay az focal aperture\n1 0 0 0 0 0 0 0 1\n", 3, "'focal': 0 must be > 0"),
-])
-def test_track_errors_name_the_line(tmp_path, text, line, message):
-    p = tmp_path / "bad.track"
-    p.write_text(text)
-    msg = _parse_error(tracks.read_track, p)
-    assert msg.startswith(f"{p}:{line}: "), msg
-    assert message in msg, msg
+]
 
-
-@pytest.mark.parametrize("rows, line, message", [
+CHAN_ERRORS = [
     ("", 1, "no frames"),
     ("# c\n\n", 2, "no frames"),
     ("1 0 0 0 0 0\n", 1, "expected 7 values (frame tx ty tz rx ry rz) or 8"),
@@ -337,11 +330,16 @@ def test_track_errors_name_the_line(tmp_path, text, line, message):
     ("1 0 0 0 0 0 0\n2 0 inf 0 0 0 0\n", 2, "column 'ty': 'inf' is not a finite number"),
     ("1 0 0 0 0 0 0\n1 0 0 0 0 0 0\n", 2, "frame 1 appears twice"),
     ("1 0 0 0 0 0 0 0\n", 1, "column 'vfov': 0 must be in (0, 180)"),
-])
-def test_chan_errors_name_the_line(tmp_path, rows, line, message):
-    p = tmp_path / "bad.chan"
-    p.write_text(rows)
-    msg = _parse_error(tracks.read_chan, p)
+]
+
+
+@pytest.mark.parametrize("reader, suffix, text, line, message",
+                         [(tracks.read_track, "track", *e) for e in TRACK_ERRORS]
+                         + [(tracks.read_chan, "chan", *e) for e in CHAN_ERRORS])
+def test_track_and_chan_errors_name_the_line(tmp_path, reader, suffix, text, line, message):
+    p = tmp_path / f"bad.{suffix}"
+    p.write_text(text)
+    msg = _parse_error(reader, p)
     assert msg.startswith(f"{p}:{line}: "), msg
     assert message in msg, msg
 
