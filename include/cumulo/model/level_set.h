@@ -53,6 +53,10 @@ openvdb::FloatGrid::Ptr mesh_to_level_set(const Mesh& mesh, double voxel_size,
                                           double closing_radius = -1.0,
                                           MeshConversion* report = nullptr);
 
+/// Marks @a out a level set made from @a from: its name and metadata, class
+/// level set. Returns @a out.
+openvdb::FloatGrid::Ptr as_level_set_of(openvdb::FloatGrid::Ptr out, const openvdb::FloatGrid& from);
+
 /// levelSetRebuild with an asymmetric band (in voxels), keeping name,
 /// class and metadata. With @a voxel_size > 0 the result is resampled to
 /// that voxel size (a new linear transform).

@@ -104,13 +104,9 @@ openvdb::FloatGrid::Ptr advect(const openvdb::FloatGrid& surface, const Advectio
             mesh.points[i] = openvdb::Vec3s(x[0], x[1], x[2]);
         }
     });
-    auto out = openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(
-        surface.transform(), mesh.points, mesh.triangles, mesh.quads, float(half_width));
-    out->setName(surface.getName());
-    out->setGridClass(openvdb::GRID_LEVEL_SET);
-    for (auto it = surface.beginMeta(); it != surface.endMeta(); ++it)
-        if (it->second) out->insertMeta(it->first, *it->second);
-    return out;
+    return as_level_set_of(openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(
+                               surface.transform(), mesh.points, mesh.triangles, mesh.quads, float(half_width)),
+                           surface);
 }
 
 } // namespace cumulo::model

@@ -98,15 +98,6 @@ openvdb::FloatTree::LeafNodeType* sign_leaf(const openvdb::Coord& origin, const 
     return leaf;
 }
 
-/// A level set made from @a from keeps its name and metadata.
-openvdb::FloatGrid::Ptr as_level_set_of(openvdb::FloatGrid::Ptr out, const openvdb::FloatGrid& from)
-{
-    out->setName(from.getName());
-    out->setGridClass(openvdb::GRID_LEVEL_SET);
-    for (auto it = from.beginMeta(); it != from.endMeta(); ++it)
-        if (it->second) out->insertMeta(it->first, *it->second);
-    return out;
-}
 
 /// Union-find over polygon vertices: connected components of a mesh.
 struct Components {
@@ -313,6 +304,15 @@ openvdb::FloatGrid::Ptr mesh_to_level_set(const Mesh& mesh, double voxel_size,
     sanity_check(*grid, mesh, rep.method);
     if (report) *report = rep;
     return grid;
+}
+
+openvdb::FloatGrid::Ptr as_level_set_of(openvdb::FloatGrid::Ptr out, const openvdb::FloatGrid& from)
+{
+    out->setName(from.getName());
+    out->setGridClass(openvdb::GRID_LEVEL_SET);
+    for (auto it = from.beginMeta(); it != from.endMeta(); ++it)
+        if (it->second) out->insertMeta(it->first, *it->second);
+    return out;
 }
 
 openvdb::FloatGrid::Ptr rebuild(const openvdb::FloatGrid& surface, double exterior_voxels,
