@@ -34,7 +34,6 @@ add_library(cumulo_core STATIC
   src/cumulo/io/vdb_file.cpp
   src/cumulo/io/image.cpp
   src/cumulo/io/deep_exr.cpp
-  src/cumulo/io/compositing.cpp
   src/cumulo/model/primitives.cpp
   src/cumulo/model/level_set.cpp
   src/cumulo/model/mesh.cpp
@@ -50,7 +49,7 @@ add_library(cumulo_core STATIC
   src/cumulo/render/renderer.cpp
 )
 target_include_directories(cumulo_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(cumulo_core PUBLIC OpenVDB::openvdb OpenImageIO::OpenImageIO OpenEXR::OpenEXR Threads::Threads)
+target_link_libraries(cumulo_core PUBLIC OpenVDB::openvdb OpenEXR::OpenEXR Threads::Threads)
 target_compile_options(cumulo_core PRIVATE -Wall -Wextra -Wno-unused-parameter)
 if(CUMULO_NATIVE)
   # ~25% on the samplers (BUILD-NOTES, sample rates). It changes float
@@ -58,6 +57,16 @@ if(CUMULO_NATIVE)
   # stay bit-identical across thread counts.
   target_compile_options(cumulo_core PUBLIC -march=native)
 endif()
+
+# ---- what needs OpenImageIO -------------------------------------------------
+# Apart from the core: OIIO brings ~260 shared libraries (0.2 s to load), and
+# a render that writes only EXRs (OpenEXR, in the core) never needs them.
+add_library(cumulo_imageio STATIC
+  src/cumulo/io/image_io.cpp
+  src/cumulo/io/compositing.cpp
+)
+target_link_libraries(cumulo_imageio PUBLIC cumulo_core OpenImageIO::OpenImageIO)
+target_compile_options(cumulo_imageio PRIVATE -Wall -Wextra -Wno-unused-parameter)
 
 # ---- Python module ----------------------------------------------------------
 if(CUMULO_BUILD_PYTHON)
@@ -72,14 +81,22 @@ if(CUMULO_BUILD_PYTHON)
     bindings/python/bind_io.cpp
     bindings/python/bind_model.cpp
     bindings/python/bind_render.cpp
-    bindings/python/bind_comp.cpp
   )
   target_link_libraries(_core PRIVATE cumulo_core)
   # Export only the init symbol, or libopenvdb binds to the module's copies of
   # std:: template instances and crashes in openvdb::initialize() (BUILD-NOTES 1).
   target_link_options(_core PRIVATE
     -Wl,--version-script=${CMAKE_CURRENT_SOURCE_DIR}/bindings/python/exports.map)
-  install(TARGETS _core LIBRARY DESTINATION cumulo)
+  # cumulo._imageio: image files and compositing; imported on first use.
+  nanobind_add_module(_imageio NB_STATIC
+    bindings/python/imageio_module.cpp
+    bindings/python/bind_image_io.cpp
+    bindings/python/bind_comp.cpp
+  )
+  target_link_libraries(_imageio PRIVATE cumulo_imageio)
+  target_link_options(_imageio PRIVATE -Wl,--as-needed
+    -Wl,--version-script=${CMAKE_CURRENT_SOURCE_DIR}/bindings/python/imageio_exports.map)
+  install(TARGETS _core _imageio LIBRARY DESTINATION cumulo)
 endif()
 
 # ---- tests ------------------------------------------------------------------
@@ -88,7 +105,7 @@ if(CUMULO_BUILD_TESTS)
   enable_testing()
   file(GLOB CUMULO_CPP_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/cpp/*.cpp)
   add_executable(cumulo_tests ${CUMULO_CPP_TESTS})
-  target_link_libraries(cumulo_tests PRIVATE cumulo_core GTest::gtest GTest::gtest_main)
+  target_link_libraries(cumulo_tests PRIVATE cumulo_imageio GTest::gtest GTest::gtest_main)
   target_compile_definitions(cumulo_tests PRIVATE
     CUMULO_SHARED_DATA="${CMAKE_CURRENT_SOURCE_DIR}/../shared/data")
   include(GoogleTest)

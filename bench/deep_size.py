@@ -40,8 +40,8 @@ def main() -> int:
         rn.write_outputs(r, exr=flat, deep=deep)
         fl = os.path.join(tmp, "fl.exr")
         subprocess.run(["oiiotool", deep, "--flatten", "--ch", "R,G,B,A", "-o", fl], check=True)
-        from cumulo import _core
-        A = np.array(_core.read_image(fl, False).array)
+        from cumulo import _imageio
+        A = np.array(_imageio.read_image(fl, False).array)
         B = r.array[..., :4]
         err = float(np.abs(A - B).max())
         cnt = np.asarray(r.deep.counts)

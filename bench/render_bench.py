@@ -65,8 +65,8 @@ def key_light(extra=""):
 
 
 def read_exr(path):
-    from cumulo import _core
-    img = _core.read_image(path, False)
+    from cumulo import _imageio
+    img = _imageio.read_image(path, False)
     return np.array(img.array), list(img.channels)
 
 

@@ -1,5 +1,6 @@
 /// @file bind_render.cpp
-/// @brief Cameras, lights, deep shadow maps, the renderer and images for Python.
+/// @brief Cameras, lights, deep shadow maps, the renderer, images in memory
+///        and EXR output for Python (image files through OIIO: bind_image_io.cpp).
 #include "common.h"
 #include "cumulo/error.h"
 #include "cumulo/io/image.h"
@@ -196,11 +197,6 @@ void bind_render(nb::module_& m)
         .def("mean", [](const io::Gobo& g) {
             double s = 0; for (float v : g.data) s += v; return g.data.empty() ? 0.0 : s / double(g.data.size());
         });
-    m.def("read_gobo", [](const std::string& path, bool alpha) {
-        nb::gil_scoped_release release;
-        return std::make_shared<io::Gobo>(io::read_gobo(path, alpha));
-    }, arg("path"), arg("use_alpha") = true);
-
     nb::class_<io::Image>(m, "Image")
         .def(nb::init<>())
         .def("__init__", [](io::Image* img, CImage3 a, std::vector<std::string> names) {
@@ -224,15 +220,6 @@ void bind_render(nb::module_& m)
         nb::gil_scoped_release release;
         io::write_exr(p, img, o);
     }, arg("path"), arg("image"), arg("options"));
-    m.def("write_png", [](const std::string& p, const io::Image& img, std::array<float, 3> bg) {
-        nb::gil_scoped_release release;
-        io::write_png(p, img, bg.data());
-    }, arg("path"), arg("image"), arg("background"));
-    m.def("read_image", [](const std::string& p, bool lin) {
-        nb::gil_scoped_release release;
-        return io::read_image(p, lin);
-    }, arg("path"), arg("linearize_srgb") = true);
-
     nb::class_<io::DeepImage>(m, "DeepImage")
         .def(nb::init<>())
         .def_ro("width", &io::DeepImage::width)

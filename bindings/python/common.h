@@ -32,6 +32,7 @@ nb::ndarray<nb::numpy, T> to_numpy(std::vector<T>&& data, std::initializer_list<
 void bind_io(nb::module_& m);
 void bind_model(nb::module_& m);
 void bind_render(nb::module_& m);
-void bind_comp(nb::module_& m);
+void bind_image_io(nb::module_& m);  // cumulo._imageio
+void bind_comp(nb::module_& m);      // cumulo._imageio
 
 } // namespace cumulo::python

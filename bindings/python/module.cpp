@@ -28,7 +28,7 @@ int get_threads()
 
 NB_MODULE(_core, m)
 {
-    m.doc() = "cumulo's C++ core (OpenVDB, TBB). Use the cumulo package, not this module.";
+    m.doc() = "cumulo's C++ core (OpenVDB, OpenEXR, TBB). Use the cumulo package, not this module.";
     // Translators are tried newest first: register the base before subclasses.
     static nb::exception<cumulo::Error> error(m, "Error");
     static nb::exception<cumulo::IoError> io_error(m, "IoError", error);
@@ -43,5 +43,4 @@ NB_MODULE(_core, m)
     cumulo::python::bind_io(m);
     cumulo::python::bind_model(m);
     cumulo::python::bind_render(m);
-    cumulo::python::bind_comp(m);
 }

@@ -40,8 +40,9 @@ class Grade:
     color: Tuple[float, float, float] = (1.0, 1.0, 1.0)
     intensity: float = 1.0
 
-    def to_core(self) -> "_core.PassGrade":
-        return _core.PassGrade(self.name, tuple(float(c) for c in self.color), float(self.intensity))
+    def to_core(self) -> "_imageio.PassGrade":
+        from . import _imageio
+        return _imageio.PassGrade(self.name, tuple(float(c) for c in self.color), float(self.intensity))
 
 
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
@@ -103,7 +104,8 @@ def _write_exr(path: str, image: "_core.Image") -> None:
 
 def light_passes(input: PathLike) -> List[str]:
     """The light passes (``<name>.R/.G/.B``) of a flat EXR, in channel order."""
-    return list(_core.light_passes(os.fspath(input)))
+    from . import _imageio
+    return list(_imageio.light_passes(os.fspath(input)))
 
 
 def comp(input: PathLike, grades: Union[None, Mapping, Iterable[GradeSpec]] = None,
@@ -122,13 +124,14 @@ def comp(input: PathLike, grades: Union[None, Mapping, Iterable[GradeSpec]] = No
     goes over it. Returns the image (R, G, B, A, graded ``<pass>.R/G/B``, Z);
     writes it to ``exr`` (float) and a PNG preview (over ``background``) when
     given."""
+    from . import _imageio
     exr_path, png_path = _check_out(exr, "exr"), _check_out(png, "png")
     core = [g.to_core() for g in _grades(grades)]
-    img = _core.comp(os.fspath(input), core, os.fspath(plate) if plate else "")
+    img = _imageio.comp(os.fspath(input), core, os.fspath(plate) if plate else "")
     if exr_path:
         _write_exr(exr_path, img)
     if png_path:
-        _core.write_png(png_path, img, tuple(float(c) for c in background))
+        _imageio.write_png(png_path, img, tuple(float(c) for c in background))
     return img
 
 
@@ -137,20 +140,22 @@ def deep_flatten(input: PathLike, output: Optional[PathLike] = None,
     """Flatten a deep EXR (OIIO's ImageBufAlgo::flatten) to a float EXR:
     R, G, B, A, Z and any other channels (ZBack dropped); Z is 1e30 where a
     pixel has no samples. Returns the flat image."""
+    from . import _imageio
     out, png_path = _check_out(output, "exr"), _check_out(png, "png")
-    img = _core.deep_flatten_image(os.fspath(input))
+    img = _imageio.deep_flatten_image(os.fspath(input))
     if out:
         _write_exr(out, img)
     if png_path:
-        _core.write_png(png_path, img, (0.0, 0.0, 0.0))
+        _imageio.write_png(png_path, img, (0.0, 0.0, 0.0))
     return img
 
 
 def deep_merge(inputs: Sequence[PathLike], output: PathLike, occlusion_cull: bool = False) -> str:
     """Merge deep EXRs (same display window and channels) into one tidy deep
     EXR (OIIO's ImageBufAlgo::deep_merge, pairwise in order)."""
+    from . import _imageio
     out = _check_out(output, "exr")
-    _core.deep_merge([os.fspath(p) for p in inputs], out, bool(occlusion_cull))
+    _imageio.deep_merge([os.fspath(p) for p in inputs], out, bool(occlusion_cull))
     return out
 
 
@@ -159,8 +164,9 @@ def deep_holdout(source: PathLike, holdout: PathLike, output: PathLike) -> str:
     DeepHoldout): source's samples composited front to back, each weighted by
     the holdout's transmittance at its depth, so a cloud chunk can hold out
     another. Written as a flat float EXR."""
+    from . import _imageio
     out = _check_out(output, "exr")
-    _core.deep_holdout(os.fspath(source), os.fspath(holdout), out)
+    _imageio.deep_holdout(os.fspath(source), os.fspath(holdout), out)
     return out
 
 
@@ -171,11 +177,12 @@ def depth(input: PathLike, output: Optional[PathLike] = None, normalized: bool =
     ``(z_max − z) / (z_max − z_min)`` over the covered pixels (1 nearest,
     0 farthest and where A = 0). The EXR records z_min, z_max in the
     ``cumulo/depth_range`` attribute."""
+    from . import _imageio
     out = _check_out(output, "exr")
     src = os.fspath(input)
-    img = _core.depth(src, bool(normalized))
+    img = _imageio.depth(src, bool(normalized))
     if out:
-        lo, hi = _core.depth_range(src)
+        lo, hi = _imageio.depth_range(src)
         o = _core.ExrOptions()
         o.half = False
         o.attributes = [("cumulo/depth_range", f"{lo:.9g} {hi:.9g}"),
@@ -188,4 +195,5 @@ def depth(input: PathLike, output: Optional[PathLike] = None, normalized: bool =
 def read_deep(path: PathLike) -> "_core.DeepImage":
     """A deep EXR as cumulo's DeepImage (display window, R, G, B, A, Z,
     ZBack first, tidy, float)."""
-    return _core.read_deep_exr(os.fspath(path))
+    from . import _imageio
+    return _imageio.read_deep_exr(os.fspath(path))

@@ -254,8 +254,10 @@ def render(scene: Scene, progress: Optional[Callable[[int, int], None]] = None,
         gobo = None
         if L.gobo:
             path = frame_path(L.gobo, s.frame)
+            # OIIO only when a light has a gobo (cumulo._imageio: 0.2 s to load).
+            from . import _imageio
             try:
-                gobo = _core.read_gobo(path, L.gobo_channel == "alpha")
+                gobo = _imageio.read_gobo(path, L.gobo_channel == "alpha")
             except IoError as e:
                 raise IoError(f"light '{L.name}' gobo: {e}") from None
         descs.append(desc)
@@ -340,7 +342,8 @@ def write_outputs(result: RenderResult, exr: Optional[str] = None, png: Optional
             _core.write_exr(packed, rgb_pack(result, s.rgb_pack), o)
             written.append(packed)
     if png:
-        _core.write_png(os.fspath(png), result.image, tuple(float(c) for c in s.background))
+        from . import _imageio  # OIIO: loaded only for the PNG preview
+        _imageio.write_png(os.fspath(png), result.image, tuple(float(c) for c in s.background))
         written.append(os.fspath(png))
     return written
 

@@ -399,6 +399,7 @@ _PNG_END = b"\x00\x00\x00\x00IEND\xaeB`\x82"
 
 
 def _read_size(path: str, kind: str) -> Tuple[int, int]:
+    from . import _imageio  # OIIO reads every kind back whole
     if kind == "png":
         # A cut PNG lacks its IEND trailer: refuse it without libpng (which
         # prints its complaint on stderr).
@@ -409,11 +410,7 @@ def _read_size(path: str, kind: str) -> Tuple[int, int]:
             f.seek(-len(_PNG_END), os.SEEK_END)
             if f.read() != _PNG_END:
                 raise IoError(f"{path}: truncated PNG (no IEND chunk at the end)")
-    if kind == "deep":
-        reader = getattr(_core, "read_deep_exr", None)
-        img = reader(path) if reader is not None else _core.read_image(path, False)
-    else:
-        img = _core.read_image(path, False)
+    img = _imageio.read_deep_exr(path) if kind == "deep" else _imageio.read_image(path, False)
     return int(img.width), int(img.height)
 
 

@@ -7,7 +7,7 @@
 
 #include "temp_dir.h"
 #include "cumulo/error.h"
-#include "cumulo/io/image.h"
+#include "cumulo/io/image_io.h"
 
 #include <gtest/gtest.h>
 

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cumulo import _core, io
+from cumulo import _core, _imageio, io
 from cumulo import comp as cp
 from cumulo import render as rn
 
@@ -80,7 +80,7 @@ def arr(img) -> np.ndarray:
 
 
 def flat(path) -> np.ndarray:
-    return arr(_core.read_image(str(path), False))
+    return arr(_imageio.read_image(str(path), False))
 
 
 def ch(img, name) -> np.ndarray:
@@ -126,7 +126,7 @@ def test_comp_over_a_plate(scenes, tmp_path):
     # constant) and linearized from sRGB.
     v = np.array([40, 120, 200]) / 255.0
     plate_img = np.ones((20, 30, 3), np.float32) * _srgb_decode(v).astype(np.float32)
-    _core.write_png(str(tmp_path / "plate.png"), _core.Image(np.ascontiguousarray(plate_img), ["R", "G", "B"]),
+    _imageio.write_png(str(tmp_path / "plate.png"), _core.Image(np.ascontiguousarray(plate_img), ["R", "G", "B"]),
                     (0.0, 0.0, 0.0))
     plate = _srgb_decode(np.round(_srgb_encode(_srgb_decode(v)) * 255) / 255)
     img = cp.comp(scenes["dir"] / "AB.exr", None, plate=tmp_path / "plate.png", exr=tmp_path / "c.exr",
@@ -140,7 +140,7 @@ def test_comp_over_a_plate(scenes, tmp_path):
     np.testing.assert_allclose(arr(img)[solid][:, :3], r.array[solid][:, :3], atol=1e-3)
     back = flat(tmp_path / "c.exr")
     np.testing.assert_array_equal(back[..., :4], arr(img)[..., :4])
-    png = _core.read_image(str(tmp_path / "c.png"), False)
+    png = _imageio.read_image(str(tmp_path / "c.png"), False)
     assert (png.width, png.height) == (W, H)
     shutil.copy(tmp_path / "c.png", _gallery() / "comp_over_plate.png")
 
@@ -197,7 +197,7 @@ def test_flatten_equals_the_flat_render(scenes, tmp_path):
 def test_flatten_matches_oiiotool(scenes, tmp_path):
     deep = scenes["dir"] / "AB.deep.exr"
     subprocess.run(["oiiotool", str(deep), "--flatten", "-o", str(tmp_path / "o.exr")], check=True)
-    theirs = _core.read_image(str(tmp_path / "o.exr"), False)
+    theirs = _imageio.read_image(str(tmp_path / "o.exr"), False)
     ours = cp.deep_flatten(deep)
     for c in ("R", "G", "B", "A", "Z"):
         np.testing.assert_allclose(ch(ours, c), ch(theirs, c), rtol=1e-6, atol=1e-7, err_msg=c)
@@ -232,9 +232,9 @@ def test_merged_file_is_tidy(scenes, tmp_path):
     data = merged.read_bytes()
     # Attribute: name, type name, size (int32 1), value (TIDY = 3).
     assert b"deepImageState\x00deepImageState\x00\x01\x00\x00\x00\x03" in data
-    assert _core.deep_untidy_pixels(str(merged)) == 0
+    assert _imageio.deep_untidy_pixels(str(merged)) == 0
     m = cp.read_deep(merged)
-    assert list(m.channels) == DEEP6 and _core.is_tidy(m)
+    assert list(m.channels) == DEEP6 and _imageio.is_tidy(m)
     counts = np.asarray(m.counts)
     s = np.asarray(m.samples)
     first = np.asarray(m.offsets).ravel()[counts.ravel() > 1]
@@ -256,7 +256,7 @@ def test_occlusion_cull_drops_samples_behind_an_opaque_one(scenes, tmp_path):
 
 
 def _flat(path):
-    img = _core.read_image(str(path), False)
+    img = _imageio.read_image(str(path), False)
     return np.array(img.array), list(img.channels)
 
 
@@ -340,7 +340,7 @@ def test_trunks_flatten(cli, shared_data, tmp_path):
     out = tmp_path / "trunks.exr"
     proc = cli("deep", "flatten", shared_data / "exr" / "deep_lowres_Trunks.exr", out, "--png", tmp_path / "t.png")
     assert proc.returncode == 0, proc.stderr
-    img = _core.read_image(str(out), False)
+    img = _imageio.read_image(str(out), False)
     assert (img.width, img.height) == (1024, 576)
     assert list(img.channels) == ["R", "G", "B", "A", "Z"]
     a = ch(img, "A")
@@ -353,7 +353,7 @@ def test_tinydeep_flatten(cli, shared_data, tmp_path):
     out = tmp_path / "tiny.exr"
     proc = cli("deep", "flatten", shared_data / "exr" / "oiio_tinydeep.exr", "-o", out)
     assert proc.returncode == 0, proc.stderr
-    img = _core.read_image(str(out), False)
+    img = _imageio.read_image(str(out), False)
     assert list(img.channels) == ["R", "G", "B", "A", "Z"]
     a, z = ch(img, "A"), ch(img, "Z")
     assert a[2, 2] == 1 and z[2, 2] == 10 and a.sum() == 1
@@ -365,7 +365,7 @@ def test_trunks_merges_with_itself(shared_data, tmp_path):
     cp.deep_merge([t, t], tmp_path / "tt.exr")
     m = cp.read_deep(tmp_path / "tt.exr")
     assert (m.width, m.height) == (1024, 576) and list(m.channels) == DEEP6
-    assert _core.deep_untidy_pixels(str(tmp_path / "tt.exr")) == 0
+    assert _imageio.deep_untidy_pixels(str(tmp_path / "tt.exr")) == 0
 
 
 # ---- bad inputs: one line naming the file, exit 2, nothing written -------------------
@@ -455,7 +455,7 @@ def test_cli_comp_and_deep_write_outputs(cli, scenes, tmp_path):
     assert p.returncode == 0, p.stderr
     p = cli("deep", "depth", tmp_path / "m.exr", "-o", tmp_path / "d.exr", "--normalized")
     assert p.returncode == 0, p.stderr
-    y = ch(_core.read_image(str(tmp_path / "d.exr"), False), "Y")
+    y = ch(_imageio.read_image(str(tmp_path / "d.exr"), False), "Y")
     assert y.max() == 1.0 and y.min() == 0.0
 
 
@@ -481,7 +481,7 @@ def _opaque_plane(path: Path, z: float, columns=slice(None), width=W, height=H) 
     samples = np.zeros((n, 6), np.float32)
     samples[:, 3] = 1
     samples[:, 4:6] = z
-    _core.write_deep_exr(str(path), _core.make_deep_image(DEEP6, counts, samples), _core.DeepExrOptions())
+    _core.write_deep_exr(str(path), _imageio.make_deep_image(DEEP6, counts, samples), _core.DeepExrOptions())
     return path
 
 

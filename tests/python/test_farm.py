@@ -17,7 +17,7 @@ import pytest
 distributed = pytest.importorskip("distributed")
 
 import cumulo
-from cumulo import _core, io
+from cumulo import _core, _imageio, io
 from cumulo import render as rn
 from cumulo import shot as sh
 from cumulo import farm
@@ -85,8 +85,8 @@ def test_cluster_renders_a_shot_like_one_process(cluster, blob_vdb, tmp_path):
     local = make_shot(blob_vdb, tmp_path / "local", frames="2,5")
     sh.render_shot(local)
     for f in (2, 5):
-        np.testing.assert_array_equal(_core.read_image(str(tmp_path / "farm" / f"f.{f:04d}.exr"), False).array,
-                                      _core.read_image(str(tmp_path / "local" / f"f.{f:04d}.exr"), False).array)
+        np.testing.assert_array_equal(_imageio.read_image(str(tmp_path / "farm" / f"f.{f:04d}.exr"), False).array,
+                                      _imageio.read_image(str(tmp_path / "local" / f"f.{f:04d}.exr"), False).array)
     # resumed on the cluster: nothing to do
     again = sh.render_shot(shot, scheduler=cluster.scheduler_address)
     assert again.skipped == [1, 2, 3, 4, 5, 6] and again.rendered == []

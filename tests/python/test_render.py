@@ -34,7 +34,7 @@ import numpy as np
 import pytest
 
 import cumulo
-from cumulo import _core, io
+from cumulo import _core, _imageio, io
 from cumulo import render as rn
 
 LUMA = np.array([0.2126, 0.7152, 0.0722], dtype=np.float64)
@@ -546,7 +546,7 @@ def test_rgb_pack_written_with_exr(blob, tmp_path):
     packed = tmp_path / "cloud_rgb.exr"
     assert written == [str(exr), str(packed)]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cloud.exr", "cloud_rgb.exr"]
-    img = _core.read_image(str(packed), False)
+    img = _imageio.read_image(str(packed), False)
     assert (img.width, img.height) == (cam.width, cam.height)
     assert list(img.channels) == ["R", "G", "B", "A"]
     a = img.array

@@ -8,13 +8,14 @@ import re
 import shutil
 import stat
 import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import cumulo
-from cumulo import _core, io
+from cumulo import _core, _imageio, io
 
 from conftest import error_line, listing
 
@@ -70,7 +71,7 @@ def write_settings(folder: Path, volume, *, grid="density", camera=None, lights=
 
 
 def read(path) -> "_core.Image":
-    return _core.read_image(str(path), False)
+    return _imageio.read_image(str(path), False)
 
 
 def plane(img, name) -> np.ndarray:
@@ -101,6 +102,29 @@ def test_render_writes_exr_and_png(cli, tmp_path, blob_vdb):
     prev = read(png)
     assert (prev.width, prev.height) == (64, 48)
     assert prev.array[..., :3].max() > 0.05
+
+
+_MAPPED_OIIO = """
+import sys
+from cumulo.cli import main
+rc = main(sys.argv[1:])
+maps = open("/proc/self/maps").read()
+print("OIIO" if "libOpenImageIO" in maps else "no OIIO")
+sys.exit(rc)
+"""
+
+
+@pytest.mark.parametrize("png, want", [(False, "no OIIO"), (True, "OIIO")])
+def test_exr_only_render_does_not_load_openimageio(tmp_path, blob_vdb, png, want):
+    """cumulo._core does not link OpenImageIO (0.2 s of libraries to load):
+    a render writing only EXRs never maps it; the PNG preview loads it."""
+    output = {"exr": "out/cloud.exr", **({"png": "out/cloud.png"} if png else {})}
+    xml = write_settings(tmp_path, blob_vdb, output=output)
+    p = subprocess.run([sys.executable, "-c", _MAPPED_OIIO, "render", str(xml), "--quiet"],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip().splitlines()[-1] == want
+    assert (tmp_path / "out" / "cloud.exr").exists()
 
 
 def test_exr_channel_list_from_iinfo(cli, tmp_path, blob_vdb):

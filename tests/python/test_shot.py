@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 import cumulo
-from cumulo import _core, io
+from cumulo import _core, _imageio, io
 from cumulo import render as rn
 from cumulo import shot as sh
 
@@ -61,7 +61,7 @@ def orbit(scene: rn.Scene, frame: int) -> None:
 
 
 def read(path) -> "_core.Image":
-    return _core.read_image(str(path), False)
+    return _imageio.read_image(str(path), False)
 
 
 def valid(shot: sh.Shot, frame: int) -> bool:

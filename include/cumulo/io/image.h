@@ -1,6 +1,7 @@
 /// @file image.h
-/// @brief Float images in memory, and their files through OpenImageIO:
-///        multi-channel EXR (Nuke's channel names), PNG previews, gobos.
+/// @brief Float images in memory and multi-channel EXR output (Nuke's
+///        channel names) through OpenEXR. Reading images, PNG previews and
+///        gobo files go through OpenImageIO: cumulo/io/image_io.h.
 #pragma once
 #include <cstdint>
 #include <string>
@@ -36,28 +37,16 @@ struct ExrOptions {
 /// Writes @a image to @a path as OpenEXR with its channel names, atomically
 /// (temporary name in the same folder, then rename).
 /// Channels named Z or ZBack (or ending in .Z) are always 32-bit float.
-/// @throw IoError unwritable folder or OIIO failure (message names the path)
+/// @throw IoError unwritable folder or OpenEXR failure (message names the path)
 void write_exr(const std::string& path, const Image& image, const ExrOptions& options = {});
-
-/// Writes an 8-bit sRGB PNG preview, atomically: the image's R,G,B,A
-/// (premultiplied) composited over @a background (linear RGB), then encoded
-/// with the sRGB transfer curve. Missing A means opaque.
-/// @throw IoError as write_exr; InputError if R, G or B is missing
-void write_png(const std::string& path, const Image& image, const float background[3]);
-
-/// Reads an image (PNG, EXR, TIFF, JPEG... anything OIIO reads) as float,
-/// channels named as in the file (OIIO's names: R,G,B,A or Y...). 8-bit files
-/// are linearized from sRGB when @a linearize_srgb is true.
-/// @throw IoError missing, unreadable or truncated file
-Image read_image(const std::string& path, bool linearize_srgb = true);
 
 /// A single-channel attenuation map for a gobo, values in [0, 1]:
 /// the alpha channel when @a use_alpha and the image has one, else the
 /// Rec.709 luminance (clamped to [0, 1]). data has width*height entries, y = 0 top.
+/// Read from a file by io::read_gobo (image_io.h).
 struct Gobo {
     int width = 0, height = 0;
     std::vector<float> data;
 };
-Gobo read_gobo(const std::string& path, bool use_alpha);
 
 } // namespace cumulo::io

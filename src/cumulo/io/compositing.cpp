@@ -6,6 +6,7 @@
 /// a file name goes through OIIO's shared ImageCache, which would hand a
 /// long-lived process (Python) the old pixels of a file rewritten since.
 #include "cumulo/io/compositing.h"
+#include "cumulo/io/image_io.h"
 #include "cumulo/error.h"
 
 #include <OpenImageIO/deepdata.h>
