@@ -4,6 +4,7 @@
 #include "cumulo/io/image.h"
 #include "cumulo/io/atomic_file.h"
 #include "cumulo/error.h"
+#include "cumulo/threads.h"
 #include "pixels.h"
 
 #include <OpenEXR/ImfChannelList.h>
@@ -14,10 +15,10 @@
 #include <OpenEXR/ImfThreading.h>
 #include <Imath/half.h>
 #include <tbb/parallel_for.h>
-#include <tbb/task_arena.h>
 
 #include <algorithm>
 #include <filesystem>
+#include <memory>
 #include <set>
 
 namespace fs = std::filesystem;
@@ -89,7 +90,9 @@ void write_exr(const std::string& path, const Image& image, const ExrOptions& op
     // blocks of scanlines on its own thread pool (the output bytes do not
     // depend on the thread count). No wall-clock attribute is written, so
     // identical renders give identical files.
-    const int threads = std::max(1, tbb::this_task_arena::max_concurrency());
+    // As many as TBB may use (`--threads 1`: one worker; the calling thread
+    // only hands finished blocks to the file).
+    const int threads = allowed_threads();
     if (Imf::globalThreadCount() != threads) Imf::setGlobalThreadCount(threads);
     const fs::path tmp = temporary_for(path);
     const size_t nch = image.channels.size();
@@ -104,7 +107,9 @@ void write_exr(const std::string& path, const Image& image, const ExrOptions& op
         for (size_t c = 0; c < nch; ++c)
             if (options.half && !detail::is_depth_channel(image.channels[c])) half_of[c] = nh++;
         const size_t npix = size_t(image.width) * size_t(image.height);
-        std::vector<Imath::half> halves(npix * nh);
+        // Not value-initialised (a 128 MiB memset on one thread for an HD
+        // frame of 32 channels): the parallel loop below touches it first.
+        std::unique_ptr<Imath::half[]> halves(new Imath::half[npix * nh]);
         if (nh > 0)
             tbb::parallel_for(tbb::blocked_range<size_t>(0, npix, 4096), [&](const tbb::blocked_range<size_t>& r) {
                 for (size_t i = r.begin(); i != r.end(); ++i)
@@ -119,7 +124,7 @@ void write_exr(const std::string& path, const Image& image, const ExrOptions& op
             const bool half = half_of[c] != size_t(-1);
             header.channels().insert(name, Imf::Channel(half ? Imf::HALF : Imf::FLOAT));
             if (half)
-                fb.insert(name, Imf::Slice(Imf::HALF, reinterpret_cast<char*>(halves.data() + half_of[c]), hxs, hys));
+                fb.insert(name, Imf::Slice(Imf::HALF, reinterpret_cast<char*>(halves.get() + half_of[c]), hxs, hys));
             else
                 fb.insert(name, Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(const_cast<float*>(image.data.data()) + c), xs, ys));
         }

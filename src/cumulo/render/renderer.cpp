@@ -4,12 +4,11 @@
 #include "cumulo/error.h"
 #include "cumulo/model/level_set.h"
 #include "cumulo/render/kernels/march.h"
+#include "cumulo/threads.h"
 
 #include <tbb/blocked_range2d.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
-#include <tbb/global_control.h>
-#include <tbb/task_arena.h>
 
 #include <chrono>
 #include <cstring>
@@ -288,8 +287,7 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
         stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
         stats->density_lookups = stats->dsm_lookups = 0;
         for (const Counters& c : counters) { stats->density_lookups += c.samples; stats->dsm_lookups += c.lookups; }
-        stats->threads = int(std::min<size_t>(size_t(tbb::this_task_arena::max_concurrency()),
-            tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism)));
+        stats->threads = allowed_threads();
     }
     return img;
 }
