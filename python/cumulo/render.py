@@ -20,6 +20,7 @@ sum to the beauty) and ``Z``: the opacity-weighted mean camera depth
 """
 from __future__ import annotations
 
+import concurrent.futures
 import copy
 import dataclasses
 import json
@@ -214,6 +215,33 @@ def check_output(path: Optional[str], kind: str) -> None:
         raise InputError(f"{path}: the PNG output must end in .png")
 
 
+def _build_dsms(vol, lights, descs, opts) -> list:
+    """Every light's DSM (None for shadow="none"), in the lights' order.
+
+    Up to as many at once as there are threads: each build is parallel
+    inside, but reading or writing a cache file and building a map's
+    topology are not, and they overlap with another light's work (warm: nine
+    cache reads in about half the time). The maps do not depend on it; the
+    first failing light, in order, is the error raised."""
+    def build(i):
+        try:
+            return _core.build_dsm(vol, descs[i], opts)
+        except InputError as e:
+            raise InputError(f"light '{lights[i].name}': {e}") from None
+
+    todo = [i for i, L in enumerate(lights) if L.shadow != "none"]
+    out = [None] * len(lights)
+    workers = min(len(todo), max(1, _core.get_threads()))
+    if workers <= 1:
+        for i in todo:
+            out[i] = build(i)
+        return out
+    with concurrent.futures.ThreadPoolExecutor(max_workers=workers) as pool:
+        for i, dsm in zip(todo, pool.map(build, todo)):
+            out[i] = dsm
+    return out
+
+
 def render(scene: Scene, progress: Optional[Callable[[int, int], None]] = None,
            log: Optional[Callable[[str], None]] = None, want_deep: bool = False) -> RenderResult:
     """Build (or load) every light's DSM and render the frame (and its deep
@@ -265,14 +293,10 @@ def render(scene: Scene, progress: Optional[Callable[[int, int], None]] = None,
     nch = 4 + 3 * len(scene.lights) + 1
     _core.check_memory(float(cam.width) * cam.height * nch * 4 * 1.2,
                        f"an image of {cam.width}x{cam.height} with {nch} channels")
+    dsms = _build_dsms(vol, scene.lights, descs, opts)
     core_lights = []
-    for L, desc, gobo in zip(scene.lights, descs, gobos):
-        dsm = None
-        if L.shadow != "none":
-            try:
-                dsm = _core.build_dsm(vol, desc, opts)
-            except InputError as e:
-                raise InputError(f"light '{L.name}': {e}") from None
+    for L, desc, gobo, dsm in zip(scene.lights, descs, gobos, dsms):
+        if dsm is not None:
             how = "read from cache" if dsm.from_cache else "built"
             note(f"light '{L.name}': {L.shadow} DSM {how} in {dsm.seconds:.2f} s "
                  f"({dsm.grid.active_voxel_count:,} voxels{', ' + dsm.cache_path if dsm.cache_path else ''})")
