@@ -86,6 +86,36 @@ TEST(Bricks, ConstantCellsShareOneBrickAndEmptyCellsHaveNone)
     EXPECT_EQ(em->view(Vec3{1.f, 2.f, 3.f}), 0.25f);
 }
 
+
+// The DSM sweeps skip a batch of lookups when any_occupied_along says no
+// brick is in it: every lookup there must then be the background, and a
+// batch with a non-background value must be reported occupied.
+TEST(Bricks, UnoccupiedBatchesAreAllBackground)
+{
+    auto g = mixed_grid(0.f);
+    auto map = render::make_bricks(*g, "test grid");
+    const render::BrickView& v = map->view;
+    std::mt19937 rng(5);
+    std::uniform_real_distribution<float> x(-60.f, 420.f), yz(-50.f, 160.f), dir(-1.f, 1.f);
+    int skipped = 0, kept = 0;
+    for (int line = 0; line < 20000; ++line) {
+        const Vec3 o{x(rng), yz(rng), yz(rng)}, d{dir(rng), dir(rng), dir(rng)};
+        float t[16], out[16];
+        for (int k = 0; k < 16; ++k) t[k] = float(k) * 0.37f;
+        v.along(o, d, t, out, 16);
+        bool nonzero = false;
+        for (float f : out) nonzero = nonzero || f != 0.f;
+        const bool occupied = v.any_occupied_along(o, d, t, 16);
+        if (!occupied) {
+            ++skipped;
+            EXPECT_FALSE(nonzero) << "skipped a batch with density at " << o.x << " " << o.y << " " << o.z;
+        } else {
+            ++kept;
+        }
+    }
+    EXPECT_GT(skipped, 1000);  // the test sees both kinds
+    EXPECT_GT(kept, 1000);
+}
 TEST(FastMath, ExpMatchesStdExp)
 {
     double worst = 0.0;

@@ -82,7 +82,7 @@ bool clip_to_box(const render::Volume& v, Vec3 p, Vec3 u, float tmax, float& t0,
 
 /// Σ ρ over samples at index points a + dv·t, t = (q + 0.5)·h for q in
 /// [q0, q1): batches of lookups along the line (vectorised; empty cells read
-/// the background brick, 0).
+/// the background brick, 0, and batches entirely in them are skipped).
 float sum_along(const BrickView& density, Vec3 a, Vec3 dv, float h, long q0, long q1)
 {
     constexpr int kBatch = 64;
@@ -91,10 +91,36 @@ float sum_along(const BrickView& density, Vec3 a, Vec3 dv, float h, long q0, lon
     for (long q = q0; q < q1; q += kBatch) {
         const int n = int(std::min<long>(kBatch, q1 - q));
         for (int k = 0; k < n; ++k) t[k] = (float(q + k) + 0.5f) * h;
+        if (!density.any_occupied_along(a, dv, t, n)) continue;  // would add 0
         density.along(a, dv, t, rho, n);
         for (int k = 0; k < n; ++k) sum += rho[k];
     }
     return sum;
+}
+
+/// Narrows [qa, qb) to the samples q of the line a + dv·(q + 0.5)/m that
+/// can fall in the brick map's cells (an index box; a lookup outside it is
+/// the background), with a margin of two samples on each side for rounding.
+void clip_to_cells(const BrickView& b, Vec3 a, Vec3 dv, float m, long& qa, long& qb)
+{
+    const float av[3] = {a.x, a.y, a.z}, dvv[3] = {dv.x, dv.y, dv.z};
+    double tin = -1e300, tout = 1e300;
+    for (int ax = 0; ax < 3; ++ax) {
+        const double lo = double(b.c0[ax]) * 8.0, hi = double(b.c0[ax] + b.n[ax]) * 8.0;
+        if (dvv[ax] == 0.f) {
+            if (av[ax] < lo || av[ax] >= hi) { qb = qa; return; }
+            continue;
+        }
+        double t0 = (lo - av[ax]) / dvv[ax], t1 = (hi - av[ax]) / dvv[ax];
+        if (t0 > t1) std::swap(t0, t1);
+        tin = std::max(tin, t0);
+        tout = std::min(tout, t1);
+    }
+    if (!(tout >= tin)) { qb = qa; return; }
+    // t = (q + 0.5)/m  <=>  q = t·m − 0.5
+    const double q0 = std::floor(tin * m - 0.5) - 2.0, q1 = std::ceil(tout * m - 0.5) + 3.0;
+    if (q0 > double(qa)) qa = std::min(qb, long(q0));
+    if (q1 < double(qb)) qb = std::max(qa, long(q1));
 }
 
 /// ∫ρ ds from X toward the light (midpoint rule, fixed step).
@@ -164,11 +190,19 @@ DeepShadowMap build_frustum(const render::Volume& v, const LightDesc& light, con
                         // Index-space samples along the column: a + dv·(q + 0.5)/m.
                         const long nq = long(nz - 1) * m;
                         seg.assign(size_t(nz), 0.f);
+                        // Only samples that can see density are taken: those
+                        // inside the brick map's cells (outside, a lookup is
+                        // the background 0; a sample's margin on each side),
+                        // and of those, batches with a brick in them. Skipped
+                        // samples would add exactly 0, so the map is the same.
+                        long qa = 0, qb = nq;
+                        clip_to_cells(density, a, dv, float(m), qa, qb);
                         constexpr int kBatch = 64;
                         float t[kBatch], rho[kBatch];
-                        for (long q = 0; q < nq; q += kBatch) {
-                            const int n = int(std::min<long>(kBatch, nq - q));
+                        for (long q = qa; q < qb; q += kBatch) {
+                            const int n = int(std::min<long>(kBatch, qb - q));
                             for (int k = 0; k < n; ++k) t[k] = (float(q + k) + 0.5f) / float(m);
+                            if (!density.any_occupied_along(a, dv, t, n)) continue;
                             density.along(a, dv, t, rho, n);
                             for (int k = 0; k < n; ++k) seg[size_t((q + k) / m) + 1] += rho[k];
                         }

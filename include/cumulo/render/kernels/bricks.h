@@ -90,6 +90,20 @@ struct BrickView {
         }
     }
 
+    /// Whether any of the points o + d·t[k], k < count, lies in a cell with
+    /// a brick: when none does, every lookup there is the background.
+    CUMULO_HOSTDEV bool any_occupied_along(Vec3 o, Vec3 d, const float* __restrict t, int count) const
+    {
+        const BrickView b = *this;
+        std::int32_t any = 0;
+        for (int k = 0; k < count; ++k) {
+            const float tk = t[k];
+            any |= b.cell(floor_int(o.x + d.x * tk) >> 3, floor_int(o.y + d.y * tk) >> 3,
+                          floor_int(o.z + d.z * tk) >> 3);
+        }
+        return any != 0;
+    }
+
     /// out[k] = value at (x[k], y[k], z[k]), k < count (vectorised).
     CUMULO_HOSTDEV void points(const float* __restrict x, const float* __restrict y, const float* __restrict z,
                                float* __restrict out, int count) const
