@@ -164,7 +164,7 @@ DeepShadowMap build_frustum(const render::Volume& v, const LightDesc& light, con
     tbb::parallel_for(tbb::blocked_range2d<int>(0, by, 1, 0, bx, 1), [&](const tbb::blocked_range2d<int>& r) {
         std::vector<float> tau(size_t(kC) * kC * nz);
         std::vector<int> first(kC * kC), last(kC * kC);
-        std::vector<float> seg;
+        std::vector<float> seg(static_cast<size_t>(nz));
         for (int b_j = r.rows().begin(); b_j != r.rows().end(); ++b_j)
             for (int b_i = r.cols().begin(); b_i != r.cols().end(); ++b_i) {
                 auto grid = openvdb::FloatGrid::create(0.f);
@@ -189,7 +189,6 @@ DeepShadowMap build_frustum(const render::Volume& v, const LightDesc& light, con
                         const Vec3 a = v.world_to_index.point(X0), dv = v.world_to_index.vector(Vk);
                         // Index-space samples along the column: a + dv·(q + 0.5)/m.
                         const long nq = long(nz - 1) * m;
-                        seg.assign(size_t(nz), 0.f);
                         // Only samples that can see density are taken: those
                         // inside the brick map's cells (outside, a lookup is
                         // the background 0; a sample's margin on each side),
@@ -197,6 +196,9 @@ DeepShadowMap build_frustum(const render::Volume& v, const LightDesc& light, con
                         // samples would add exactly 0, so the map is the same.
                         long qa = 0, qb = nq;
                         clip_to_cells(density, a, dv, float(m), qa, qb);
+                        // Sample q adds to segment q/m + 1: only [ka, kb) can be non-zero.
+                        const int ka = qb > qa ? int(qa / m) + 1 : 1, kb = qb > qa ? int((qb - 1) / m) + 2 : 1;
+                        std::fill(seg.begin() + ka, seg.begin() + kb, 0.f);
                         constexpr int kBatch = 64;
                         float t[kBatch], rho[kBatch];
                         for (long q = qa; q < qb; q += kBatch) {
@@ -204,16 +206,25 @@ DeepShadowMap build_frustum(const render::Volume& v, const LightDesc& light, con
                             for (int k = 0; k < n; ++k) t[k] = (float(q + k) + 0.5f) / float(m);
                             if (!density.any_occupied_along(a, dv, t, n)) continue;
                             density.along(a, dv, t, rho, n);
-                            for (int k = 0; k < n; ++k) seg[size_t((q + k) / m) + 1] += rho[k];
+                            // seg[(q + k)/m + 1] += rho[k], without a division per sample.
+                            long kk = q / m + 1;
+                            int rem = int(q % m);
+                            for (int k = 0; k < n; ++k) {
+                                seg[size_t(kk)] += rho[k];
+                                if (++rem == m) { rem = 0; ++kk; }
+                            }
                         }
+                        // τ(k) = Σ_{k' ≤ k} seg·w: 0 before ka, constant from kb
+                        // (the running sum is a serial chain: keep it short).
                         float acc_tau = 0.f;
-                        col[0] = 0.f;
                         const float w = len / float(m);
-                        for (int k = 1; k < nz; ++k) {
+                        std::fill(col, col + ka, 0.f);
+                        for (int k = ka; k < kb; ++k) {
                             if (seg[k] > 0.f) { first[c] = std::min(first[c], k - 1); last[c] = k; }
                             acc_tau += seg[k] * w;
                             col[k] = acc_tau;
                         }
+                        std::fill(col + kb, col + nz, acc_tau);
                     }
                 for (int cj = 1; cj <= kB; ++cj)
                     for (int ci = 1; ci <= kB; ++ci) {
