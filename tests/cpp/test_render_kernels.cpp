@@ -78,6 +78,14 @@ TEST(Bricks, ConstantCellsShareOneBrickAndEmptyCellsHaveNone)
     EXPECT_TRUE(v.occupied(-3, 0, 0));   // holds a leaf (x -24..-17)
     EXPECT_TRUE(v.occupied(-4, 0, 0));   // its lookups reach that leaf
     EXPECT_FALSE(v.occupied(-5, 0, 0));
+    // The DDA's occupancy bits say the same as the brick index, cell by cell.
+    const std::int64_t ncell = std::int64_t(v.n[0]) * v.n[1] * v.n[2];
+    std::int64_t set = 0;
+    for (std::int64_t i = 0; i < ncell; ++i) {
+        ASSERT_EQ(v.occupied_bit(i), v.index[i] != 0) << i;
+        set += v.occupied_bit(i);
+    }
+    EXPECT_EQ(std::size_t(set), map->cells);
     // An empty grid has only the background's brick and samples to it.
     auto empty = openvdb::FloatGrid::create(0.25f);
     auto em = render::make_bricks(*empty, "empty");

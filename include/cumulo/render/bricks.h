@@ -16,6 +16,7 @@ namespace cumulo::render {
 struct BrickMap {
     BrickView view;
     std::vector<std::int32_t> index;
+    std::vector<std::uint64_t> bits;  ///< see BrickView::bits
     std::vector<float> data;
     std::size_t cells = 0;   ///< occupied cells
     std::size_t bricks = 0;  ///< bricks stored (constant cells share one per value)

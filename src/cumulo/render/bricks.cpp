@@ -44,6 +44,8 @@ std::shared_ptr<const BrickMap> make_bricks(const openvdb::FloatGrid& grid, cons
         V.n[0] = V.n[1] = V.n[2] = 1;
         V.index = map->index.data();
         V.data = map->data.data();
+        map->bits.assign(1, 0);
+        V.bits = map->bits.data();
         return map;
     }
     // Cell c reads cells c and c + 1, so the map starts one cell early.
@@ -157,6 +159,10 @@ std::shared_ptr<const BrickMap> make_bricks(const openvdb::FloatGrid& grid, cons
     for (int a = 0; a < 3; ++a) { V.c0[a] = lo[a]; V.n[a] = n[a]; }
     V.index = map->index.data();
     V.data = map->data.data();
+    map->bits.assign((ncell + 63) / 64, 0);
+    for (std::size_t i = 0; i < ncell; ++i)
+        if (map->index[i] != 0) map->bits[i >> 6] |= std::uint64_t(1) << (i & 63);
+    V.bits = map->bits.data();
     return map;
 }
 

@@ -31,6 +31,10 @@ struct BrickView {
     const std::int32_t* index = nullptr;  ///< per cell: brick id, 0 when empty
     const float* data = nullptr;          ///< bricks, kSize floats each, x-major
     float background = 0.f;
+    /// One bit per cell, in index's order (bit i of word i / 64): set when
+    /// the cell has a brick. The marcher's DDA reads these, a 32nd of the
+    /// index's bytes (it stays in L1 for a cloud's ~10⁵ cells).
+    const std::uint64_t* bits = nullptr;
 
     /// Brick id of cell (cx, cy, cz), 0 (background) outside or empty.
     CUMULO_HOSTDEV CUMULO_INLINE std::int32_t cell(int cx, int cy, int cz) const
@@ -42,6 +46,9 @@ struct BrickView {
     }
 
     CUMULO_HOSTDEV CUMULO_INLINE bool occupied(int cx, int cy, int cz) const { return cell(cx, cy, cz) != 0; }
+
+    /// Whether the cell at linear position li (of index) has a brick.
+    CUMULO_HOSTDEV CUMULO_INLINE bool occupied_bit(std::int64_t li) const { return (bits[li >> 6] >> (li & 63)) & 1u; }
 
     CUMULO_HOSTDEV static float lerp(float a, float b, float t) { return a + t * (b - a); }
 

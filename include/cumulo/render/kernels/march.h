@@ -479,10 +479,23 @@ inline void march_ray(const Camera& cam, const DensityView& vol, const LightView
     };
     float t = t0;
     long long n = 0;  // next sample index: t_n = t0 + (n + xi) ds
+    // The DDA walks the occupancy bits by a linear cell position (one add
+    // per step) and keeps the map-relative cell only for the bounds test.
+    const BrickView& B = vol.bricks;
+    int rc[3] = {cell[0] - B.c0[0], cell[1] - B.c0[1], cell[2] - B.c0[2]};
+    const std::int64_t lstep[3] = {std::int64_t(stepc[0]), std::int64_t(stepc[1]) * B.n[0],
+                                   std::int64_t(stepc[2]) * B.n[0] * B.n[1]};
+    std::int64_t li = (std::int64_t(rc[2]) * B.n[1] + rc[1]) * B.n[0] + rc[0];
     while (t < t1 && !done) {
-        const int axis = tmax[0] < tmax[1] ? (tmax[0] < tmax[2] ? 0 : 2) : (tmax[1] < tmax[2] ? 1 : 2);
+        // The axis whose boundary comes first, as selects (no branch to
+        // mispredict: which axis it is changes from step to step).
+        const bool y_first = tmax[1] < tmax[0];
+        const float tm01 = y_first ? tmax[1] : tmax[0];
+        const int axis = tmax[2] < tm01 ? 2 : int(y_first);
         const float tnext = tmax[axis] < t1 ? tmax[axis] : t1;
-        if (vol.bricks.occupied(cell[0], cell[1], cell[2])) {
+        const bool inside = (unsigned(rc[0]) < unsigned(B.n[0])) & (unsigned(rc[1]) < unsigned(B.n[1])) &
+                            (unsigned(rc[2]) < unsigned(B.n[2]));
+        if (inside && B.occupied_bit(li)) {
             const float first = std::ceil((t - t0) / ds - xi);
             if (float(n) < first) n = (long long)first;
             for (;;) {
@@ -498,7 +511,8 @@ inline void march_ray(const Camera& cam, const DensityView& vol, const LightView
             }
         }
         t = tnext;
-        cell[axis] += stepc[axis];
+        rc[axis] += stepc[axis];
+        li += lstep[axis];
         tmax[axis] += tdelta[axis];
     }
     if (nb > 0 && !done) flush();
