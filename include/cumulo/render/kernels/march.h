@@ -488,10 +488,11 @@ inline void march_ray(const Camera& cam, const DensityView& vol, const LightView
     std::int64_t li = (std::int64_t(rc[2]) * B.n[1] + rc[1]) * B.n[0] + rc[0];
     while (t < t1 && !done) {
         // The axis whose boundary comes first, as selects (no branch to
-        // mispredict: which axis it is changes from step to step).
-        const bool y_first = tmax[1] < tmax[0];
-        const float tm01 = y_first ? tmax[1] : tmax[0];
-        const int axis = tmax[2] < tm01 ? 2 : int(y_first);
+        // mispredict: which axis it is changes from step to step); ties go
+        // to y over x and z over both.
+        const bool x_first = tmax[0] < tmax[1];
+        const float tm01 = x_first ? tmax[0] : tmax[1];
+        const int axis = tm01 < tmax[2] ? (x_first ? 0 : 1) : 2;
         const float tnext = tmax[axis] < t1 ? tmax[axis] : t1;
         const bool inside = (unsigned(rc[0]) < unsigned(B.n[0])) & (unsigned(rc[1]) < unsigned(B.n[1])) &
                             (unsigned(rc[2]) < unsigned(B.n[2]));
