@@ -89,7 +89,6 @@ def main() -> int:
     info = io.info(vdb, grid="density")[0]
     nvox = info["active_voxels"]
     tmp = tempfile.mkdtemp(prefix="cumulo_bench_")
-    rows = []
     try:
         # --- vdb_render at its defaults (step 1 voxel, shadow step 3 voxels) ----
         ld = ",".join(str(-v) for v in LIGHT_DIR)  # vdb_render: direction toward the light
@@ -154,7 +153,6 @@ def main() -> int:
         if a.skip_production:
             return 0
         # --- production frame --------------------------------------------------------
-        from cumulo import _core, model
         lo, hi = info["world_bbox"]
         c = [0.5 * (l + u) for l, u in zip(lo, hi)]
         ext = [u - l for l, u in zip(lo, hi)]

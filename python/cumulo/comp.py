@@ -22,10 +22,13 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
-from typing import Iterable, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import TYPE_CHECKING, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
 
 from . import _core
 from ._core import InputError
+
+if TYPE_CHECKING:
+    from . import _imageio  # imported on first use (OIIO): see each function
 
 __all__ = ["Grade", "parse_grade", "comp", "light_passes", "deep_flatten", "deep_merge", "deep_holdout",
            "depth", "read_deep"]

@@ -17,10 +17,9 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
-import os
 import re
 import uuid
-from typing import Callable, List, Optional
+from typing import Callable, List
 
 from ._core import Error, InputError, IoError
 
@@ -91,7 +90,7 @@ def connect(address: str, timeout: float = DEFAULT_TIMEOUT):
 def _task(job):
     """The Dask task: render one frame (cumulo.shot.run_job), the thread
     limit set from the worker's thread count unless the job gives one."""
-    from . import _core, shot
+    from . import shot
     if not job.threads:
         try:
             from distributed import get_worker

@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from typing import Dict, Iterable, Mapping, Optional, Sequence, Tuple, Union
+from typing import TYPE_CHECKING, Dict, Iterable, Mapping, Optional, Sequence, Tuple, Union
 
-import numpy as np
-
+# numpy is imported in the functions that use it (0.05 s a command that
+# needs none does not pay).
+if TYPE_CHECKING:
+    import numpy as np
 from . import _core
 from ._core import Grid, InputError, IoError
 
@@ -82,6 +84,7 @@ class DenseField:
 
     def world_points(self) -> np.ndarray:
         """World position of every voxel centre, shape (nx, ny, nz, 3)."""
+        import numpy as np
         idx = np.indices(self.array.shape, dtype=np.float64)
         idx = idx + np.asarray(self.origin, dtype=np.float64).reshape(3, 1, 1, 1)
         m = self.index_to_world
@@ -93,6 +96,7 @@ def grid_to_dense(grid: Grid, bbox: Optional[Tuple[Sequence[int], Sequence[int]]
     """Copy a float grid into a dense array over ``bbox`` (inclusive index
     bounds; default: the active voxels' bounds). One copy, straight from the
     tree into the numpy buffer."""
+    import numpy as np
     if bbox is None:
         bbox = grid.active_bbox
         if bbox is None:
@@ -114,6 +118,7 @@ def dense_to_grid(field: Union[DenseField, np.ndarray], *, origin=(0, 0, 0), ind
                   metadata: Optional[Mapping] = None) -> Grid:
     """A float grid from a dense array: values within ``tolerance`` of the
     background stay inactive. A float32 C-contiguous array is read in place."""
+    import numpy as np
     if isinstance(field, DenseField):
         arr, origin, index_to_world = field.array, field.origin, field.index_to_world
         background, name, grid_class = field.background, field.name, field.grid_class

@@ -22,10 +22,10 @@ import json
 import math
 import os
 import time
-from typing import Callable, List, Optional, Sequence, Tuple, Union
+from typing import Callable, List, Optional, Tuple, Union
 
 from . import _core, settings as xmlset
-from ._core import Grid, InputError, IoError, ParseError
+from ._core import Grid, InputError, IoError
 
 __all__ = ["Layer", "Field", "AdvectionSettings", "ModelSettings", "preset", "PRESETS",
            "load_settings", "Cloud", "build", "default_source", "level_set_from_source",

@@ -10,12 +10,13 @@ optionally ``r,g,b`` (0–1) and ``intensity``.
 from __future__ import annotations
 
 import csv
-import math
 import os
-from typing import Dict, List
+from typing import TYPE_CHECKING, Dict, List
 
-import numpy as np
-
+# numpy is imported in the functions that use it (0.05 s a command that
+# needs none does not pay).
+if TYPE_CHECKING:
+    import numpy as np
 from ._core import IoError, ParseError
 
 __all__ = ["read_points"]
@@ -28,6 +29,7 @@ _PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short":
 def read_points(path: str) -> Dict[str, np.ndarray]:
     """Columns by name: 'P' (N, 3) always; 'Cd' (N, 3) and 'intensity' (N,)
     when the file has them."""
+    import numpy as np
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise IoError(f"{path}: no such file")
@@ -60,6 +62,7 @@ def read_points(path: str) -> Dict[str, np.ndarray]:
 
 
 def _read_ply(path: str) -> Dict[str, np.ndarray]:
+    import numpy as np
     with open(path, "rb") as f:
         data = f.read()
     end = data.find(b"end_header")
@@ -115,6 +118,7 @@ def _read_ply(path: str) -> Dict[str, np.ndarray]:
 
 
 def _read_csv(path: str) -> Dict[str, np.ndarray]:
+    import numpy as np
     with open(path, newline="") as f:
         rows = list(csv.reader(f))
     if not rows:

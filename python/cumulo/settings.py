@@ -18,7 +18,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 from ._core import ParseError
 
-__all__ = ["Node", "parse_xml", "Attr", "Schema", "validate", "float_attr", "int_attr",
+__all__ = ["Node", "parse_xml", "Parser", "Schema", "validate", "float_attr", "int_attr",
            "bool_attr", "vec3_attr", "str_attr", "choice_attr"]
 
 

@@ -33,7 +33,6 @@ import socket
 import sys
 import time
 import traceback
-import uuid
 from typing import Callable, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
 
 from . import _core

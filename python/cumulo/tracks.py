@@ -34,10 +34,12 @@ import difflib
 import math
 import os
 import re
-from typing import Dict, Iterator, List, Optional, Sequence, Tuple, Union
+from typing import TYPE_CHECKING, Dict, List, Optional, Sequence, Tuple, Union
 
-import numpy as np
-
+# numpy is imported in the functions that use it (0.05 s a command that
+# needs none does not pay).
+if TYPE_CHECKING:
+    import numpy as np
 from ._core import InputError, ParseError
 
 __all__ = ["Track", "Pose", "read_track", "read_chan", "write_track", "rotation_matrix",
@@ -78,6 +80,7 @@ def hfov_from_vfov(vfov_degrees: float, aspect: float) -> float:
 # ---- rotations ---------------------------------------------------------------
 
 def _axis_matrix(axis: str, degrees: float) -> np.ndarray:
+    import numpy as np
     a = math.radians(degrees)
     c, s = math.cos(a), math.sin(a)
     if axis == "X":
@@ -103,6 +106,7 @@ def rotation_matrix(rx: float, ry: float, rz: float, order: str = "ZXY") -> np.n
     ``R = Rz·Ry·Rx``. Positive angles turn counter-clockwise looking down
     the axis toward the origin (right-handed).
     """
+    import numpy as np
     o = _check_order(order, "rotation_matrix")
     angles = {"X": rx, "Y": ry, "Z": rz}
     R = np.eye(3)
@@ -132,6 +136,7 @@ class Pose:
     @property
     def direction(self) -> Vec3:
         """Unit vector from position toward aim."""
+        import numpy as np
         d = np.subtract(self.aim, self.position)
         n = float(np.linalg.norm(d))
         if not n > 0.0:
@@ -154,6 +159,7 @@ class Track:
 
     def __init__(self, columns: Sequence[str], keys, kind: str = "cumulo",
                  rotation_order: Optional[str] = None, path: str = "<track>"):
+        import numpy as np
         self.columns: Tuple[str, ...] = tuple(columns)
         keys = np.asarray(keys, dtype=np.float64)
         if keys.ndim != 2 or keys.shape[1] != len(self.columns) or keys.shape[0] == 0:
@@ -178,6 +184,7 @@ class Track:
         """A cumulo track from per-key arrays: ``position`` and ``aim`` (N, 3),
         optional ``up`` (N, 3), and either ``fov`` (N) or ``focal`` and
         ``aperture`` (N each)."""
+        import numpy as np
         cols: List[str] = ["frame"]
         parts = [np.asarray(frames, dtype=np.float64).reshape(-1, 1)]
         n = parts[0].shape[0]
@@ -236,6 +243,7 @@ class Track:
 
     # -- evaluation --------------------------------------------------------
     def _row(self, frame: float) -> np.ndarray:
+        import numpy as np
         f = float(frame)
         if not math.isfinite(f):
             raise InputError(f"{self.path}: frame {frame!r} is not a finite number")
@@ -266,6 +274,7 @@ class Track:
         """World placement at ``frame``. A .chan track's ``vfov`` needs the
         image ``aspect`` (width / height) to become a horizontal fov; without
         one its fov is None."""
+        import numpy as np
         v = self.at(frame)
         if self.kind == "chan":
             R = rotation_matrix(v["rx"], v["ry"], v["rz"], self.rotation_order)

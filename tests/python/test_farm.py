@@ -17,7 +17,7 @@ import pytest
 distributed = pytest.importorskip("distributed")
 
 import cumulo
-from cumulo import _core, _imageio, io
+from cumulo import _imageio, io
 from cumulo import render as rn
 from cumulo import shot as sh
 from cumulo import farm

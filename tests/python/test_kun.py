@@ -8,7 +8,7 @@ import os
 import numpy as np
 
 from conftest import REPO_ROOT
-from cumulo import _core, _imageio
+from cumulo import _imageio
 
 
 def load_kun():

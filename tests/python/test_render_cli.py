@@ -109,15 +109,16 @@ import sys
 from cumulo.cli import main
 rc = main(sys.argv[1:])
 maps = open("/proc/self/maps").read()
-print("OIIO" if "libOpenImageIO" in maps else "no OIIO")
+print("OIIO" if "libOpenImageIO" in maps else "no OIIO", "numpy" if "numpy" in sys.modules else "no numpy")
 sys.exit(rc)
 """
 
 
-@pytest.mark.parametrize("png, want", [(False, "no OIIO"), (True, "OIIO")])
+@pytest.mark.parametrize("png, want", [(False, "no OIIO no numpy"), (True, "OIIO no numpy")])
 def test_exr_only_render_does_not_load_openimageio(tmp_path, blob_vdb, png, want):
     """cumulo._core does not link OpenImageIO (0.2 s of libraries to load):
-    a render writing only EXRs never maps it; the PNG preview loads it."""
+    a render writing only EXRs never maps it; the PNG preview loads it.
+    Neither imports numpy (0.05 s): the modules import it where used."""
     output = {"exr": "out/cloud.exr", **({"png": "out/cloud.png"} if png else {})}
     xml = write_settings(tmp_path, blob_vdb, output=output)
     p = subprocess.run([sys.executable, "-c", _MAPPED_OIIO, "render", str(xml), "--quiet"],

@@ -7,7 +7,6 @@ temporary name and renamed).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from typing import List, Optional
