@@ -14,7 +14,9 @@
 #include <nanobind/stl/vector.h>
 
 #include <chrono>
+#include <condition_variable>
 #include <cstring>
+#include <mutex>
 #include <thread>
 
 namespace cumulo::python {
@@ -268,19 +270,28 @@ void bind_render(nb::module_& m)
         io::Image img;
         io::DeepImage deep;
         std::exception_ptr err;
-        std::atomic<bool> done{false};
+        std::mutex mutex;
+        std::condition_variable finished;
+        bool done = false;
         bool interrupted = false;
         {
             nb::gil_scoped_release release;
             // The frame renders on a worker thread; this one polls for
-            // Ctrl-C and reports progress, so an interrupt stops it cleanly.
+            // Ctrl-C and reports progress every 50 ms, so an interrupt stops
+            // it cleanly, and wakes as soon as the frame is done (a plain
+            // sleep cost every render up to 50 ms at the end).
             std::thread worker([&] {
                 try { img = render::render(v, cam, rl, s, &ctl, &stats, want_deep ? &deep : nullptr); }
                 catch (...) { err = std::current_exception(); }
+                std::lock_guard<std::mutex> lock(mutex);
                 done = true;
+                finished.notify_one();
             });
-            while (!done) {
-                std::this_thread::sleep_for(std::chrono::milliseconds(50));
+            for (;;) {
+                {
+                    std::unique_lock<std::mutex> lock(mutex);
+                    if (finished.wait_for(lock, std::chrono::milliseconds(50), [&] { return done; })) break;
+                }
                 nb::gil_scoped_acquire acquire;
                 if (PyErr_CheckSignals() != 0) {
                     PyErr_Clear();
@@ -294,6 +305,8 @@ void bind_render(nb::module_& m)
             }
             worker.join();
         }
+        // The last report (all tiles done): the loop above stops at once.
+        if (!progress.is_none() && !interrupted && !err) progress(ctl.tiles_done.load(), ctl.tiles_total.load());
         if (interrupted) {
             PyErr_SetNone(PyExc_KeyboardInterrupt);
             throw nb::python_error();

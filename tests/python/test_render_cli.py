@@ -6,9 +6,11 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import signal
 import stat
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -106,6 +108,7 @@ def test_render_writes_exr_and_png(cli, tmp_path, blob_vdb):
 
 _MAPPED_OIIO = """
 import sys
+import time
 from cumulo.cli import main
 rc = main(sys.argv[1:])
 maps = open("/proc/self/maps").read()
@@ -126,6 +129,48 @@ def test_exr_only_render_does_not_load_openimageio(tmp_path, blob_vdb, png, want
     assert p.returncode == 0, p.stderr
     assert p.stdout.strip().splitlines()[-1] == want
     assert (tmp_path / "out" / "cloud.exr").exists()
+
+
+def test_progress_reports_every_tile(tmp_path, blob_vdb):
+    """The render's progress callback ends on all tiles done (16-pixel tiles)."""
+    from cumulo import render as rn
+    scene = rn.load_scene(write_settings(tmp_path, blob_vdb))
+    calls = []
+    rn.render(scene, progress=lambda done, total: calls.append((done, total)))
+    tiles = -(-64 // 16) * -(-48 // 16)
+    assert calls and calls[-1] == (tiles, tiles)
+    assert all(t == tiles and 0 <= d <= tiles for d, t in calls)
+    assert [d for d, _ in calls] == sorted(d for d, _ in calls)
+
+
+def test_ctrl_c_stops_the_render_and_writes_nothing(tmp_path, blob_vdb):
+    """SIGINT during the march: exit 130 within seconds, no output, no
+    temporary file (a march at 1/100 voxel would take minutes)."""
+    xml = write_settings(tmp_path, blob_vdb, settings={"step": "0.01"},
+                         camera={**CAMERA, "width": "1280", "height": "960"})
+    p = subprocess.Popen([sys.executable, "-m", "cumulo", "render", str(xml)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        # The second DSM's line comes just before the march starts.
+        seen = []
+        while not any("'fill'" in line for line in seen):
+            line = p.stderr.readline()
+            assert line, seen
+            seen.append(line)
+        time.sleep(0.5)
+        assert p.poll() is None
+        p.send_signal(signal.SIGINT)
+        t_int = time.monotonic()
+        out, err = p.communicate(timeout=60)
+        stopped_in = time.monotonic() - t_int
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130, (p.returncode, err)
+    # The march itself is cancelled (not merely interrupted after it ends).
+    assert stopped_in < 5.0, stopped_in
+    assert "interrupted; nothing written" in err and "Traceback" not in err
+    assert listing(tmp_path / "out") == []
 
 
 def test_exr_channel_list_from_iinfo(cli, tmp_path, blob_vdb):
