@@ -163,7 +163,7 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
             if (double(nvals) * kPack * 4.0 > 256.0 * 1024 * 1024) continue;  // keep packs small
             std::vector<float> packed(nvals * kPack, 0.f);
             for (size_t g = 0; g < members.size(); ++g) {
-                const std::vector<float>& src = lights[members[g]].dsm->bricks->data;
+                const auto& src = lights[members[g]].dsm->bricks->data;
                 if (src.size() != nvals) { packed.clear(); break; }
                 for (size_t v = 0; v < nvals; ++v) packed[v * kPack + g] = src[v];
             }
