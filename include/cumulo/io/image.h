@@ -3,6 +3,8 @@
 ///        channel names) through OpenEXR. Reading images, PNG previews and
 ///        gobo files go through OpenImageIO: cumulo/io/image_io.h.
 #pragma once
+#include "cumulo/uninitialized.h"
+
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -15,10 +17,12 @@ struct Image {
     int width = 0;
     int height = 0;
     std::vector<std::string> channels;  ///< e.g. R,G,B,A,key.R,key.G,key.B,Z
-    std::vector<float> data;
+    std::vector<float, UninitializedAllocator<float>> data;
 
     Image() = default;
-    Image(int w, int h, std::vector<std::string> names);
+    /// All zero; with @a zero false, uninitialised: for a writer that sets
+    /// every value (the renderer: an HD frame of 32 channels is 265 MB).
+    Image(int w, int h, std::vector<std::string> names, bool zero = true);
     int channel_count() const { return int(channels.size()); }
     /// Index of a channel by name, or -1.
     int channel_index(const std::string& name) const;

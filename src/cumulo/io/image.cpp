@@ -25,13 +25,15 @@ namespace fs = std::filesystem;
 
 namespace cumulo::io {
 
-Image::Image(int w, int h, std::vector<std::string> names)
+Image::Image(int w, int h, std::vector<std::string> names, bool zero)
     : width(w), height(h), channels(std::move(names))
 {
     if (w < 0 || h < 0)
         throw InputError("image size must not be negative (" + std::to_string(w) + " x " +
                          std::to_string(h) + ")");
-    data.assign(size_t(w) * size_t(h) * channels.size(), 0.0f);
+    const size_t n = size_t(w) * size_t(h) * channels.size();
+    if (zero) data.assign(n, 0.0f);
+    else data.resize(n);
 }
 
 int Image::channel_index(const std::string& name) const

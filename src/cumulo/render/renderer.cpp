@@ -204,7 +204,9 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
     if (DP.enabled && (!(DP.max_alpha > 0.f && DP.max_alpha <= 0.9f) || DP.max_steps < 1))
         throw InputError("deep settings: max_alpha must be in (0, 0.9] and max_steps >= 1");
 
-    io::Image img(camera.width, camera.height, channels);
+    // Every value of every pixel is written by the march below (in
+    // parallel, where its pages are first touched).
+    io::Image img(camera.width, camera.height, channels, /*zero=*/false);
     const int nl = int(lights.size());
     const int nc = img.channel_count();
     const int tile = S.tile;
