@@ -1,6 +1,6 @@
 """Renderer benchmark, side by side with Debian's vdb_render in one run.
 
-    .venv/bin/python bench/render_bench.py [--across 304] [--res 1920x1080]
+    .venv/bin/python bench/render_bench.py [--across 304] [--res 1920x1080] [--accuracy]
 
 1. Models the reference cloud (built-in sphere cluster, thesis preset) at
    `--across` voxels across (304 gives ~13 M active voxels) into
@@ -10,7 +10,9 @@
    each timed as a whole command (read, shadows, march, write).
 3. Renders a converged cumulo reference (step 1/4 voxel, DSM step 1/4 voxel,
    a 1024²×512 frustum) and reports how far the default render is from it.
-4. A production frame: 3 frustum-DSM lights and 6 interior box-DSM point
+4. With `--accuracy`: the same frame at other DSM resolutions, DSM steps
+   and march steps, each against the reference (what buys accuracy).
+5. A production frame: 3 frustum-DSM lights and 6 interior box-DSM point
    lights with per-light passes, cold (DSMs built) and warm (DSMs read from
    the cache), and with 1 and 2 threads.
 Prints Markdown for BENCHMARKS.md.
@@ -70,11 +72,30 @@ def read_exr(path):
     return np.array(img.array), list(img.channels)
 
 
+# (label, DSM resolution, dsm_step, step): the default first.
+ACCURACY = [("256³ (default)", None, None, None), ("256³", "256 256 256", "1", None),
+            ("384³", "384 384 384", "1", None), ("512³", "512 512 512", "1", None),
+            ("256³ (default)", None, None, "2")]
+
+
+def compare(out, ref):
+    """Mean luminance ratio over the reference's covered pixels, the
+    per-pixel relative error and the largest alpha difference."""
+    A, ch = read_exr(out)
+    B, _ = read_exr(ref)
+    cov = B[..., ch.index("A")] > 0.05
+    lum = lambda X: X[..., :3].mean(axis=-1)
+    ratio = lum(A)[cov].mean() / lum(B)[cov].mean()
+    rel = np.abs(lum(A)[cov] - lum(B)[cov]) / np.maximum(lum(B)[cov], 1e-3)
+    return ratio, rel, np.abs(A[..., 3] - B[..., 3]).max()
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--across", type=float, default=304)
     ap.add_argument("--res", default="1920x1080")
     ap.add_argument("--skip-production", action="store_true")
+    ap.add_argument("--accuracy", action="store_true", help="also the DSM resolution / step table")
     a = ap.parse_args()
     w, h = (int(v) for v in a.res.split("x"))
     os.makedirs(RESULTS, exist_ok=True)
@@ -118,13 +139,7 @@ def main() -> int:
         scene_xml(ref_xml, vdb, ref, w, h, [key_light('resolution="1024 1024 512"')],
                   settings='step="0.25" dsm_step="0.25" half="false"')
         t_ref, _ = run(CUMULO + ["render", ref_xml, "--quiet"])
-        A, ch = read_exr(out)
-        B, _ = read_exr(ref)
-        cov = B[..., ch.index("A")] > 0.05
-        lum = lambda X: X[..., :3].mean(axis=-1)
-        ratio = lum(A)[cov].mean() / lum(B)[cov].mean()
-        rel = np.abs(lum(A)[cov] - lum(B)[cov]) / np.maximum(lum(B)[cov], 1e-3)
-        alpha_err = np.abs(A[..., 3] - B[..., 3]).max()
+        ratio, rel, alpha_err = compare(out, ref)
         # lookups per second per core, from the render's own log line
         import re
         m = re.search(r"rendered \S+ in ([0-9.]+) s on (\d+) threads: ([0-9,]+) density \+ ([0-9,]+) DSM", log)
@@ -150,6 +165,19 @@ def main() -> int:
               f"{lookups:,} trilinear lookups in the march = "
               f"{lookups / march_s / threads / 1e6:.1f} M lookups/s per core")
         print()
+        if a.accuracy:
+            print("| DSM resolution | DSM step | march step | wall | mean ratio | per-pixel mean / p95 |")
+            print("|---|---|---|---|---|---|")
+            for i, (label, res, dsm_step, step) in enumerate(ACCURACY):
+                x, o = os.path.join(tmp, f"acc{i}.xml"), os.path.join(tmp, f"acc{i}.exr")
+                extra = f'resolution="{res}"' if res else ""
+                st = " ".join(f'{k}="{v}"' for k, v in (("dsm_step", dsm_step), ("step", step)) if v)
+                scene_xml(x, vdb, o, w, h, [key_light(extra)], settings=st)
+                t_a = min(run(CUMULO + ["render", x, "--quiet"])[0] for _ in range(2))
+                r_a, rel_a, _ = compare(o, ref)
+                print(f"| {label} | {dsm_step or '½'} voxel | {step or '1'} voxel | {t_a:.2f} s | {r_a:.4f} | "
+                      f"{rel_a.mean() * 100:.2f} % / {np.percentile(rel_a, 95) * 100:.2f} % |")
+            print()
         if a.skip_production:
             return 0
         # --- production frame --------------------------------------------------------
