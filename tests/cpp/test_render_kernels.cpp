@@ -35,6 +35,10 @@ openvdb::FloatGrid::Ptr mixed_grid(float background)
     g->tree().addTile(2, openvdb::Coord(128, 0, 0), 1.f, true);    // 128³ of 1
     g->tree().addTile(1, openvdb::Coord(256, 0, 0), 0.25f, false); // 8³, inactive, not background
     acc.setValue(openvdb::Coord(127, 5, 5), 3.f);                    // a leaf beside the tile
+    // Leaves that hold only the background (a fog volume's outside zeros).
+    // (Inside the bounding box of the rest: leaves with no active voxel do
+    // not widen it.)
+    for (int x = 0; x < 40; x += 8) acc.touchLeaf(openvdb::Coord(x, 40, 40));
     return g;
 }
 
@@ -42,9 +46,10 @@ openvdb::FloatGrid::Ptr mixed_grid(float background)
 
 TEST(Bricks, MatchBoxSamplerEverywhere)
 {
+    for (bool drop : {false, true})
     for (float bg : {0.f, 0.5f}) {
         auto g = mixed_grid(bg);
-        auto map = render::make_bricks(*g, "test grid");
+        auto map = render::make_bricks(*g, "test grid", drop);
         const openvdb::tools::GridSampler<openvdb::FloatGrid, openvdb::tools::BoxSampler> ref(*g);
         std::mt19937 rng(11);
         std::uniform_real_distribution<float> x(-40.f, 400.f), y(-30.f, 140.f), z(-30.f, 140.f);
@@ -54,7 +59,7 @@ TEST(Bricks, MatchBoxSamplerEverywhere)
             const double want = ref.isSample(openvdb::Vec3d(p.x, p.y, p.z));
             worst = std::max(worst, std::fabs(double(map->view(p)) - want));
         }
-        EXPECT_LT(worst, 2e-6) << "background " << bg;
+        EXPECT_LT(worst, 2e-6) << "background " << bg << " drop " << drop;
         // Exactly on voxel centres the value is the voxel's own.
         auto acc = g->getConstAccessor();
         for (int i = -22; i < 300; i += 3) {
@@ -94,6 +99,25 @@ TEST(Bricks, ConstantCellsShareOneBrickAndEmptyCellsHaveNone)
     EXPECT_EQ(em->view(Vec3{1.f, 2.f, 3.f}), 0.25f);
 }
 
+
+// Cells that read only background leaves are empty with drop_background:
+// the marcher skips them (their lookups are the background either way, as
+// MatchBoxSamplerEverywhere checks).
+TEST(Bricks, BackgroundOnlyCellsAreDropped)
+{
+    auto g = mixed_grid(0.f);
+    auto kept = render::make_bricks(*g, "test grid");
+    auto dropped = render::make_bricks(*g, "test grid", /*drop_background=*/true);
+    // The five zero leaves at x = 0..39 (cells 0..4 of row y = z = 5) and
+    // the cells before them whose stencil reaches them: five cells fewer at
+    // least.
+    EXPECT_LE(dropped->cells + 5, kept->cells);
+    EXPECT_LT(dropped->bricks, kept->bricks);
+    EXPECT_TRUE(kept->view.occupied(2, 5, 5));
+    EXPECT_FALSE(dropped->view.occupied(2, 5, 5));
+    EXPECT_TRUE(dropped->view.occupied(200 >> 3, 10 >> 3, 10 >> 3));  // the constant tile stays
+    EXPECT_EQ(dropped->data.size(), dropped->bricks * std::size_t(render::BrickView::kSize));
+}
 
 // The DSM sweeps skip a batch of lookups when any_occupied_along says no
 // brick is in it: every lookup there must then be the background, and a

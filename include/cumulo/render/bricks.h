@@ -26,8 +26,12 @@ struct BrickMap {
 
 /// Bricks of @a grid in its index space, built with TBB. Cells are occupied
 /// where a trilinear lookup can read a leaf or a tile that is not the
-/// background. @a what names the grid in the memory-estimate error.
+/// background. @a what names the grid in the memory-estimate error. With
+/// @a drop_background, cells whose whole stencil holds the background value
+/// (leaves of it) are empty too: lookups are the same, and the marcher skips
+/// them. Not for maps that must share one layout (packed box DSMs).
 /// @throw InputError when the bricks would not fit in memory
-std::shared_ptr<const BrickMap> make_bricks(const openvdb::FloatGrid& grid, const std::string& what);
+std::shared_ptr<const BrickMap> make_bricks(const openvdb::FloatGrid& grid, const std::string& what,
+                                            bool drop_background = false);
 
 } // namespace cumulo::render

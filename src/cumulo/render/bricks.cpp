@@ -17,7 +17,8 @@ inline int cell_of(int v) { return v >> 3; }  // floor(v / 8), arithmetic shift
 
 } // namespace
 
-std::shared_ptr<const BrickMap> make_bricks(const openvdb::FloatGrid& grid, const std::string& what)
+std::shared_ptr<const BrickMap> make_bricks(const openvdb::FloatGrid& grid, const std::string& what,
+                                            bool drop_background)
 {
     using Leaf = openvdb::FloatTree::LeafNodeType;
     constexpr int S = BrickView::kSide;
@@ -131,6 +132,7 @@ std::shared_ptr<const BrickMap> make_bricks(const openvdb::FloatGrid& grid, cons
     for (std::int32_t c = 0; c < first_own; ++c)
         std::fill_n(map->data.begin() + std::size_t(c) * BrickView::kSize, BrickView::kSize, constant_values[c]);
 
+    std::vector<std::uint8_t> background_only(fill.size(), 0);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, fill.size(), 64), [&](const tbb::blocked_range<std::size_t>& r) {
         openvdb::tree::ValueAccessor<const openvdb::FloatTree> acc(tree);
         for (std::size_t k = r.begin(); k != r.end(); ++k) {
@@ -154,8 +156,35 @@ std::shared_ptr<const BrickMap> make_bricks(const openvdb::FloatGrid& grid, cons
                         for (int z = z0; z < z1; ++z) row[z] = src[z - z0];
                     }
             }
+            if (drop_background) {
+                bool all = true;
+                for (int v = 0; v < BrickView::kSize; ++v) all &= b[v] == bg;
+                background_only[k] = all;
+            }
         }
     });
+    if (drop_background) {
+        // A brick of nothing but the background (a fog volume's leaves hold
+        // the zeros outside its surface; a cell beside them reads their
+        // apron) gives the background everywhere, as brick 0 does: the cell
+        // is made empty, so the marcher's DDA skips it instead of sampling
+        // zeros, and the bricks after it move down.
+        std::int32_t id = first_own;
+        for (std::size_t k = 0; k < fill.size(); ++k) {
+            if (background_only[k]) {
+                map->index[fill[k]] = 0;
+                --map->cells;
+                continue;
+            }
+            if (id != first_own + std::int32_t(k))
+                std::copy_n(map->data.begin() + (std::size_t(first_own) + k) * BrickView::kSize, BrickView::kSize,
+                            map->data.begin() + std::size_t(id) * BrickView::kSize);
+            map->index[fill[k]] = id++;
+        }
+        map->bricks = std::size_t(id);
+        map->data.resize(map->bricks * BrickView::kSize);
+        map->data.shrink_to_fit();
+    }
     for (int a = 0; a < 3; ++a) { V.c0[a] = lo[a]; V.n[a] = n[a]; }
     V.index = map->index.data();
     V.data = map->data.data();

@@ -79,7 +79,7 @@ Volume make_volume(openvdb::FloatGrid::ConstPtr density)
     }
     for (int a = 0; a < 3; ++a) { v.lo[a] = lo[a]; v.hi[a] = hi[a]; }
     v.hash = model::content_hash(*density);
-    v.bricks = make_bricks(*density, name);
+    v.bricks = make_bricks(*density, name, /*drop_background=*/true);
     return v;
 }
 
