@@ -105,14 +105,21 @@ def test_cluster_task_rechecks_so_a_frame_is_not_written_twice(cluster, blob_vdb
 
 def test_a_worker_killed_mid_shot_loses_no_frame_and_writes_each_once(cluster, blob_vdb, tmp_path):
     n = 8
-    shot = make_shot(blob_vdb, tmp_path / "out", frames=f"1-{n}", width=240, height=160, step=0.25)
+    # Frames of ~0.3 s: long enough that both workers are seen at work
+    # before one is killed (at 0.1 s a frame, one worker could finish the
+    # first two while the other still held its first).
+    shot = make_shot(blob_vdb, tmp_path / "out", frames=f"1-{n}", width=320, height=200, step=0.1)
     journal = tmp_path / "journal.txt"
     killed = {}
+    seen = set()
     with distributed.Client(cluster.scheduler_address, set_as_default=False) as c:
         pids = c.run(os.getpid)
 
         def progress(done, total, r):
-            if killed or r.status != "rendered" or done < 2:
+            if r.status == "rendered":
+                seen.add(r.worker)
+            # Kill once both workers have rendered a frame, or by mid-shot.
+            if killed or r.status != "rendered" or done < 2 or (len(seen) < 2 and done < n // 2):
                 return
             busy = {w: ks for w, ks in c.processing().items() if ks and w in pids}
             victim = next(iter(busy), None) or next(iter(pids))
