@@ -112,7 +112,6 @@ TEST(Bricks, BackgroundOnlyCellsAreDropped)
     // the cells before them whose stencil reaches them: five cells fewer at
     // least.
     EXPECT_LE(dropped->cells + 5, kept->cells);
-    EXPECT_LT(dropped->bricks, kept->bricks);
     EXPECT_TRUE(kept->view.occupied(2, 5, 5));
     EXPECT_FALSE(dropped->view.occupied(2, 5, 5));
     EXPECT_TRUE(dropped->view.occupied(200 >> 3, 10 >> 3, 10 >> 3));  // the constant tile stays

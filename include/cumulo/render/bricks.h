@@ -21,7 +21,7 @@ struct BrickMap {
     /// Not zero-filled first (100+ MiB for a cloud): make_bricks writes every value, in parallel.
     std::vector<float, UninitializedAllocator<float>> data;
     std::size_t cells = 0;   ///< occupied cells
-    std::size_t bricks = 0;  ///< bricks stored (constant cells share one per value)
+    std::size_t bricks = 0;  ///< bricks stored (constant cells share one per value; dropped ones stay stored)
 };
 
 /// Bricks of @a grid in its index space, built with TBB. Cells are occupied

@@ -168,22 +168,13 @@ std::shared_ptr<const BrickMap> make_bricks(const openvdb::FloatGrid& grid, cons
         // the zeros outside its surface; a cell beside them reads their
         // apron) gives the background everywhere, as brick 0 does: the cell
         // is made empty, so the marcher's DDA skips it instead of sampling
-        // zeros, and the bricks after it move down.
-        std::int32_t id = first_own;
-        for (std::size_t k = 0; k < fill.size(); ++k) {
+        // zeros. Its data stays where it is, unused (compacting the rest
+        // cost more time, ~45 ms on the bench cloud, than the memory is worth).
+        for (std::size_t k = 0; k < fill.size(); ++k)
             if (background_only[k]) {
                 map->index[fill[k]] = 0;
                 --map->cells;
-                continue;
             }
-            if (id != first_own + std::int32_t(k))
-                std::copy_n(map->data.begin() + (std::size_t(first_own) + k) * BrickView::kSize, BrickView::kSize,
-                            map->data.begin() + std::size_t(id) * BrickView::kSize);
-            map->index[fill[k]] = id++;
-        }
-        map->bricks = std::size_t(id);
-        map->data.resize(map->bricks * BrickView::kSize);
-        map->data.shrink_to_fit();
     }
     for (int a = 0; a < 3; ++a) { V.c0[a] = lo[a]; V.n[a] = n[a]; }
     V.index = map->index.data();
