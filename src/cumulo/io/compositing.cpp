@@ -8,6 +8,7 @@
 #include "cumulo/io/compositing.h"
 #include "cumulo/io/image_io.h"
 #include "cumulo/error.h"
+#include "oiio_message.h"
 
 #include <OpenImageIO/deepdata.h>
 #include <OpenImageIO/imagebuf.h>
@@ -27,20 +28,11 @@ namespace OIIO = OIIO_NAMESPACE;
 
 namespace cumulo::io {
 
+using detail::oiio_message;
+
 namespace {
 
 const char* const kDeepFirst[6] = {"R", "G", "B", "A", "Z", "ZBack"};
-
-/// One line of OIIO error text, never empty.
-std::string one_line(std::string msg)
-{
-    if (msg.empty()) msg = OIIO::geterror();
-    if (msg.empty()) msg = "unknown OpenImageIO error";
-    while (!msg.empty() && (msg.back() == '\n' || msg.back() == '\r')) msg.pop_back();
-    for (char& c : msg)
-        if (c == '\n' || c == '\r') c = ' ';
-    return msg;
-}
 
 std::string join(const std::vector<std::string>& v, const char* sep = ", ")
 {
@@ -59,7 +51,7 @@ int index_of(const std::vector<std::string>& names, const std::string& n)
 /// ImageBufAlgo results carry their error in the buffer.
 OIIO::ImageBuf checked(OIIO::ImageBuf buf, const std::string& path, const char* what)
 {
-    if (buf.has_error()) throw IoError(file_message(path, std::string(what) + " failed: " + one_line(buf.geterror())));
+    if (buf.has_error()) throw IoError(file_message(path, std::string(what) + " failed: " + oiio_message(buf.geterror())));
     return buf;
 }
 
@@ -91,7 +83,7 @@ Loaded load(const std::string& path)
     if (!fs::exists(path, ec)) throw IoError(file_message(path, "no such file"));
     if (fs::is_directory(path, ec)) throw IoError(file_message(path, "is a directory, not an image"));
     auto in = OIIO::ImageInput::open(path);
-    if (!in) throw IoError(file_message(path, "cannot read image: " + one_line(OIIO::geterror())));
+    if (!in) throw IoError(file_message(path, "cannot read image: " + oiio_message(OIIO::geterror())));
     Loaded L;
     L.path = path;
     L.spec = in->spec();
@@ -115,7 +107,7 @@ Loaded load(const std::string& path)
         ok = in->read_image(0, 0, 0, L.spec.nchannels, OIIO::TypeDesc::FLOAT, L.flat.localpixels());
     }
     if (!ok) {
-        const std::string msg = one_line(in->geterror());
+        const std::string msg = oiio_message(in->geterror());
         in->close();
         throw IoError(file_message(path, std::string("unreadable or truncated ") + (L.deep ? "deep " : "") +
                                              "image: " + msg));
@@ -351,7 +343,7 @@ Image to_image(const OIIO::ImageBuf& buf, const std::string& path)
     std::vector<std::string> names = buf.spec().channelnames;
     Image img(roi.width(), roi.height(), names);
     if (!buf.get_pixels(roi, OIIO::TypeDesc::FLOAT, img.data.data()))
-        throw IoError(file_message(path, "could not read pixels back: " + one_line(buf.geterror())));
+        throw IoError(file_message(path, "could not read pixels back: " + oiio_message(buf.geterror())));
     return img;
 }
 

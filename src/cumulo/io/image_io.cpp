@@ -6,6 +6,7 @@
 #include "cumulo/io/image_io.h"
 #include "cumulo/io/atomic_file.h"
 #include "cumulo/error.h"
+#include "oiio_message.h"
 #include "pixels.h"
 
 #include <OpenImageIO/imageio.h>
@@ -26,24 +27,11 @@ namespace cumulo::io {
 using detail::check_image;
 using detail::is_alpha_name;
 using detail::is_depth_channel;
+using detail::oiio_message;
 using detail::srgb_decode;
 using detail::srgb_encode;
 
 namespace {
-
-/// Message from an OIIO object, or the global one, never empty.
-template <typename T>
-std::string oiio_error(const T* obj)
-{
-    std::string msg = obj ? obj->geterror() : std::string();
-    if (msg.empty()) msg = OIIO::geterror();
-    if (msg.empty()) msg = "unknown OpenImageIO error";
-    // OIIO sometimes ends its messages with a newline; the CLI wants one line.
-    while (!msg.empty() && (msg.back() == '\n' || msg.back() == '\r')) msg.pop_back();
-    for (char& c : msg)
-        if (c == '\n') c = ' ';
-    return msg;
-}
 
 /// Writes @a pixels (of type @a format, interleaved as @a spec says) to @a path
 /// with the OIIO plugin @a plugin: first to a hidden temporary file in the same
@@ -55,14 +43,14 @@ void write_atomically(const std::string& path, const char* plugin, const OIIO::I
     // The plugin is chosen by name: the temporary file's extension means nothing to OIIO.
     auto out = OIIO::ImageOutput::create(plugin);
     if (!out) throw IoError(file_message(path, "no OpenImageIO writer for " + std::string(plugin) + ": " +
-                                                   oiio_error<OIIO::ImageOutput>(nullptr)));
+                                                   oiio_message({})));
     bool ok = out->open(tmp.string(), spec);
     if (ok) ok = out->write_image(format, pixels);
-    std::string msg = ok ? std::string() : oiio_error(out.get());
+    std::string msg = ok ? std::string() : oiio_message(out->geterror());
     // close() flushes: a full disk shows here.
     if (!out->close() && ok) {
         ok = false;
-        msg = oiio_error(out.get());
+        msg = oiio_message(out->geterror());
     }
     out.reset();
     if (!ok) {
@@ -118,7 +106,7 @@ Image read_image(const std::string& path, bool linearize_srgb)
     OIIO::ImageSpec config;
     config.attribute("oiio:UnassociatedAlpha", 1);
     auto in = OIIO::ImageInput::open(path, &config);
-    if (!in) throw IoError(file_message(path, "cannot read image: " + oiio_error<OIIO::ImageInput>(nullptr)));
+    if (!in) throw IoError(file_message(path, "cannot read image: " + oiio_message({})));
     const OIIO::ImageSpec& spec = in->spec();
     if (spec.deep) {
         in->close();
@@ -140,7 +128,7 @@ Image read_image(const std::string& path, bool linearize_srgb)
     Image image(spec.width, spec.height, names);
     // A truncated file makes read_image return false.
     if (!in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, image.data.data())) {
-        const std::string msg = oiio_error(in.get());
+        const std::string msg = oiio_message(in->geterror());
         in->close();
         throw IoError(file_message(path, "unreadable or truncated image: " + msg));
     }
