@@ -184,6 +184,11 @@ void bind_render(nb::module_& m)
         return std::make_shared<light::DeepShadowMap>(light::build_dsm(v, l, o));
     }, arg("volume"), arg("light"), arg("options"));
     m.def("dsm_key", &light::dsm_key, arg("volume"), arg("light"), arg("options"));
+    m.def("estimate_dsm_bytes", [](const render::Volume& v, const light::LightDesc& l, const light::DsmOptions& o) {
+        render::validate_light(l);
+        nb::gil_scoped_release release;
+        return light::estimate_dsm_bytes(v, l, o);
+    }, arg("volume"), arg("light"), arg("options"), "Rough bytes the light's DSM holds while a frame renders.");
     m.def("march_optical_depth", [](const render::Volume& v, const light::LightDesc& l, Points pts, double step) {
         std::vector<float> out(pts.shape(0));
         for (size_t i = 0; i < out.size(); ++i) {

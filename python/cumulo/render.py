@@ -217,6 +217,29 @@ def check_output(path: Optional[str], kind: str) -> None:
         raise InputError(f"{path}: the PNG output must end in .png")
 
 
+def _check_frame_memory(vol, cam, lights, descs, opts) -> None:
+    """Refuses, before any map is built, a frame whose image and shadow maps
+    together would not fit: every map of a frame is alive while it renders
+    (and several build at once), so they are counted together, not one by
+    one. The message names the largest map."""
+    nch = 4 + 3 * len(lights) + 1
+    total = float(cam.width) * cam.height * nch * 4 * 1.2
+    what = f"an image of {cam.width}x{cam.height} with {nch} channels"
+    advice = "lower the resolution"
+    maps = [(_core.estimate_dsm_bytes(vol, d, opts), L) for L, d in zip(lights, descs)]
+    big, L = max(maps, key=lambda m: m[0])
+    if big > 0:
+        total += sum(b for b, _ in maps)
+        frustum = L.shadow == "frustum"
+        grid = ("frustum " + "x".join(str(int(r)) for r in L.resolution) if frustum
+                else f"box, voxel {L.box_voxel_size or 'two density voxels'}")
+        n = sum(1 for b, _ in maps if b > 0)
+        what += (f" and {n} shadow maps (the largest: light '{L.name}', " if n > 1
+                 else f" and the shadow map of light '{L.name}' (") + f"{grid}, about {big / 2**30:.1f} GiB)"
+        advice += f", or light '{L.name}'s " + ("shadow resolution" if frustum else "box_voxel_size (larger)")
+    _core.check_memory(total, what, advice)
+
+
 def _build_dsms(vol, lights, descs, opts) -> list:
     """Every light's DSM (None for shadow="none"), in the lights' order.
 
@@ -292,9 +315,7 @@ def render(scene: Scene, progress: Optional[Callable[[int, int], None]] = None,
                 raise IoError(f"light '{L.name}' gobo: {e}") from None
         descs.append(desc)
         gobos.append(gobo)
-    nch = 4 + 3 * len(scene.lights) + 1
-    _core.check_memory(float(cam.width) * cam.height * nch * 4 * 1.2,
-                       f"an image of {cam.width}x{cam.height} with {nch} channels")
+    _check_frame_memory(vol, cam, scene.lights, descs, opts)
     dsms = _build_dsms(vol, scene.lights, descs, opts)
     core_lights = []
     for L, desc, gobo, dsm in zip(scene.lights, descs, gobos, dsms):

@@ -269,6 +269,48 @@ def test_dsm_matches_brute_force(blob_volume, dsm_points, lt, kind):
     assert t_err.mean() <= 0.002
 
 
+@pytest.mark.parametrize("lt", [
+    dict(name="sun", direction=(-0.3, -1.0, -0.2), resolution=(320, 320, 320)),
+    dict(name="bulb", type="point", position=(5.0, -2.0, 6.0), resolution=(400, 400, 256)),
+    dict(name="inner", type="point", position=(0.33, 0.22, -0.14), shadow="box", box_voxel_size=VS_BLOB / 4),
+    dict(name="inner", type="point", position=(0.33, 0.22, -0.14), shadow="box", box_voxel_size=VS_BLOB),
+], ids=["distant-frustum", "point-frustum", "box-fine", "box"])
+def test_dsm_memory_estimate_follows_what_is_stored(blob_volume, lt):
+    # The estimate (refusing a map before it is built) is per stored voxel:
+    # 4 bytes of value, ~6 of bricks, the build's parts. Frustums this size
+    # take the coarse-build path (their full size is over 64 MiB), which
+    # must find the few voxels a frustum around a blob stores.
+    desc = rn.Light(**lt).to_core(1.0)
+    est = _core.estimate_dsm_bytes(blob_volume, desc, _core.DsmOptions())
+    stored = _core.build_dsm(blob_volume, desc, _core.DsmOptions()).grid.active_voxel_count
+    assert 8.0 * stored <= est <= 40.0 * stored, (est, stored)
+    if lt.get("shadow") != "box":
+        assert est < 0.5 * np.prod(lt["resolution"]) * 16.0  # not the full map's bound
+
+
+def test_shadow_maps_too_large_together_are_refused_before_any_is_built(blob, blob_volume, tmp_path):
+    # Every map of a frame lives while it renders, and several build at
+    # once: n maps that each fit but together do not are refused up front.
+    avail = _core.available_memory_bytes()
+    if not avail > 0:
+        pytest.skip("MemAvailable unknown here")
+    probe = rn.Light("probe", direction=(-0.3, -1.0, -0.2), resolution=(1024, 1024, 1024))
+    e1024 = _core.estimate_dsm_bytes(blob_volume, probe.to_core(1.0), _core.DsmOptions())
+    target = 0.3 * 0.75 * avail  # each map: under half of what a frame may hold
+    r = int(min(8192, 1024 * (target / e1024) ** (1 / 3)))
+    sun = rn.Light("sun0", direction=(-0.3, -1.0, -0.2), resolution=(r, r, r))
+    one = _core.estimate_dsm_bytes(blob_volume, sun.to_core(1.0), _core.DsmOptions())
+    assert one < 0.5 * 0.75 * avail
+    n = int(0.75 * avail / one) + 1
+    assert 3 <= n <= 64
+    lights = [rn.Light(f"sun{i}", direction=(-0.3, -1.0, -0.2), resolution=(r, r, r)) for i in range(n)]
+    cache = tmp_path / "cache"
+    cam = rn.Camera(position=(0, 0, 12), aim=(0, 0, 0), fov=30, width=16, height=9)
+    with pytest.raises(cumulo.InputError, match=f"{n} shadow maps .*sun0.*{r}x{r}x{r}.*GiB.*shadow resolution"):
+        rn.render(rn.Scene(volume=blob, camera=cam, lights=lights, settings=rn.RenderSettings(dsm_cache=cache)))
+    assert not cache.exists()  # nothing was built
+
+
 # ---- 3. gobos ------------------------------------------------------------------------
 
 

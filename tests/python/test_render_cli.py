@@ -339,6 +339,16 @@ def test_enormous_resolution(cli, tmp_path, blob_vdb):
     assert_nothing_written(tmp_path)
 
 
+def test_enormous_shadow_map(cli, tmp_path, blob_vdb):
+    # An 8192³ frustum (a typo'd resolution) would be killed for memory
+    # minutes in; its estimate refuses it before anything is built.
+    xml = write_settings(tmp_path, blob_vdb, lights=[{**KEY, "resolution": "8192 8192 8192"}, FILL],
+                         settings={"dsm_cache": "cache"})
+    msg = fails(cli, xml)
+    assert "light 'key'" in msg and "8192x8192x8192" in msg and "GiB" in msg and "shadow resolution" in msg, msg
+    assert_nothing_written(tmp_path)
+
+
 def test_missing_gobo(cli, tmp_path, blob_vdb):
     xml = write_settings(tmp_path, blob_vdb, lights=[{**KEY, "gobo": "gobos/missing.png"}, FILL])
     msg = fails(cli, xml)

@@ -96,8 +96,8 @@ double estimate_band_bytes(double area, double voxel_size, double band_voxels);
 double available_memory_bytes();
 
 /// @throw InputError naming @a what and both figures when @a bytes exceed
-///        75% of the memory available now.
-void check_memory(double bytes, const std::string& what);
+///        75% of the memory available now, ending with @a advice.
+void check_memory(double bytes, const std::string& what, const std::string& advice = "use a larger voxel size");
 
 /// A 64-bit hash of a float grid's content: transform, background, class,
 /// every voxel and tile (coordinates, active state, value bits), in the tree's

@@ -375,6 +375,48 @@ double march_optical_depth(const render::Volume& volume, const LightDesc& light,
     return optical_depth(volume, volume.view(), light, Vec3{float(X[0]), float(X[1]), float(X[2])}, float(step_world));
 }
 
+double estimate_dsm_bytes(const render::Volume& volume, const LightDesc& light, const DsmOptions& options)
+{
+    // Bytes per stored voxel at the build's peak, measured on the bench
+    // cloud (256³ to 1024³ frustums, box voxels of 2 to ½ density voxels):
+    // leaf values (4), apron bricks (9³/8³ · 4 = 5.7, more in partly filled
+    // cells) and the build's parts: frustum 10–20, box 15 (its topology is
+    // kept for the next box light). The estimates came out 0.9–1.3× the
+    // measured peaks with 16.
+    constexpr double kFrustumBytes = 16.0, kBoxBytes = 16.0;
+    if (light.shadow == ShadowGrid::None) return 0.0;
+    if (light.shadow == ShadowGrid::Frustum) {
+        const int* res = light.frustum_resolution;
+        const double full = double(res[0]) * res[1] * res[2];
+        if (full * kFrustumBytes <= double(64 << 20)) return full * kFrustumBytes;
+        constexpr int kCoarse = 48;
+        const int s = (std::max({res[0], res[1], res[2]}) + kCoarse - 1) / kCoarse;
+        LightDesc coarse = light;
+        double cells = 1.0;
+        for (int a = 0; a < 3; ++a) {
+            coarse.frustum_resolution[a] = std::max(2, (res[a] + s - 1) / s);
+            cells *= coarse.frustum_resolution[a];
+        }
+        DsmOptions o = options;
+        o.step_voxels = 4.0;
+        const double stored = double(build_frustum(volume, coarse, o).grid->activeVoxelCount());
+        return std::min(full, stored * (full / cells)) * kFrustumBytes;
+    }
+    const double b = box_voxel(volume, light);
+    if (!(b > 0.0) || !std::isfinite(b)) return 0.0;  // build_box refuses it
+    double bound = 1.0;
+    for (int a = 0; a < 3; ++a) bound *= (volume.hi[a] - volume.lo[a]) / b + 5.0;
+    // Every box voxel a density leaf or tile overlaps, plus the dilation
+    // (a quarter more: generous for box voxels near the density's size).
+    const auto& tree = volume.grid->tree();
+    double covered = double(tree.leafCount()) * 512.0;
+    auto tile = tree.cbeginValueOn();
+    tile.setMaxDepth(openvdb::FloatTree::ValueOnCIter::LEAF_DEPTH - 1);  // tiles only
+    for (; tile; ++tile) covered += double(tile.getBoundingBox().volume());
+    const double r = volume.voxel_size / b;
+    return std::min(bound, 1.25 * covered * r * r * r) * kBoxBytes;
+}
+
 DeepShadowMap build_dsm(const render::Volume& volume, const LightDesc& light, const DsmOptions& options)
 {
     const auto t0 = std::chrono::steady_clock::now();

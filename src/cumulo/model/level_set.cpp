@@ -63,7 +63,7 @@ double available_memory_bytes()
     return 0.0;
 }
 
-void check_memory(double bytes, const std::string& what)
+void check_memory(double bytes, const std::string& what, const std::string& advice)
 {
     const double avail = available_memory_bytes();
     if (avail > 0.0 && bytes > 0.75 * avail) {
@@ -71,7 +71,7 @@ void check_memory(double bytes, const std::string& what)
         os.setf(std::ios::fixed);
         os.precision(1);
         os << what << " would need about " << bytes / double(1 << 30) << " GiB, more than the "
-           << avail / double(1 << 30) << " GiB available; use a larger voxel size";
+           << avail / double(1 << 30) << " GiB available; " << advice;
         throw InputError(os.str());
     }
 }

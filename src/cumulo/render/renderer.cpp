@@ -80,7 +80,8 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
         for (const char* c : {".R", ".G", ".B"}) channels.push_back(l.desc.name + c);
     channels.push_back("Z");
     model::check_memory(double(camera.width) * camera.height * channels.size() * 4.0 * 1.2,
-                        "an image of " + std::to_string(camera.width) + "x" + std::to_string(camera.height));
+                        "an image of " + std::to_string(camera.width) + "x" + std::to_string(camera.height),
+                        "lower the resolution");
 
     // The views the kernel reads.
     DensityView dv;
