@@ -212,6 +212,14 @@ void bind_io(nb::module_& m)
         for (auto& g : grids) out.push_back(Grid{g});
         return out;
     }, nb::arg("path"));
+    m.def("read_vdb_grid", [](const std::string& path, const std::string& name) {
+        openvdb::GridBase::Ptr g;
+        {
+            nb::gil_scoped_release release;
+            g = io::read_vdb_grid(path, name);
+        }
+        return Grid{g};
+    }, nb::arg("path"), nb::arg("name"), "One grid by name; the file's other grids are skipped, not read.");
     m.def("write_vdb", [](const std::string& path, const std::vector<Grid>& grids) {
         openvdb::GridCPtrVec v;
         for (const Grid& g : grids) v.push_back(g.ptr);

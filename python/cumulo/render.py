@@ -172,11 +172,7 @@ def _load_density(scene: Scene) -> Grid:
         raise InputError("scene has no volume")
     else:
         path = os.fspath(scene.volume)
-        grids = {g.name: g for g in _core.read_vdb(path)}
-        if scene.grid not in grids:
-            raise IoError(f"{path}: no grid named '{scene.grid}' (grids: "
-                          + ", ".join(f"'{n}'" for n in grids) + ")")
-        g = grids[scene.grid]
+        g = _core.read_vdb_grid(path, scene.grid)  # the file's other grids are not read
         if g.value_type != "float":
             raise InputError(f"{path}: grid '{scene.grid}' holds {g.value_type} values, not float")
     return g

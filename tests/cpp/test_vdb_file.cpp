@@ -173,8 +173,75 @@ TEST_F(VdbFile, TruncatedCopiesAreIoErrorsNamingThePath)
             const std::string path = write(stem + "_" + tag + ".vdb", bytes.substr(0, len));
             const std::string msg = io_error_of([&] { read_vdb(path); }, path);
             EXPECT_TRUE(contains(msg, path)) << msg;
+            // The one-grid read that renders use sees it too.
+            const std::string name = read_vdb(f)[0]->getName();
+            const std::string msg1 = io_error_of([&] { read_vdb_grid(path, name); }, path + " " + name);
+            EXPECT_TRUE(contains(msg1, path)) << msg1;
         }
     }
+}
+
+namespace {
+
+/// A fog grid of about @a n³ voxels whose values depend on @a seed.
+openvdb::FloatGrid::Ptr filled(const std::string& name, int n, float seed)
+{
+    auto g = openvdb::FloatGrid::create(0.f);
+    g->setName(name);
+    auto acc = g->getAccessor();
+    for (int x = 0; x < n; ++x)
+        for (int y = 0; y < n; ++y)
+            for (int z = 0; z < n; ++z) acc.setValue(openvdb::Coord(x, y, z), seed + 1e-3f * float(x * n * n + y * n + z));
+    return g;
+}
+
+} // namespace
+
+TEST_F(VdbFile, OneGridIsReadWithoutDecodingTheOthers)
+{
+    // Three grids of similar size: density, vel (vectors), temperature.
+    auto density = filled("density", 40, 1.f), temperature = filled("temperature", 40, 3.f);
+    auto vel = openvdb::Vec3fGrid::create(openvdb::Vec3f(0.f));
+    vel->setName("vel");
+    vel->tree().topologyUnion(density->tree());
+    const std::string path = (dir_ / "pyro.vdb").string();
+    write_vdb(path, {density, vel, temperature});
+    for (const auto& [name, want] : {std::pair{"density", density}, std::pair{"temperature", temperature}}) {
+        auto g = openvdb::gridPtrCast<openvdb::FloatGrid>(read_vdb_grid(path, name));
+        ASSERT_TRUE(g) << name;
+        EXPECT_EQ(g->getName(), name);
+        EXPECT_EQ(cumulo::model::content_hash(*g), cumulo::model::content_hash(*want)) << name;
+    }
+    // Cut inside the first grid: every grid of the file is refused (the
+    // descriptors after it cannot be read). Cut inside the last: the first
+    // is whole and reads; the last is refused.
+    const std::string bytes = slurp(path);
+    const std::string early = write("early.vdb", bytes.substr(0, bytes.size() / 6));
+    for (const char* name : {"density", "vel", "temperature"}) {
+        const std::string msg = io_error_of([&] { read_vdb_grid(early, name); }, std::string("early ") + name);
+        EXPECT_TRUE(contains(msg, early)) << msg;
+    }
+    const std::string late = write("late.vdb", bytes.substr(0, bytes.size() - 100));
+    auto first = openvdb::gridPtrCast<openvdb::FloatGrid>(read_vdb_grid(late, "density"));
+    ASSERT_TRUE(first);
+    EXPECT_EQ(cumulo::model::content_hash(*first), cumulo::model::content_hash(*density));
+    const std::string msg = io_error_of([&] { read_vdb_grid(late, "temperature"); }, "late temperature");
+    EXPECT_TRUE(contains(msg, late)) << msg;
+}
+
+TEST_F(VdbFile, InstancedGridIsReadWithItsTree)
+{
+    // A grid sharing another's tree is written as an instance (no tree of
+    // its own): reading it alone must still give the values.
+    auto density = filled("density", 20, 1.f);
+    openvdb::GridBase::Ptr alias = density->copyGrid();  // shares the tree
+    alias->setName("density_alias");
+    const std::string path = (dir_ / "instanced.vdb").string();
+    write_vdb(path, {density, alias});
+    auto g = openvdb::gridPtrCast<openvdb::FloatGrid>(read_vdb_grid(path, "density_alias"));
+    ASSERT_TRUE(g);
+    EXPECT_EQ(g->getName(), "density_alias");
+    EXPECT_EQ(cumulo::model::content_hash(*g), cumulo::model::content_hash(*density));
 }
 
 TEST_F(VdbFile, TextFileIsNotAVdb)

@@ -18,8 +18,12 @@ void initialize();
 /// @throw IoError missing file, not a VDB, truncated or corrupt data
 openvdb::GridPtrVec read_vdb(const std::string& path);
 
-/// One grid by name. @throw IoError also when no grid has that name; the
-/// message lists the names the file has.
+/// One grid by name (the first of that name), read as read_vdb reads it but
+/// without decoding the file's other grids: they are skipped by the offsets
+/// their descriptors hold (a Houdini pyro cache's vel, temperature, ... are
+/// not read to render its density). A truncated file still fails here.
+/// @throw IoError also when no grid has that name; the message lists the
+///        names the file has.
 openvdb::GridBase::Ptr read_vdb_grid(const std::string& path, const std::string& name);
 
 /// Writes the grids to @a path atomically: to a temporary name in the same

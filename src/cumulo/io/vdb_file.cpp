@@ -4,6 +4,7 @@
 #include "cumulo/io/atomic_file.h"
 #include "cumulo/error.h"
 
+#include <openvdb/io/GridDescriptor.h>
 #include <openvdb/io/Stream.h>
 #include <openvdb/points/PointDataGrid.h>
 
@@ -46,6 +47,74 @@ std::string clean(const std::string& what)
 
 } // namespace
 
+namespace {
+
+/// OpenVDB readers leave a read past the end of a truncated file to the
+/// stream's state, and fill what they could not read with nothing; the
+/// voxel count OpenVDB writes with each grid (Houdini's files lack it)
+/// shows what came back short.
+void check_voxel_count(const std::string& path, const openvdb::GridBase& g)
+{
+    auto count = g.getMetadata<openvdb::Int64Metadata>(openvdb::GridBase::META_FILE_VOXEL_COUNT);
+    if (count && openvdb::Index64(count->value()) != g.activeVoxelCount())
+        throw IoError(file_message(path, "truncated or corrupt VDB file: grid '" + g.getName() + "' has " +
+                                             std::to_string(g.activeVoxelCount()) + " of its " +
+                                             std::to_string(count->value()) + " voxels"));
+}
+
+[[noreturn]] void rethrow_as_io_error(const std::string& path, const std::exception& e)
+{
+    const std::string msg = clean(e.what());
+    if (msg.find("not a VDB file") != std::string::npos || msg.find("magic") != std::string::npos)
+        throw IoError(file_message(path, "not a VDB file"));
+    throw IoError(file_message(path, "unreadable or truncated VDB file (" + msg + ")"));
+}
+
+/// io::Stream's sequential read of a file, for one grid: the others are
+/// skipped by the end offsets their descriptors hold instead of decoded.
+/// Archive's protected readers do the reading (header, metadata, grid count,
+/// descriptors, the grid), in Stream's order. A file without grid offsets,
+/// or a wanted grid that is an instance of another (its tree is elsewhere),
+/// is left to the full Stream read (found = false, fallback = true).
+class OneGridReader : public openvdb::io::Archive {
+public:
+    openvdb::GridBase::Ptr read(std::istream& is, const std::string& name, std::vector<std::string>& names,
+                                bool& fallback)
+    {
+        fallback = false;
+        readHeader(is);
+        if (!inputHasGridOffsets()) { fallback = true; return nullptr; }
+        openvdb::io::StreamMetadata::Ptr meta(new openvdb::io::StreamMetadata);
+        openvdb::io::setStreamMetadataPtr(is, meta, /*transfer=*/false);
+        openvdb::io::setVersion(is, libraryVersion(), fileVersion());
+        openvdb::io::setDataCompression(is, compression());
+        openvdb::MetaMap file_meta;
+        file_meta.readMeta(is);
+        const std::int32_t count = readGridCount(is);
+        for (std::int32_t i = 0; i < count; ++i) {
+            openvdb::io::GridDescriptor gd;
+            gd.read(is);
+            if (!is) return nullptr;  // past the end: the caller reports it
+            names.push_back(gd.gridName());
+            if (gd.gridName() != name) {
+                gd.seekToEnd(is);
+                continue;
+            }
+            if (gd.isInstance() || !openvdb::GridBase::isRegistered(gd.gridType())) {
+                fallback = true;  // Stream's read explains an unknown type
+                return nullptr;
+            }
+            openvdb::GridBase::Ptr grid = openvdb::GridBase::createGrid(gd.gridType());
+            grid->setSaveFloatAsHalf(gd.saveFloatAsHalf());
+            Archive::readGrid(grid, gd, is);
+            return grid;
+        }
+        return nullptr;
+    }
+};
+
+} // namespace
+
 openvdb::GridPtrVec read_vdb(const std::string& path)
 {
     initialize();
@@ -66,33 +135,42 @@ openvdb::GridPtrVec read_vdb(const std::string& path)
     } catch (const Error&) {
         throw;
     } catch (const std::exception& e) {
-        const std::string msg = clean(e.what());
-        if (msg.find("not a VDB file") != std::string::npos || msg.find("magic") != std::string::npos)
-            throw IoError(file_message(path, "not a VDB file"));
-        throw IoError(file_message(path, "unreadable or truncated VDB file (" + msg + ")"));
+        rethrow_as_io_error(path, e);
     }
-    // OpenVDB reads past the end of a truncated file without complaint
-    // (the tail comes back empty), so check what it wrote about each grid:
-    // the voxel count and the file size it implies.
-    for (const auto& g : grids) {
-        auto count = g->getMetadata<openvdb::Int64Metadata>(openvdb::GridBase::META_FILE_VOXEL_COUNT);
-        if (count && openvdb::Index64(count->value()) != g->activeVoxelCount())
-            throw IoError(file_message(path, "truncated or corrupt VDB file: grid '" + g->getName() +
-                                                 "' has " + std::to_string(g->activeVoxelCount()) +
-                                                 " of its " + std::to_string(count->value()) + " voxels"));
-    }
+    for (const auto& g : grids) check_voxel_count(path, *g);
     return grids;
 }
 
 openvdb::GridBase::Ptr read_vdb_grid(const std::string& path, const std::string& name)
 {
-    openvdb::GridPtrVec grids = read_vdb(path);
-    std::string names;
-    for (const auto& g : grids) {
-        if (g->getName() == name) return g;
-        names += (names.empty() ? "" : ", ") + std::string("'") + g->getName() + "'";
+    initialize();
+    check_readable(path);
+    openvdb::GridBase::Ptr grid;
+    std::vector<std::string> names;
+    bool fallback = false;
+    try {
+        std::ifstream in(path, std::ios::binary);
+        if (!in) throw IoError(file_message(path, "cannot open for reading"));
+        grid = OneGridReader().read(in, name, names, fallback);
+        if (in.fail()) throw IoError(file_message(path, "truncated VDB file (read past its end)"));
+    } catch (const Error&) {
+        throw;
+    } catch (const std::exception& e) {
+        rethrow_as_io_error(path, e);
     }
-    throw IoError(file_message(path, "no grid named '" + name + "' (grids: " + names + ")"));
+    if (fallback) {
+        names.clear();
+        for (const auto& g : read_vdb(path)) {
+            if (g->getName() == name) return g;
+            names.push_back(g->getName());
+        }
+    } else if (grid) {
+        check_voxel_count(path, *grid);
+        return grid;
+    }
+    std::string list;
+    for (const auto& n : names) list += (list.empty() ? "" : ", ") + std::string("'") + n + "'";
+    throw IoError(file_message(path, "no grid named '" + name + "' (grids: " + list + ")"));
 }
 
 void write_vdb(const std::string& path, const openvdb::GridCPtrVec& grids,
