@@ -167,7 +167,7 @@ def cumulo_camera(pos, aim, w: int, h: int):
 
 
 def render_cumulo(rho: np.ndarray, vs: float, res: Tuple[int, int], K: float, steps: Sequence[float],
-                  dsm_step: float = 0.5, frustum_res: int = 256, ss: int = 1, g: float = 0.0) -> Dict:
+                  dsm_step: float = 1.0, frustum_res: int = 256, ss: int = 1, g: float = 0.0) -> Dict:
     """cumulo at each march step (in voxels). Returns the volume/DSM times and,
     per step, the linear RGB (H, W, 3), alpha (H, W) and render seconds. With
     ss > 1 the frame is rendered ss times larger and box-filtered down (the
@@ -412,7 +412,7 @@ def write_images(out_dir: Path, tag: str, cum_rgb: np.ndarray, alpha: np.ndarray
 # Driver
 # --------------------------------------------------------------------------
 
-def run(res=(160, 100), n=64, spp=4096, passes=8, K=4.0, steps=(1.0, 0.25), dsm_step=0.5,
+def run(res=(160, 100), n=64, spp=4096, passes=8, K=4.0, steps=(1.0, 0.25), dsm_step=1.0,
         frustum_res=256, ss=1, variant=None, max_depth=2, seed=0, g=0.0) -> Dict:
     """Renders both and compares; returns every number (no printing)."""
     mi, variant = setup_mitsuba(variant)
@@ -490,7 +490,7 @@ def main(argv=None) -> int:
     ap.add_argument("--passes", type=int, default=8, help="independent Mitsuba passes (for the error)")
     ap.add_argument("--K", type=float, default=4.0, help="extinction per unit density per world unit")
     ap.add_argument("--step", type=float, nargs="+", default=[1.0, 0.25], help="cumulo march steps (voxels)")
-    ap.add_argument("--dsm-step", type=float, default=0.5, help="cumulo DSM step (voxels)")
+    ap.add_argument("--dsm-step", type=float, default=1.0, help="cumulo DSM step (voxels)")
     ap.add_argument("--frustum-res", type=int, default=256)
     ap.add_argument("--ss", type=int, default=1, help="cumulo supersampling per axis (pixel-area average)")
     ap.add_argument("--variant", default=None, help="Mitsuba variant (default llvm_ad_rgb, else scalar_rgb)")

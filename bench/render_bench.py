@@ -73,7 +73,7 @@ def read_exr(path):
 
 
 # (label, DSM resolution, dsm_step, step): the default first.
-ACCURACY = [("256³ (default)", None, None, None), ("256³", "256 256 256", "1", None),
+ACCURACY = [("256³ (default)", None, None, None), ("256³", "256 256 256", "0.5", None),
             ("384³", "384 384 384", "1", None), ("512³", "512 512 512", "1", None),
             ("256³ (default)", None, None, "2")]
 
@@ -150,7 +150,7 @@ def main() -> int:
         print("| renderer | settings | wall (whole command) |")
         print("|---|---|---|")
         print(f"| vdb_render | defaults: step 1 voxel, shadow step 3 voxels | {t_vr:.2f} s |")
-        print(f"| cumulo render | defaults: step 1 voxel, DSM 256³ frustum, DSM step ½ voxel | {t_cu:.2f} s |")
+        print(f"| cumulo render | defaults: step 1 voxel, DSM 256³ frustum, DSM step 1 voxel | {t_cu:.2f} s |")
         print(f"| cumulo render | converged reference: step ¼ voxel, DSM 1024²×512, DSM step ¼ voxel | {t_ref:.2f} s |")
         print()
         print(f"| vdb_render | the same at 16x9 (start-up, read, write) | {t_vr_tiny:.2f} s |")
@@ -175,7 +175,7 @@ def main() -> int:
                 scene_xml(x, vdb, o, w, h, [key_light(extra)], settings=st)
                 t_a = min(run(CUMULO + ["render", x, "--quiet"])[0] for _ in range(2))
                 r_a, rel_a, _ = compare(o, ref)
-                print(f"| {label} | {dsm_step or '½'} voxel | {step or '1'} voxel | {t_a:.2f} s | {r_a:.4f} | "
+                print(f"| {label} | {dsm_step or '1'} voxel | {step or '1'} voxel | {t_a:.2f} s | {r_a:.4f} | "
                       f"{rel_a.mean() * 100:.2f} % / {np.percentile(rel_a, 95) * 100:.2f} % |")
             print()
         if a.skip_production:

@@ -114,7 +114,7 @@ class RenderSettings:
     phase_g: float = 0.0
     seed: int = 1
     jitter: bool = True
-    dsm_step: float = 0.5             # DSM accumulation step, density voxels
+    dsm_step: float = 1.0             # DSM accumulation step, density voxels
     dsm_cache: Optional[str] = None   # folder; unchanged DSMs are read back
     half: bool = True                 # EXR colour as half
     background: Vec3 = (0.0, 0.0, 0.0)  # PNG preview background (linear)

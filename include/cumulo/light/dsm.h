@@ -20,8 +20,11 @@
 namespace cumulo::light {
 
 struct DsmOptions {
-    /// March step in density voxels (accuracy of the accumulation).
-    double step_voxels = 0.5;
+    /// March step in density voxels (accuracy of the accumulation). One
+    /// voxel: ½ gave the same maps within the brute-force tests' error and
+    /// the same image (bench: mean 0.9906 vs 0.9908 of converged) for twice
+    /// the samples (BENCHMARKS.md).
+    double step_voxels = 1.0;
     /// Folder for cached DSMs; "" = no cache.
     std::string cache_dir;
 };
