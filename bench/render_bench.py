@@ -75,7 +75,8 @@ def read_exr(path):
 # (label, DSM resolution, dsm_step, step): the default first.
 ACCURACY = [("256³ (default)", None, None, None), ("256³", "256 256 256", "0.5", None),
             ("384³", "384 384 384", "1", None), ("512³", "512 512 512", "1", None),
-            ("256³ (default)", None, None, "2")]
+            ("256³ (default)", None, None, "2"), ("384³", "384 384 384", "1", "2"),
+            ("512³", "512 512 512", "1", "4")]
 
 
 def compare(out, ref):
