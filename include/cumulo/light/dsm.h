@@ -54,8 +54,8 @@ std::uint64_t dsm_key(const render::Volume& volume, const LightDesc& light, cons
 /// renders (its grid and its bricks), estimated without building it, so a
 /// map that cannot fit is refused before minutes of work and an OOM kill.
 /// A frustum map stores only voxels between a column's first and last
-/// density: its full size bounds it, and when that bound exceeds 1 GiB a
-/// coarse build (at most 64 across, 2-voxel steps, ~ms) counts what it
+/// density: its full size bounds it, and when that bound exceeds 64 MiB a
+/// coarse build (at most 48 across, 4-voxel steps, ~2.5 ms) counts what it
 /// stores and is scaled to the real resolution (over-, not under-estimating:
 /// a coarse voxel's border spans several fine ones). A box map: the density
 /// leaves' footprint at the box voxel size. 0 for shadow "none".
