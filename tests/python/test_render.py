@@ -269,6 +269,47 @@ def test_dsm_matches_brute_force(blob_volume, dsm_points, lt, kind):
     assert t_err.mean() <= 0.002
 
 
+def test_box_dsm_stops_where_the_light_is_gone(box):
+    # A box map stops marching toward the light once exp(−dsm_k τ) < 1e-7
+    # (τ_cap = 16.1 / dsm_k, checked every batch of 32 samples or more):
+    # exact where the light is left, and where it is not the light it gives
+    # stays below 1e-7. A point light in the homogeneous box: τ = ρ r.
+    vol = _core.make_volume(box)
+    cap = 0.9
+    k = -np.log(1e-7) / cap
+    P = np.full(3, 23.5 * BOX_VS)  # the box's centre (effective faces 3.5 and 43.5)
+    L = rn.Light("inner", type="point", position=tuple(P), shadow="box", box_voxel_size=BOX_VS, dsm_k=k)
+    desc = L.to_core(1.0)
+    o = _core.DsmOptions()
+    o.step_voxels = 0.25  # a first batch of 32 samples spans 8 voxels: τ 1.0, past the cap
+    dsm = _core.build_dsm(vol, desc, o)
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(8 * BOX_VS, 39 * BOX_VS, (4000, 3))
+    r = np.linalg.norm(pts - P, axis=1)
+    pts = np.ascontiguousarray(pts[r > 3 * BOX_VS], dtype=np.float32)  # away from the cone's apex
+    ref = BOX_RHO * np.linalg.norm(pts - P, axis=1)
+    got = dsm.sample(pts).astype(np.float64)
+    below, above = ref < 0.8 * cap, ref > 2.0 * cap
+    assert below.sum() > 50 and above.sum() > 1000      # both sides are tested
+    # Below the cap the map is the uncapped one (dsm_k 0: no cap) to the bit
+    # (every voxel a lookup there blends is below the cap too).
+    whole = rn.Light("inner", type="point", position=tuple(P), shadow="box", box_voxel_size=BOX_VS, dsm_k=0.0)
+    uncapped = _core.build_dsm(vol, whole.to_core(1.0), o).sample(pts).astype(np.float64)
+    assert np.array_equal(got[below], uncapped[below])
+    assert np.abs(uncapped - ref).max() <= 0.03 * ref.max()  # and both are the analytic depth there
+    assert np.all(got[above] >= 0.9 * cap)               # light there: < exp(−0.9·16.1) = 5e-7
+    assert np.median(got[above] / ref[above]) < 0.8      # the march did stop (not a vacuous cap)
+    light_err = np.abs(np.exp(-k * got) - np.exp(-k * ref))
+    assert light_err[above].max() <= 1e-6
+    # The cap depends on dsm_k, so a box map's cache key does; a frustum
+    # map's does not (it stores the whole depth).
+    other = rn.Light("inner", type="point", position=tuple(P), shadow="box", box_voxel_size=BOX_VS,
+                     dsm_k=2 * k).to_core(1.0)
+    assert _core.dsm_key(vol, desc, o) != _core.dsm_key(vol, other, o)
+    sun = [rn.Light("sun", direction=(0, -1, 0), resolution=(64, 64, 64), dsm_k=kk).to_core(1.0) for kk in (1, 9)]
+    assert _core.dsm_key(vol, sun[0], o) == _core.dsm_key(vol, sun[1], o)
+
+
 @pytest.mark.parametrize("lt", [
     dict(name="sun", direction=(-0.3, -1.0, -0.2), resolution=(320, 320, 320)),
     dict(name="bulb", type="point", position=(5.0, -2.0, 6.0), resolution=(400, 400, 256)),

@@ -7,7 +7,8 @@
 /// frustum ray — more detail near the light. Box grids live at their own
 /// voxel size: the density is resampled to it (resampleToMatch), its interior
 /// activated and dilated so no light leaks at the surface (thesis ch. 4), and
-/// every active voxel marches toward the light. Both are built with TBB and
+/// every active voxel marches toward the light (until its light is below
+/// 1e-7 of the light's own). Both are built with TBB and
 /// are deterministic. A cache folder keyed by a content hash of the density,
 /// the light and the parameters lets unchanged DSMs be read back.
 #pragma once
@@ -47,7 +48,8 @@ struct DeepShadowMap {
 FrustumMap light_frustum(const render::Volume& volume, const LightDesc& light);
 
 /// The cache key: density hash, light geometry and shadow parameters (not
-/// colour, intensity, K or gobo: they do not change the map).
+/// colour, intensity, K or gobo: they do not change the map; a box map's key
+/// has its dsm_k, which sets where its marches stop).
 std::uint64_t dsm_key(const render::Volume& volume, const LightDesc& light, const DsmOptions& options);
 
 /// Rough bytes the DSM of @a light over @a volume holds while a frame

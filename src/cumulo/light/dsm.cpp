@@ -15,6 +15,7 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <limits>
 #include <mutex>
 #include <sstream>
 
@@ -83,13 +84,18 @@ bool clip_to_box(const render::Volume& v, Vec3 p, Vec3 u, float tmax, float& t0,
 /// Σ ρ over samples at index points a + dv·t, t = (q + 0.5)·h for q in
 /// [q0, q1): batches of lookups along the line (vectorised; empty cells read
 /// the background brick, 0, and batches entirely in them are skipped).
-float sum_along(const BrickView& density, Vec3 a, Vec3 dv, float h, long q0, long q1)
+float sum_along(const BrickView& density, Vec3 a, Vec3 dv, float h, long q0, long q1,
+                float limit = std::numeric_limits<float>::infinity())
 {
     constexpr int kBatch = 64;
+    // A march that may stop early starts with batches of 32 samples (a box
+    // DSM's cap is often passed within a few dozen) and doubles them up to
+    // 64; one that may not takes 64 at a time.
+    long batch = limit < std::numeric_limits<float>::infinity() ? 32 : kBatch;
     float t[kBatch], rho[kBatch];
     float sum = 0.f;
-    for (long q = q0; q < q1; q += kBatch) {
-        const int n = int(std::min<long>(kBatch, q1 - q));
+    for (long q = q0; q < q1 && sum < limit; q += batch, batch = std::min<long>(2 * batch, kBatch)) {
+        const int n = int(std::min<long>(batch, q1 - q));
         for (int k = 0; k < n; ++k) t[k] = (float(q + k) + 0.5f) * h;
         if (!density.any_occupied_along(a, dv, t, n)) continue;  // would add 0
         density.along(a, dv, t, rho, n);
@@ -123,8 +129,10 @@ void clip_to_cells(const BrickView& b, Vec3 a, Vec3 dv, float m, long& qa, long&
     if (q1 < double(qb)) qb = std::max(qa, long(q1));
 }
 
-/// ∫ρ ds from X toward the light (midpoint rule, fixed step).
-float optical_depth(const render::Volume& v, const BrickView& density, const LightDesc& light, Vec3 X, float step)
+/// ∫ρ ds from X toward the light (midpoint rule, fixed step); the march may
+/// stop once the depth passes @a cap (the result is then ≥ cap).
+float optical_depth(const render::Volume& v, const BrickView& density, const LightDesc& light, Vec3 X, float step,
+                    float cap = std::numeric_limits<float>::infinity())
 {
     Vec3 u;
     float tmax;
@@ -142,7 +150,18 @@ float optical_depth(const render::Volume& v, const BrickView& density, const Lig
     const float ds = (t1 - t0) / float(n);
     // Index-space line through the clipped segment, parameter in steps.
     const Vec3 a = v.world_to_index.point(X + u * t0), dv = v.world_to_index.vector(u * ds);
-    return sum_along(density, a, dv, 1.f, 0, n) * ds;
+    return sum_along(density, a, dv, 1.f, 0, n, cap / ds) * ds;
+}
+
+/// The optical depth past which a box DSM stops marching: where the light's
+/// own exp(−dsm_k·τ) is below 1e-7, under the smallest value a half-float
+/// EXR holds (6e-8). An interior light is local by design (the thesis's
+/// dsm_k 3–24), and most of a box map's voxels lie deep in the cloud, far
+/// past that: their marches toward the light are what the cap saves. It
+/// depends on dsm_k, so box maps' cache key includes it.
+float box_tau_cap(const LightDesc& light)
+{
+    return light.dsm_k > 0.0 ? float(-std::log(1e-7) / light.dsm_k) : std::numeric_limits<float>::infinity();
 }
 
 DeepShadowMap build_frustum(const render::Volume& v, const LightDesc& light, const DsmOptions& opt)
@@ -321,13 +340,14 @@ DeepShadowMap build_box(const render::Volume& v, const LightDesc& light, const D
     auto grid = box_topology(v, b);
     const openvdb::math::Transform::Ptr xform = grid->transformPtr();
     const float step = float(opt.step_voxels * v.voxel_size);
+    const float cap = box_tau_cap(light);
     const BrickView& density = v.view();
     openvdb::tree::LeafManager<openvdb::FloatTree> leaves(grid->tree());
     leaves.foreach([&](openvdb::FloatTree::LeafNodeType& leaf, size_t) {
         for (auto it = leaf.beginValueAll(); it; ++it) {
             if (!it.isValueOn()) { it.setValue(0.f); continue; }
             const openvdb::Vec3d w = xform->indexToWorld(it.getCoord());
-            it.setValue(optical_depth(v, density, light, Vec3{float(w.x()), float(w.y()), float(w.z())}, step));
+            it.setValue(optical_depth(v, density, light, Vec3{float(w.x()), float(w.y()), float(w.z())}, step, cap));
         }
     });
     dsm.grid = grid;  // finish() derives world_to_index from its transform
@@ -365,7 +385,10 @@ std::uint64_t dsm_key(const render::Volume& volume, const LightDesc& light, cons
     h.add(int(light.shadow));
     for (int a = 0; a < 3; ++a) { h.add(light.position[a]); h.add(light.direction[a]); h.add(light.frustum_resolution[a]); }
     if (light.type == LightType::Spot) h.add(light.cone_degrees);
-    if (light.shadow == ShadowGrid::Box) h.add(box_voxel(volume, light));
+    if (light.shadow == ShadowGrid::Box) {
+        h.add(box_voxel(volume, light));
+        h.add(double(box_tau_cap(light)));
+    }
     h.add(options.step_voxels);
     return h.h;
 }
