@@ -154,8 +154,8 @@ float optical_depth(const render::Volume& v, const BrickView& density, const Lig
 }
 
 /// The optical depth past which a box DSM stops marching: where the light's
-/// own exp(−dsm_k·τ) is below 1e-7, under the smallest value a half-float
-/// EXR holds (6e-8). An interior light is local by design (the thesis's
+/// own exp(−dsm_k·τ) is below 1e-7, about the smallest value a half-float
+/// EXR holds (6e-8) and 1e-5 of half's resolution at 1. An interior light is local by design (the thesis's
 /// dsm_k 3–24), and most of a box map's voxels lie deep in the cloud, far
 /// past that: their marches toward the light are what the cap saves. It
 /// depends on dsm_k, so box maps' cache key includes it.
