@@ -221,7 +221,7 @@ def _check_frame_memory(vol, cam, lights, descs, opts) -> None:
     nch = 4 + 3 * len(lights) + 1
     total = float(cam.width) * cam.height * nch * 4 * 1.2
     what = f"an image of {cam.width}x{cam.height} with {nch} channels"
-    advice = "lower the resolution"
+    advice = "lower the image resolution"
     maps = [(_core.estimate_dsm_bytes(vol, d, opts), L) for L, d in zip(lights, descs)]
     big, L = max(maps, key=lambda m: m[0])
     if big > 0:

@@ -14,6 +14,7 @@
 #include <openvdb/points/PointDataGrid.h>
 
 #include <algorithm>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -196,6 +197,54 @@ openvdb::FloatGrid::Ptr filled(const std::string& name, int n, float seed)
 }
 
 } // namespace
+
+TEST_F(VdbFile, OneGridReadEqualsTheFullReadOnEverySharedFile)
+{
+    // Houdini, Gaffer and OIIO files (half-float, level set, points): the
+    // one-grid read gives the grid the whole-file read does.
+    for (const std::string& f : shared_vdb_files())
+        for (const auto& whole : read_vdb(f)) {
+            openvdb::GridBase::Ptr one;
+            ASSERT_NO_THROW(one = read_vdb_grid(f, whole->getName())) << f;
+            EXPECT_EQ(one->type(), whole->type()) << f;
+            EXPECT_EQ(one->activeVoxelCount(), whole->activeVoxelCount()) << f;
+            EXPECT_EQ(one->saveFloatAsHalf(), whole->saveFloatAsHalf()) << f;
+            EXPECT_EQ(one->memUsage(), whole->memUsage()) << f;
+            auto a = openvdb::gridPtrCast<openvdb::FloatGrid>(one), b = openvdb::gridPtrCast<openvdb::FloatGrid>(whole);
+            if (a && b) EXPECT_EQ(cumulo::model::content_hash(*a), cumulo::model::content_hash(*b)) << f;
+        }
+}
+
+TEST_F(VdbFile, CorruptGridOffsetIsAnErrorNotALoop)
+{
+    // A descriptor whose end offset points back at itself would make a
+    // skipping reader read it forever; past the file's end, read garbage.
+    auto density = filled("density", 20, 1.f), temperature = filled("temperature", 20, 3.f);
+    const std::string path = (dir_ / "two.vdb").string();
+    write_vdb(path, {density, temperature});
+    const std::string bytes = slurp(path);
+    // The first descriptor follows the header: its name, type and instance
+    // parent (empty: a 4-byte length) strings, then three int64 offsets
+    // (grid, block, end).
+    const size_t name_at = bytes.find("density");
+    ASSERT_NE(name_at, std::string::npos);
+    const std::string type = openvdb::FloatGrid::gridType();
+    const size_t type_at = bytes.find(type, name_at);
+    ASSERT_NE(type_at, std::string::npos);
+    const size_t offsets = type_at + type.size() + 4;
+    std::int64_t end = 0;
+    std::memcpy(&end, &bytes[offsets + 16], sizeof end);
+    ASSERT_GT(end, std::int64_t(offsets));  // the layout is as read here
+    ASSERT_LT(end, std::int64_t(bytes.size()));
+    for (const std::int64_t bad : {std::int64_t(0), std::int64_t(bytes.size()) * 4}) {
+        std::string broken = bytes;
+        std::memcpy(&broken[offsets + 16], &bad, sizeof bad);  // the end offset
+        const std::string p = write("broken.vdb", broken);
+        const std::string msg = io_error_of([&] { read_vdb_grid(p, "temperature"); }, "corrupt offset");
+        EXPECT_TRUE(contains(msg, p)) << msg;
+        EXPECT_TRUE(contains(msg, "grid 'density' ends at byte " + std::to_string(bad))) << msg;
+    }
+}
 
 TEST_F(VdbFile, OneGridIsReadWithoutDecodingTheOthers)
 {

@@ -342,7 +342,7 @@ def test_shadow_maps_too_large_together_are_refused_before_any_is_built(blob, bl
     sun = rn.Light("sun0", direction=(-0.3, -1.0, -0.2), resolution=(r, r, r))
     one = _core.estimate_dsm_bytes(blob_volume, sun.to_core(1.0), _core.DsmOptions())
     assert one < 0.5 * 0.75 * avail
-    n = int(0.75 * avail / one) + 1
+    n = int(np.ceil(1.5 * 0.75 * avail / one))  # half again over the limit: memory freed meanwhile cannot let it by
     assert 3 <= n <= 64
     lights = [rn.Light(f"sun{i}", direction=(-0.3, -1.0, -0.2), resolution=(r, r, r)) for i in range(n)]
     cache = tmp_path / "cache"

@@ -14,6 +14,7 @@
 #include <fstream>
 #include <mutex>
 #include <sstream>
+#include <stdexcept>
 #include <unistd.h>
 
 namespace fs = std::filesystem;
@@ -70,16 +71,26 @@ void check_voxel_count(const std::string& path, const openvdb::GridBase& g)
     throw IoError(file_message(path, "unreadable or truncated VDB file (" + msg + ")"));
 }
 
+/// A file whose descriptors or data do not add up (the message says how).
+struct Damaged : std::runtime_error {
+    using std::runtime_error::runtime_error;
+};
+
 /// io::Stream's sequential read of a file, for one grid: the others are
 /// skipped by the end offsets their descriptors hold instead of decoded.
 /// Archive's protected readers do the reading (header, metadata, grid count,
-/// descriptors, the grid), in Stream's order. A file without grid offsets,
-/// or a wanted grid that is an instance of another (its tree is elsewhere),
-/// is left to the full Stream read (found = false, fallback = true).
+/// descriptors, the grid), in Stream's order. Every offset is checked
+/// against the file before it is followed (a truncated file's next
+/// descriptor would be read from past its end, a corrupt one's could send
+/// the loop backwards), and the wanted grid must end where its descriptor
+/// says. A file without grid offsets, or a wanted grid that is an instance
+/// of another (its tree is elsewhere), is left to the full Stream read
+/// (fallback = true). A grid of a type this build does not know makes
+/// OpenVDB's descriptor read throw, wanted or not, as Stream's would.
 class OneGridReader : public openvdb::io::Archive {
 public:
-    openvdb::GridBase::Ptr read(std::istream& is, const std::string& name, std::vector<std::string>& names,
-                                bool& fallback)
+    openvdb::GridBase::Ptr read(std::istream& is, std::int64_t file_size, const std::string& name,
+                                std::vector<std::string>& names, bool& fallback)
     {
         fallback = false;
         readHeader(is);
@@ -92,21 +103,30 @@ public:
         file_meta.readMeta(is);
         const std::int32_t count = readGridCount(is);
         for (std::int32_t i = 0; i < count; ++i) {
+            if (is.peek() == std::char_traits<char>::eof())
+                throw Damaged("truncated VDB file: it ends before grid " + std::to_string(i + 1) + " of " +
+                              std::to_string(count));
+            const std::int64_t at = std::int64_t(is.tellg());
             openvdb::io::GridDescriptor gd;
             gd.read(is);
             if (!is) return nullptr;  // past the end: the caller reports it
+            if (gd.getEndPos() <= at || gd.getEndPos() > file_size)
+                throw Damaged("truncated or corrupt VDB file: grid '" + gd.gridName() + "' ends at byte " +
+                              std::to_string(gd.getEndPos()) + " of a " + std::to_string(file_size) +
+                              "-byte file");
             names.push_back(gd.gridName());
             if (gd.gridName() != name) {
                 gd.seekToEnd(is);
                 continue;
             }
-            if (gd.isInstance() || !openvdb::GridBase::isRegistered(gd.gridType())) {
-                fallback = true;  // Stream's read explains an unknown type
-                return nullptr;
-            }
+            if (gd.isInstance()) { fallback = true; return nullptr; }
             openvdb::GridBase::Ptr grid = openvdb::GridBase::createGrid(gd.gridType());
             grid->setSaveFloatAsHalf(gd.saveFloatAsHalf());
             Archive::readGrid(grid, gd, is);
+            if (is && std::int64_t(is.tellg()) != gd.getEndPos())
+                throw Damaged("corrupt VDB file: grid '" + name + "' decoded to byte " +
+                              std::to_string(std::int64_t(is.tellg())) + ", its descriptor says " +
+                              std::to_string(gd.getEndPos()));
             return grid;
         }
         return nullptr;
@@ -151,10 +171,12 @@ openvdb::GridBase::Ptr read_vdb_grid(const std::string& path, const std::string&
     try {
         std::ifstream in(path, std::ios::binary);
         if (!in) throw IoError(file_message(path, "cannot open for reading"));
-        grid = OneGridReader().read(in, name, names, fallback);
+        grid = OneGridReader().read(in, std::int64_t(fs::file_size(path)), name, names, fallback);
         if (in.fail()) throw IoError(file_message(path, "truncated VDB file (read past its end)"));
     } catch (const Error&) {
         throw;
+    } catch (const Damaged& e) {
+        throw IoError(file_message(path, e.what()));
     } catch (const std::exception& e) {
         rethrow_as_io_error(path, e);
     }
