@@ -315,7 +315,9 @@ def test_box_dsm_stops_where_the_light_is_gone(box):
     dict(name="bulb", type="point", position=(5.0, -2.0, 6.0), resolution=(400, 400, 256)),
     dict(name="inner", type="point", position=(0.33, 0.22, -0.14), shadow="box", box_voxel_size=VS_BLOB / 4),
     dict(name="inner", type="point", position=(0.33, 0.22, -0.14), shadow="box", box_voxel_size=VS_BLOB),
-], ids=["distant-frustum", "point-frustum", "box-fine", "box"])
+    dict(name="inner", type="point", position=(0.33, 0.22, -0.14), shadow="box"),
+    dict(name="inner", type="point", position=(0.33, 0.22, -0.14), shadow="box", box_voxel_size=8 * VS_BLOB),
+], ids=["distant-frustum", "point-frustum", "box-fine", "box", "box-default", "box-coarse"])
 def test_dsm_memory_estimate_follows_what_is_stored(blob_volume, lt):
     # The estimate (refusing a map before it is built) is per stored voxel:
     # 4 bytes of value, ~6 of bricks, the build's parts. Frustums this size
@@ -324,7 +326,10 @@ def test_dsm_memory_estimate_follows_what_is_stored(blob_volume, lt):
     desc = rn.Light(**lt).to_core(1.0)
     est = _core.estimate_dsm_bytes(blob_volume, desc, _core.DsmOptions())
     stored = _core.build_dsm(blob_volume, desc, _core.DsmOptions()).grid.active_voxel_count
-    assert 8.0 * stored <= est <= 40.0 * stored, (est, stored)
+    assert 8.0 * stored <= est, (est, stored)  # never well under
+    # ... nor far over, but for coarse box voxels, whose maps are small by
+    # construction (the estimate is then the cloud's box in box voxels).
+    assert est <= 40.0 * stored or est <= 2**20, (est, stored)
     if lt.get("shadow") != "box":
         assert est < 0.5 * np.prod(lt["resolution"]) * 16.0  # not the full map's bound
 

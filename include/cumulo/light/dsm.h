@@ -60,7 +60,9 @@ std::uint64_t dsm_key(const render::Volume& volume, const LightDesc& light, cons
 /// coarse build (at most 48 across, 4-voxel steps, ~2.5 ms) counts what it
 /// stores and is scaled to the real resolution (over-, not under-estimating:
 /// a coarse voxel's border spans several fine ones). A box map: the density
-/// leaves' footprint at the box voxel size. 0 for shadow "none".
+/// leaves' footprint at the box voxel size, or for box voxels over two
+/// density voxels the cloud's box in box voxels (an upper bound; such maps
+/// are small). 0 for shadow "none".
 double estimate_dsm_bytes(const render::Volume& volume, const LightDesc& light, const DsmOptions& options);
 
 /// Builds (or loads from the cache) the DSM of @a light over @a volume.

@@ -403,10 +403,10 @@ double estimate_dsm_bytes(const render::Volume& volume, const LightDesc& light, 
     // Bytes per stored voxel at the build's peak, measured on the bench
     // cloud (256³ to 1024³ frustums, box voxels of 2 to ½ density voxels):
     // leaf values (4), apron bricks (9³/8³ · 4 = 5.7, more in partly filled
-    // cells) and the build's parts: frustum 10–20, box 15 (its topology is
-    // kept for the next box light). The estimates came out 0.9–1.3× the
-    // measured peaks with 16.
-    constexpr double kFrustumBytes = 16.0, kBoxBytes = 16.0;
+    // cells) and the build's parts: frustum 10–20, box 15–21 (its topology
+    // is kept for the next box light). The estimates came out 0.9–1.3× the
+    // measured peaks for frustums with 16, 1.0–1.5× for boxes with 20.
+    constexpr double kFrustumBytes = 16.0, kBoxBytes = 20.0;
     if (light.shadow == ShadowGrid::None) return 0.0;
     if (light.shadow == ShadowGrid::Frustum) {
         const int* res = light.frustum_resolution;
@@ -427,10 +427,15 @@ double estimate_dsm_bytes(const render::Volume& volume, const LightDesc& light, 
     }
     const double b = box_voxel(volume, light);
     if (!(b > 0.0) || !std::isfinite(b)) return 0.0;  // build_box refuses it
+    // The cloud's box in box voxels, with the leaf-overlap margin and the
+    // dilation on each side: an upper bound, and the estimate for box voxels
+    // over two density voxels (small maps by construction, where the
+    // dilation's shell is most of the map).
     double bound = 1.0;
-    for (int a = 0; a < 3; ++a) bound *= (volume.hi[a] - volume.lo[a]) / b + 5.0;
-    // Every box voxel a density leaf or tile overlaps, plus the dilation
-    // (a quarter more: generous for box voxels near the density's size).
+    for (int a = 0; a < 3; ++a) bound *= (volume.hi[a] - volume.lo[a]) / b + 12.0;
+    if (volume.voxel_size / b < 0.45) return bound * kBoxBytes;  // (two voxels, the default, is finer)
+    // Finer: every box voxel a density leaf or tile overlaps, plus the
+    // dilation (a quarter more).
     const auto& tree = volume.grid->tree();
     double covered = double(tree.leafCount()) * 512.0;
     auto tile = tree.cbeginValueOn();
