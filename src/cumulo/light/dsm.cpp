@@ -176,8 +176,9 @@ DeepShadowMap build_frustum(const render::Volume& v, const LightDesc& light, con
 
     // Blocks of kB×kB columns; each block also sweeps a one-column border so
     // a voxel is stored wherever a trilinear lookup around density might
-    // reach it (the border costs (kB+2)²/kB², 1.27× at 16).
-    constexpr int kB = 16, kC = kB + 2;
+    // reach it (the border costs (kB+2)²/kB²: 1.13× at 32, 1.27× at 16;
+    // 32 builds a 384³ map ~15 % faster, the same map).
+    constexpr int kB = 32, kC = kB + 2;
     const int bx = (F.nx + kB - 1) / kB, by = (F.ny + kB - 1) / kB;
     std::vector<openvdb::FloatGrid::Ptr> parts(size_t(bx) * by);
     tbb::parallel_for(tbb::blocked_range2d<int>(0, by, 1, 0, bx, 1), [&](const tbb::blocked_range2d<int>& r) {
