@@ -46,10 +46,6 @@ std::string clean(const std::string& what)
     return s;
 }
 
-} // namespace
-
-namespace {
-
 /// OpenVDB readers leave a read past the end of a truncated file to the
 /// stream's state, and fill what they could not read with nothing; the
 /// voxel count OpenVDB writes with each grid (Houdini's files lack it)

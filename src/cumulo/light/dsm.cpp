@@ -155,10 +155,11 @@ float optical_depth(const render::Volume& v, const BrickView& density, const Lig
 
 /// The optical depth past which a box DSM stops marching: where the light's
 /// own exp(−dsm_k·τ) is below 1e-7, about the smallest value a half-float
-/// EXR holds (6e-8) and 1e-5 of half's resolution at 1. An interior light is local by design (the thesis's
-/// dsm_k 3–24), and most of a box map's voxels lie deep in the cloud, far
-/// past that: their marches toward the light are what the cap saves. It
-/// depends on dsm_k, so box maps' cache key includes it.
+/// EXR holds (6e-8) and a ten-thousandth of a half's step at 1. An interior
+/// light is local by design (the thesis's dsm_k 3–24), and most of a box
+/// map's voxels lie deep in the cloud, far past that: their marches toward
+/// the light are what the cap saves. It depends on dsm_k, so box maps'
+/// cache key includes it.
 float box_tau_cap(const LightDesc& light)
 {
     return light.dsm_k > 0.0 ? float(-std::log(1e-7) / light.dsm_k) : std::numeric_limits<float>::infinity();

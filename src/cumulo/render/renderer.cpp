@@ -81,7 +81,7 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
     channels.push_back("Z");
     model::check_memory(double(camera.width) * camera.height * channels.size() * 4.0 * 1.2,
                         "an image of " + std::to_string(camera.width) + "x" + std::to_string(camera.height),
-                        "lower the resolution");
+                        "lower the image resolution");
 
     // The views the kernel reads.
     DensityView dv;
