@@ -21,7 +21,8 @@ import re
 import uuid
 from typing import Callable, List
 
-from ._core import Error, InputError, IoError
+from ._core import InputError, IoError
+from .jobs import cpu_count, failed_result, run_job
 
 __all__ = ["check_address", "connect", "run_jobs", "DEFAULT_TIMEOUT"]
 
@@ -88,27 +89,25 @@ def connect(address: str, timeout: float = DEFAULT_TIMEOUT):
 
 
 def _task(job):
-    """The Dask task: render one frame (cumulo.shot.run_job), the thread
+    """The Dask task: render one frame (cumulo.jobs.run_job), the thread
     limit set from the worker's thread count unless the job gives one."""
-    from . import shot
     if not job.threads:
         try:
             from distributed import get_worker
             nthreads = int(get_worker().state.nthreads)
         except Exception:
             nthreads = 1
-        job.threads = max(1, shot._cpu_count() // max(nthreads, 1))
-    return shot.run_job(job)
+        job.threads = max(1, cpu_count() // max(nthreads, 1))
+    return run_job(job)
 
 
 def run_jobs(jobs: List, address: str, emit: Callable, *, timeout: float = DEFAULT_TIMEOUT,
              prime: bool = True, threads: int = 0) -> None:
-    """Submit one task per :class:`cumulo.shot.FrameJob` to the cluster at
-    ``address`` and ``emit`` each :class:`cumulo.shot.FrameResult` as it
+    """Submit one task per :class:`cumulo.jobs.FrameJob` to the cluster at
+    ``address`` and ``emit`` each :class:`cumulo.jobs.FrameResult` as it
     arrives (a task that raised after its retries, or whose workers kept
     dying, gives a 'failed' result). With ``prime`` the first frame runs
     alone so the DSM cache is filled once."""
-    from .shot import FrameResult
     client = connect(address, timeout)
     distributed = _import_distributed()
     futures = []
@@ -128,10 +127,8 @@ def run_jobs(jobs: List, address: str, emit: Callable, *, timeout: float = DEFAU
         def collect(fut, job):
             try:
                 emit(fut.result())
-            except Error as e:
-                emit(FrameResult(job.frame, "failed", error=str(e)))
             except Exception as e:
-                emit(FrameResult(job.frame, "failed", error=f"{type(e).__name__}: {e}"))
+                emit(failed_result(job, e))
 
         rest = list(jobs)
         if prime and len(rest) > 1:

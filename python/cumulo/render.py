@@ -25,7 +25,6 @@ import copy
 import dataclasses
 import json
 import os
-import re
 import time
 from typing import TYPE_CHECKING, Callable, List, Optional, Sequence, Tuple, Union
 
@@ -35,6 +34,7 @@ if TYPE_CHECKING:
     import numpy as np
 from . import _core, settings as xmlset
 from ._core import Grid, InputError, IoError, ParseError
+from .frames import frame_file
 
 __all__ = ["Camera", "Light", "RenderSettings", "Scene", "RenderResult", "render", "write_outputs",
            "load_scene", "apply_overrides", "lights_from_points", "frame_path", "light_pass", "rgb_pack"]
@@ -155,14 +155,10 @@ class RenderResult:
         return list(self.image.channels)
 
 
-_FRAME = re.compile(r"(#+)")
-
-
-def frame_path(pattern: str, frame: int) -> str:
-    """'fish.####.png', 7 → 'fish.0007.png' (the run of #s sets the padding)."""
-    def sub(m):
-        return f"{int(frame):0{len(m.group(1))}d}"
-    return _FRAME.sub(sub, pattern, count=1)
+#: A gobo sequence's file for a frame: ``fish.####.png`` or ``fish.%04d.png``,
+#: 7 → ``fish.0007.png`` (:func:`cumulo.frames.frame_file`, the grammar
+#: shots use for their outputs).
+frame_path = frame_file
 
 
 def _load_density(scene: Scene) -> Grid:

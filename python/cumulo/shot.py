@@ -25,145 +25,29 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import glob
 import os
-import re
 import runpy
-import socket
 import sys
 import time
 import traceback
-from typing import Callable, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Callable, Dict, List, Mapping, Optional, Sequence, Union
 
 from . import _core
 from . import render as rn
 from ._core import Error, Grid, InputError, IoError, ParseError
+from .executors import run_local
+from .frames import MAX_FRAME, FrameSpec, check_pattern, format_frames, frame_file, has_frame_token, parse_frames
+from .jobs import FrameJob, FrameResult, clean_temporaries, cpu_count, outputs_complete, run_job
 
 __all__ = ["parse_frames", "format_frames", "has_frame_token", "frame_file", "Shot", "ShotReport",
            "FrameResult", "render_shot", "load_shot_script", "load_shot", "outputs_complete",
            "MAX_FRAME"]
 
 PathLike = Union[str, os.PathLike]
-FrameSpec = Union[str, int, Iterable[int], None]
-
-MAX_FRAME = 10 ** 6                  # the bound of <settings frame>
-
-# ---- frame ranges ----------------------------------------------------------------
-
-_ITEM = re.compile(r"(-?\d+)(?:-(-?\d+)(?:x(\d+))?)?\Z")
-
-
-def parse_frames(spec: FrameSpec) -> List[int]:
-    """``"1-48"``, ``"1-48x2"`` (every 2nd), ``"7"``, ``"1-10,20,30-40x5"`` →
-    the sorted list of unique frames. Integers and lists of integers are
-    accepted too. Bad syntax raises :class:`cumulo.InputError`
-    ``bad frame range '<text>': <why>``."""
-    if spec is None:
-        raise InputError("bad frame range: none given")
-    if isinstance(spec, bool):
-        raise InputError(f"bad frame range '{spec}': not a frame number")
-    if isinstance(spec, int):
-        frames = [spec]
-        text = str(spec)
-    elif isinstance(spec, str):
-        text = spec
-        frames = []
-        items = spec.replace(" ", "").replace("\t", "").split(",")
-        if items == [""]:
-            raise InputError(f"bad frame range '{text}': no frames")
-        for item in items:
-            if not item:
-                raise InputError(f"bad frame range '{text}': an empty item (two commas or a trailing comma)")
-            m = _ITEM.match(item)
-            if not m:
-                raise InputError(f"bad frame range '{text}': '{item}' is not N, A-B or A-BxSTEP")
-            a = int(m.group(1))
-            b = int(m.group(2)) if m.group(2) is not None else a
-            step = int(m.group(3)) if m.group(3) is not None else 1
-            for v in (a, b):
-                if abs(v) > MAX_FRAME:
-                    raise InputError(f"bad frame range '{text}': frame {v} is outside ±{MAX_FRAME}")
-            if b < a:
-                raise InputError(f"bad frame range '{text}': '{item}' ends before it starts")
-            if step < 1:
-                raise InputError(f"bad frame range '{text}': '{item}' has step {step} (must be >= 1)")
-            frames.extend(range(a, b + 1, step))
-    else:
-        try:
-            frames = [int(f) for f in spec]
-        except (TypeError, ValueError):
-            raise InputError(f"bad frame range '{spec!r}': not frame numbers") from None
-        text = ",".join(str(f) for f in frames)
-        if not frames:
-            raise InputError("bad frame range '': no frames")
-    for v in frames:
-        if abs(v) > MAX_FRAME:
-            raise InputError(f"bad frame range '{text}': frame {v} is outside ±{MAX_FRAME}")
-    return sorted(set(frames))
-
-
-def format_frames(frames: Sequence[int]) -> str:
-    """The inverse of :func:`parse_frames`, compact: [1,2,3,5,7,9] → '1-3,5-9x2'."""
-    fs = sorted(set(int(f) for f in frames))
-    out, i = [], 0
-    while i < len(fs):
-        j = i
-        if i + 1 < len(fs):
-            step = fs[i + 1] - fs[i]
-            while j + 1 < len(fs) and fs[j + 1] - fs[j] == step:
-                j += 1
-            if j - i >= 2 or (j - i == 1 and step == 1):
-                out.append(f"{fs[i]}-{fs[j]}" + (f"x{step}" if step != 1 else ""))
-                i = j + 1
-                continue
-        out.append(str(fs[i]))
-        i += 1
-    return ",".join(out)
-
-
-# ---- output patterns -------------------------------------------------------------
-
-_TOKEN = re.compile(r"#+|%(0?\d*)d")
-
-
-def has_frame_token(pattern: Optional[PathLike]) -> bool:
-    """True when ``pattern`` holds a frame token: a run of ``#`` (its length
-    is the zero padding) or printf's ``%04d`` / ``%d``."""
-    return pattern is not None and _TOKEN.search(os.fspath(pattern)) is not None
-
-
-def frame_file(pattern: PathLike, frame: int) -> str:
-    """``out/shot01.####.exr``, 7 → ``out/shot01.0007.exr``; ``%04d`` alike.
-    Only the first token is replaced; a pattern without one is returned
-    unchanged."""
-    pattern = os.fspath(pattern)
-
-    def sub(m):
-        tok = m.group(0)
-        if tok.startswith("#"):
-            width = len(tok)
-        else:
-            width = int(m.group(1) or "0")
-        return f"{int(frame):0{width}d}"
-    return _TOKEN.sub(sub, pattern, count=1)
-
-
-def _check_pattern(pattern: str, kind: str, nframes: int) -> None:
-    ext = os.path.splitext(pattern)[1].lower()
-    want = ".png" if kind == "png" else ".exr"
-    if ext != want:
-        raise InputError(f"{pattern}: the {kind.upper() if kind != 'deep' else 'deep EXR'} output must end in {want}")
-    if nframes > 1 and not has_frame_token(pattern):
-        raise InputError(f"{pattern}: the output has no frame token (#### or %04d) but the shot renders "
-                         f"{nframes} frames; every frame would overwrite the same file")
-    if _TOKEN.search(os.path.dirname(pattern)):
-        raise InputError(f"{pattern}: the frame token must be in the file name, not the folder")
-
 
 # ---- the shot ---------------------------------------------------------------------
 
 PerFrame = Callable[[rn.Scene, int], Optional[rn.Scene]]
-_OUTPUT_KINDS = ("exr", "png", "deep")
 
 
 def _abs(base: str, p: Optional[PathLike]) -> Optional[str]:
@@ -272,7 +156,7 @@ class Shot:
         """InputError when a pattern cannot hold ``nframes`` frames (no frame
         token) or has the wrong extension."""
         for kind, pat in self.patterns.items():
-            _check_pattern(pat, kind, nframes)
+            check_pattern(pat, kind, nframes)
 
     def outputs_for(self, frame: int) -> Dict[str, str]:
         """``{'exr': ..., 'png': ..., 'deep': ...}`` for ``frame`` (the
@@ -392,151 +276,6 @@ def load_shot(path: PathLike, frames: FrameSpec = None, exr=None, png=None, deep
     return Shot(p, frames=frames, exr=exr, png=png, deep=deep, overrides=overrides, base=os.getcwd())
 
 
-# ---- validity of finished frames -------------------------------------------------------
-
-_PNG_END = b"\x00\x00\x00\x00IEND\xaeB`\x82"
-
-
-def _read_size(path: str, kind: str) -> Tuple[int, int]:
-    from . import _imageio  # OIIO reads every kind back whole
-    if kind == "png":
-        # A cut PNG lacks its IEND trailer: refuse it without libpng (which
-        # prints its complaint on stderr).
-        with open(path, "rb") as f:
-            f.seek(0, os.SEEK_END)
-            if f.tell() < len(_PNG_END):
-                raise IoError(f"{path}: truncated PNG")
-            f.seek(-len(_PNG_END), os.SEEK_END)
-            if f.read() != _PNG_END:
-                raise IoError(f"{path}: truncated PNG (no IEND chunk at the end)")
-    img = _imageio.read_deep_exr(path) if kind == "deep" else _imageio.read_image(path, False)
-    return int(img.width), int(img.height)
-
-
-def outputs_complete(outputs: Mapping[str, str], width: int, height: int,
-                     newer_than: Optional[float] = None) -> Tuple[bool, str]:
-    """(True, '') when every output exists, reads back whole and is
-    ``width`` × ``height`` (and, with ``newer_than``, was written after that
-    time); else (False, why)."""
-    for kind, path in outputs.items():
-        try:
-            st = os.stat(path)
-        except OSError:
-            return False, f"{path}: missing"
-        if newer_than is not None and st.st_mtime < newer_than:
-            return False, f"{path}: older than this run (--force)"
-        try:
-            w, h = _read_size(path, kind)
-        except (Error, OSError) as e:
-            return False, f"{path}: unreadable ({e})"
-        if (w, h) != (int(width), int(height)):
-            return False, f"{path}: {w}x{h}, the camera is {width}x{height}"
-    return True, ""
-
-
-_TMP = re.compile(r"\.tmp(\d+)_\d+\Z")
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-def clean_temporaries(path: str, max_age: float = 3600.0) -> List[str]:
-    """Remove the temporary files (``.<name>.tmp<pid>_<n>``) a killed writer
-    left beside ``path``: those whose process is gone from this machine or
-    that are older than ``max_age`` seconds. Returns what was removed."""
-    folder, name = os.path.split(path)
-    removed = []
-    for tmp in glob.glob(os.path.join(glob.escape(folder or "."), glob.escape("." + name) + ".tmp*")):
-        m = _TMP.search(tmp)
-        if not m:
-            continue
-        try:
-            age = time.time() - os.stat(tmp).st_mtime
-        except OSError:
-            continue
-        if not _pid_alive(int(m.group(1))) or age > max_age:
-            try:
-                os.remove(tmp)
-                removed.append(tmp)
-            except OSError:
-                pass
-    return removed
-
-
-# ---- one frame (runs in this process, a local worker or a Dask worker) ------------------
-
-@dataclasses.dataclass
-class FrameJob:
-    frame: int
-    scene: rn.Scene
-    outputs: Dict[str, str]
-    width: int
-    height: int
-    newer_than: Optional[float] = None   # --force: outputs older than this are redone
-    journal: Optional[str] = None        # a line is appended here when the frame is written
-    threads: int = 0                     # 0: leave the thread limit alone
-
-
-@dataclasses.dataclass
-class FrameResult:
-    frame: int
-    status: str                          # rendered | skipped | failed
-    seconds: float = 0.0
-    log: List[str] = dataclasses.field(default_factory=list)
-    written: List[str] = dataclasses.field(default_factory=list)
-    error: str = ""
-    reason: str = ""                     # why a frame was skipped
-    worker: str = ""                     # host:pid that ran it
-
-
-def _worker_name() -> str:
-    return f"{socket.gethostname()}:{os.getpid()}"
-
-
-def _append_journal(path: str, line: str) -> None:
-    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
-    try:
-        os.write(fd, (line.rstrip("\n") + "\n").encode())
-    finally:
-        os.close(fd)
-
-
-def run_job(job: FrameJob) -> FrameResult:
-    """Render one frame unless its outputs are already complete (checked
-    again here, so a retried task does not write a frame twice), write every
-    output atomically, append to the journal. Bad input (cumulo.Error) gives
-    a 'failed' result; anything else is raised (a Dask task is retried)."""
-    t0 = time.perf_counter()
-    if job.threads:
-        _core.set_threads(int(job.threads))
-    done, why = outputs_complete(job.outputs, job.width, job.height, job.newer_than)
-    if done:
-        return FrameResult(job.frame, "skipped", reason="complete", worker=_worker_name())
-    try:
-        result = rn.render(job.scene, want_deep="deep" in job.outputs)
-        written = rn.write_outputs(result, exr=job.outputs.get("exr"), png=job.outputs.get("png"),
-                                   deep=job.outputs.get("deep"))
-    except Error as e:
-        return FrameResult(job.frame, "failed", seconds=time.perf_counter() - t0, error=str(e),
-                           worker=_worker_name())
-    seconds = time.perf_counter() - t0
-    if job.journal:
-        try:
-            _append_journal(job.journal, f"{job.frame}\t{_worker_name()}\t{time.time():.3f}\t{seconds:.3f}\t"
-                                         + " ".join(written))
-        except OSError:
-            pass
-    return FrameResult(job.frame, "rendered", seconds=seconds, log=list(result.log), written=written,
-                       worker=_worker_name())
-
-
 # ---- the report ------------------------------------------------------------------------
 
 @dataclasses.dataclass
@@ -584,13 +323,6 @@ class ShotReport:
 
 # ---- rendering a shot ------------------------------------------------------------------
 
-def _cpu_count() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
-
-
 def _precheck(frame: int, scene: rn.Scene) -> None:
     """What can be refused before any frame is rendered: the volume file and
     the gobo frames."""
@@ -601,49 +333,6 @@ def _precheck(frame: int, scene: rn.Scene) -> None:
             path = rn.frame_path(L.gobo, scene.settings.frame)
             if not os.path.isfile(path):
                 raise IoError(f"frame {frame}: light '{L.name}' gobo: {path}: no such file")
-
-
-def _init_worker(threads: int) -> None:
-    import signal
-    signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent handles Ctrl-C
-    if threads:
-        _core.set_threads(int(threads))
-
-
-def _noop() -> None:
-    return None
-
-
-def _failed(job: FrameJob, e: BaseException) -> FrameResult:
-    return FrameResult(job.frame, "failed", error=f"{type(e).__name__}: {e}" if not isinstance(e, Error) else str(e))
-
-
-def _run_local_pool(jobs: List[FrameJob], workers: int, threads: int, emit, prime: bool) -> None:
-    import concurrent.futures as cf
-    import multiprocessing as mp
-    ex = cf.ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"),
-                                initializer=_init_worker, initargs=(threads,))
-    try:
-        rest = list(jobs)
-        if prime and len(rest) > 1:
-            # The workers start (spawn, import cumulo) while this process
-            # renders the first frame with all its threads, filling the DSM
-            # cache the others read.
-            for _ in range(workers):
-                ex.submit(_noop)
-            emit(run_job(rest.pop(0)))
-        futs = {ex.submit(run_job, j): j for j in rest}
-        for fut in cf.as_completed(futs):
-            try:
-                emit(fut.result())
-            except Exception as e:
-                emit(_failed(futs[fut], e))
-    except BaseException:
-        for p in list(getattr(ex, "_processes", {}).values()):
-            p.terminate()
-        ex.shutdown(wait=False, cancel_futures=True)
-        raise
-    ex.shutdown(wait=True)
 
 
 def render_shot(shot: Shot, frames: FrameSpec = None, workers: int = 1, scheduler: Optional[str] = None,
@@ -722,17 +411,15 @@ def render_shot(shot: Shot, frames: FrameSpec = None, workers: int = 1, schedule
     for r in skipped:
         emit(r)
     prime = bool(prime_cache and any(j.scene.settings.dsm_cache for j in pending))
-    if not pending:
-        pass
-    elif scheduler is not None:
+    if pending and scheduler is not None:
         from . import farm
         farm.run_jobs(pending, scheduler, emit, timeout=timeout, prime=prime, threads=threads or 0)
     elif workers > 1 and len(pending) > 1:
-        per = int(threads) if threads else max(1, _cpu_count() // workers)
+        per = int(threads) if threads else max(1, cpu_count() // workers)
         for j in pending:
             j.threads = 0                      # set once per process by the initializer
-        _run_local_pool(pending, min(workers, len(pending)), per, emit, prime)
-    else:
+        run_local(pending, min(workers, len(pending)), per, emit, prime)
+    elif pending:
         if threads:
             _core.set_threads(int(threads))
         for job in pending:

@@ -309,6 +309,12 @@ def test_gobo_sequence_takes_the_frame_and_a_missing_frame_is_refused_first(blob
     assert rep.rendered == [1, 2]
     a1, a2 = read(out / "g.0001.exr").array, read(out / "g.0002.exr").array
     assert np.abs(a1 - a2).max() > 1e-3                            # each frame its own gobo
+    # The same sequence named with printf's token (the grammar of outputs) gives the same frames.
+    scene.lights[0].gobo = str(gobos / "fish.%04d.png")
+    printf = sh.Shot(scene, frames="1-2", exr=out / "p.%04d.exr")
+    assert sh.render_shot(printf).rendered == [1, 2]
+    for f, a in ((1, a1), (2, a2)):
+        assert np.array_equal(read(out / f"p.{f:04d}.exr").array, a)
 
 
 def test_in_memory_grid_volume_renders_locally_but_not_in_workers(tmp_path):
