@@ -155,13 +155,13 @@ def light_dir() -> np.ndarray:
 # cumulo
 # --------------------------------------------------------------------------
 
-def cumulo_camera(pos, aim, w: int, h: int):
+def cumulo_camera(pos, aim, w: int, h: int, hfov: float = HFOV):
     from cumulo import _core
     cam = _core.CameraDesc()
     cam.position = tuple(float(v) for v in pos)
     cam.aim = tuple(float(v) for v in aim)
     cam.up = (0.0, 1.0, 0.0)
-    cam.hfov_degrees = HFOV
+    cam.hfov_degrees = float(hfov)
     cam.width, cam.height = int(w), int(h)
     return cam
 
@@ -219,19 +219,24 @@ def render_cumulo(rho: np.ndarray, vs: float, res: Tuple[int, int], K: float, st
 # --------------------------------------------------------------------------
 
 def mitsuba_scene(mi, rho: np.ndarray, vs: float, res: Tuple[int, int], K: float, max_depth: int = 2,
-                  g: float = 0.0):
+                  g: float = 0.0, origin=None, camera=None, light=None, light_color=(1.0, 1.0, 1.0)):
     """The same scene in Mitsuba: a null-BSDF cube holding a heterogeneous
     medium whose cell-centred grid covers cumulo's voxels exactly. g != 0:
-    Henyey–Greenstein phase (g > 0 forward in both renderers)."""
+    Henyey–Greenstein phase (g > 0 forward in both renderers). By default
+    the analytic scene of this script; another scene gives ``origin`` (the
+    world centre of rho[0, 0, 0]), ``camera`` = (position, aim, hfov), the
+    light's travel direction and its colour × intensity."""
     n = rho.shape
     w, h = res
-    lo = -0.5 * vs * np.ones(3)                   # outer face of voxel 0
+    org = np.zeros(3) if origin is None else np.asarray(origin, dtype=np.float64)
+    lo = org - 0.5 * vs                           # outer face of voxel 0
     size = np.array(n, dtype=np.float64) * vs     # n cells
     T = mi.ScalarTransform4f
     grid_to_world = T().translate(mi.ScalarPoint3f(*lo)).scale(mi.ScalarPoint3f(*size))
     cube_to_world = T().translate(mi.ScalarPoint3f(*(lo + 0.5 * size))).scale(mi.ScalarPoint3f(*(0.5 * size)))
     data = np.ascontiguousarray(rho.transpose(2, 1, 0)[..., None], dtype=np.float32)   # [z, y, x, 1]
-    pos, aim = camera_pose(rho.shape[0], vs)
+    pos, aim, hfov = camera if camera is not None else (*camera_pose(rho.shape[0], vs), HFOV)
+    ldir = light_dir() if light is None else np.asarray(light, dtype=np.float64) / np.linalg.norm(light)
     medium = {
         "type": "heterogeneous",
         "albedo": 1.0,
@@ -245,7 +250,7 @@ def mitsuba_scene(mi, rho: np.ndarray, vs: float, res: Tuple[int, int], K: float
         "integrator": {"type": "volpath", "max_depth": int(max_depth), "rr_depth": 1000},
         "sensor": {
             "type": "perspective",
-            "fov": HFOV,
+            "fov": float(hfov),
             "fov_axis": "x",
             "near_clip": 0.01,
             "far_clip": 1000.0,
@@ -255,20 +260,21 @@ def mitsuba_scene(mi, rho: np.ndarray, vs: float, res: Tuple[int, int], K: float
                      "rfilter": {"type": "box"}},
             "sampler": {"type": "independent", "sample_count": 16},
         },
-        "light": {"type": "directional", "direction": mi.ScalarVector3f(*light_dir()),
-                  "irradiance": {"type": "rgb", "value": [1.0, 1.0, 1.0]}},
+        "light": {"type": "directional", "direction": mi.ScalarVector3f(*ldir),
+                  "irradiance": {"type": "rgb", "value": [float(c) for c in light_color]}},
         "cloud": {"type": "cube", "to_world": cube_to_world, "bsdf": {"type": "null"}, "interior": medium},
     })
 
 
-def camera_ray_mismatch(mi, scene, rho: np.ndarray, vs: float, res: Tuple[int, int]) -> float:
+def camera_ray_mismatch(mi, scene, rho: np.ndarray, vs: float, res: Tuple[int, int], camera=None) -> float:
     """Largest angle (degrees) between cumulo's and Mitsuba's rays through a
     few pixel centres (corners, centre, off-axis): 0 when the cameras agree
-    on pose, fov, handedness and which row is the top."""
+    on pose, fov, handedness and which row is the top. ``camera`` as for
+    mitsuba_scene."""
     from cumulo import _core
     w, h = res
-    pos, aim = camera_pose(rho.shape[0], vs)
-    cam = cumulo_camera(pos, aim, w, h)
+    pos, aim, hfov = camera if camera is not None else (*camera_pose(rho.shape[0], vs), HFOV)
+    cam = cumulo_camera(pos, aim, w, h, hfov)
     sensor = scene.sensors()[0]
     pix = [(0, 0), (w - 1, 0), (0, h - 1), (w - 1, h - 1), (w // 2, h // 2), (w // 5, (2 * h) // 3)]
     worst = 0.0
