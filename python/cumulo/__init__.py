@@ -5,7 +5,8 @@ Python API the CLI is built on::
 
     import cumulo
     grids = cumulo.io.read_vdb("cloud.vdb")
-    cloud = cumulo.model.build(cumulo.model.default_source(), preset="thesis")
+    cloud = cumulo.model.build(cumulo.model.default_source(), cumulo.model.preset("thesis"))
+    cumulo.io.write_vdb("cloud.vdb", cloud.grids())
 """
 from ._core import Error, InputError, IoError, ParseError, Grid, set_threads, get_threads
 from . import io, model, render, comp, tracks

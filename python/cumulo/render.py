@@ -194,7 +194,9 @@ def lights_from_points(path: str, prefix: str = "interior", **light_attrs) -> Li
 
 
 def check_output(path: Optional[str], kind: str) -> None:
-    """Fail before rendering when an output cannot be written."""
+    """Fail before rendering when an output cannot be written: its folder
+    is missing or not writable, or its name does not end in ``.exr``
+    (``kind`` exr: flat or deep) / ``.png``."""
     if not path:
         return
     folder = os.path.dirname(os.path.abspath(path))
@@ -207,6 +209,13 @@ def check_output(path: Optional[str], kind: str) -> None:
         raise InputError(f"{path}: the EXR output must end in .exr")
     if kind == "png" and ext != ".png":
         raise InputError(f"{path}: the PNG output must end in .png")
+
+
+def check_outputs(exr: Optional[str] = None, png: Optional[str] = None, deep: Optional[str] = None) -> None:
+    """:func:`check_output` for each output of a frame."""
+    check_output(exr, "exr")
+    check_output(png, "png")
+    check_output(deep, "exr")
 
 
 def _check_frame_memory(vol, cam, lights, descs, opts) -> None:
@@ -273,6 +282,7 @@ def render(scene: Scene, progress: Optional[Callable[[int, int], None]] = None,
     s = scene.settings
     if not scene.lights:
         raise InputError("scene has no lights")
+    check_outputs(scene.exr, scene.png, scene.deep)   # before any work, not after the march
     if s.rgb_pack:
         names = [l.name for l in scene.lights]
         for n in s.rgb_pack:
@@ -360,7 +370,8 @@ def rgb_pack(result: RenderResult, names: Sequence[str]) -> "_core.Image":
 def write_outputs(result: RenderResult, exr: Optional[str] = None, png: Optional[str] = None,
                   deep: Optional[str] = None) -> List[str]:
     """Write the EXR (all channels), the PNG preview and the deep EXR, each
-    atomically."""
+    atomically. Every output is checked before the first is written."""
+    check_outputs(exr, png, deep)
     s = result.scene.settings
     written = []
     if deep:
@@ -438,9 +449,11 @@ CAMERA_ATTRS = {"position": _V(), "aim": _V(), "up": _V(), "fov": _F(0, 179, min
                 "near": _F(0), "far": _F(0, min_exclusive=True)}
 LIGHT_ATTRS = {"name": xmlset.str_attr(), "type": xmlset.choice_attr("distant", "spot", "point"),
                "direction": _V(), "position": _V(), "color": _V(), "intensity": _F(0),
-               "cone": _F(0, 179, min_exclusive=True), "penumbra": _F(0), "decay": xmlset.choice_attr("none", "linear", "quadratic"),
+               "cone": _F(0, 179, min_exclusive=True), "penumbra": _F(0),
+               "decay": xmlset.choice_attr("none", "linear", "quadratic"),
                "dsm_k": _F(0), "shadow": xmlset.choice_attr("frustum", "box", "none"), "resolution": _int3,
-               "box_voxel_size": _F(0), "gobo": xmlset.str_attr(), "gobo_channel": xmlset.choice_attr("alpha", "luminance"),
+               "box_voxel_size": _F(0), "gobo": xmlset.str_attr(),
+               "gobo_channel": xmlset.choice_attr("alpha", "luminance"),
                "gobo_point": _V(), "gobo_normal": _V(), "gobo_up": _V(), "gobo_size": _float2}
 SETTINGS_ATTRS = {"step": _F(0, min_exclusive=True), "step_world": _F(0), "K": _F(0, min_exclusive=True),
                   "density_scale": _F(0, min_exclusive=True), "cutoff": _F(0, 0.999), "color": _V(),

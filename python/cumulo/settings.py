@@ -16,7 +16,7 @@ import os
 import xml.parsers.expat
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
-from ._core import ParseError
+from ._core import IoError, ParseError
 
 __all__ = ["Node", "parse_xml", "Parser", "Schema", "validate", "float_attr", "int_attr",
            "bool_attr", "vec3_attr", "str_attr", "choice_attr"]
@@ -38,9 +38,9 @@ def parse_xml(path: str) -> Node:
         with open(path, "rb") as f:
             data = f.read()
     except FileNotFoundError:
-        raise ParseError(f"{path}: no such file") from None
+        raise IoError(f"{path}: no such file") from None
     except OSError as e:
-        raise ParseError(f"{path}: cannot read ({e.strerror})") from None
+        raise IoError(f"{path}: cannot read ({e.strerror})") from None
     if not data.strip():
         raise ParseError(f"{path}: empty settings file")
     parser = xml.parsers.expat.ParserCreate()

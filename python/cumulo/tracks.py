@@ -25,7 +25,8 @@ placed for that frame::
     for f in track.frame_range():
         scene.camera = track.camera(f, base_camera)
 
-Malformed files raise :class:`cumulo.ParseError` as ``path:line: problem``.
+Malformed files raise :class:`cumulo.ParseError` as ``path:line: problem``;
+a missing or unreadable one :class:`cumulo.IoError`.
 """
 from __future__ import annotations
 
@@ -40,7 +41,7 @@ from typing import TYPE_CHECKING, Dict, List, Optional, Sequence, Tuple, Union
 # needs none does not pay).
 if TYPE_CHECKING:
     import numpy as np
-from ._core import InputError, ParseError
+from ._core import InputError, IoError, ParseError
 
 __all__ = ["Track", "Pose", "read_track", "read_chan", "write_track", "rotation_matrix",
            "hfov_from_focal", "hfov_from_vfov", "ROTATION_ORDERS", "MAGIC"]
@@ -332,11 +333,11 @@ def _read_lines(path: str) -> List[str]:
         with open(path, "rb") as f:
             data = f.read()
     except FileNotFoundError:
-        raise ParseError(f"{path}: no such file") from None
+        raise IoError(f"{path}: no such file") from None
     except IsADirectoryError:
-        raise ParseError(f"{path}: is a folder, not a track file") from None
+        raise IoError(f"{path}: is a folder, not a track file") from None
     except OSError as e:
-        raise ParseError(f"{path}: cannot read ({e.strerror})") from None
+        raise IoError(f"{path}: cannot read ({e.strerror})") from None
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as e:

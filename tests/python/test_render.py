@@ -657,3 +657,23 @@ def test_rgb_pack_unknown_light_rejected(blob):
                      settings=rn.RenderSettings(rgb_pack=("key", "nope", "key")))
     with pytest.raises(cumulo.InputError, match="nope"):
         rn.render(scene)
+
+
+def test_outputs_are_checked_by_the_api_before_any_work(blob, tmp_path):
+    """A Python user learns of an unwritable output before the render, not
+    after it; write_outputs checks every output before it writes the first."""
+    cam = rn.Camera(position=(0, 0, 8), aim=(0, 0, 0), width=24, height=16)
+    said = []
+    scene = rn.Scene(volume=blob, camera=cam, lights=[light("key")], exr=str(tmp_path / "nope" / "a.exr"))
+    with pytest.raises(cumulo.IoError, match="nope.*does not exist"):
+        rn.render(scene, log=said.append)
+    assert said == []                                         # no map built, nothing marched
+    scene.exr, scene.png = str(tmp_path / "a.exr"), str(tmp_path / "a.jpg")
+    with pytest.raises(cumulo.InputError, match=r"must end in \.png"):
+        rn.render(scene)
+    scene.png = None
+    result = rn.render(scene)
+    with pytest.raises(cumulo.IoError, match="does not exist"):
+        rn.write_outputs(result, exr=str(tmp_path / "b.exr"), png=str(tmp_path / "nope" / "b.png"))
+    assert not (tmp_path / "b.exr").exists()                  # nothing half-written
+    assert rn.write_outputs(result, exr=str(tmp_path / "b.exr")) == [str(tmp_path / "b.exr")]

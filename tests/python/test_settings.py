@@ -44,7 +44,7 @@ def test_parse_xml_tree_and_line_numbers(tmp_path):
 
 
 def test_parse_xml_errors(tmp_path):
-    with pytest.raises(cumulo.ParseError, match="no such file"):
+    with pytest.raises(cumulo.IoError, match="no such file"):       # a missing file is an I/O error
         xmlset.parse_xml(str(tmp_path / "missing.xml"))
     empty = _write(tmp_path, "  \n\n", "empty.xml")
     with pytest.raises(cumulo.ParseError, match=r"empty\.xml: empty settings file"):

@@ -201,7 +201,8 @@ def test_scene_for_copies_sets_frame_and_applies_tracks_then_per_frame(blob_vdb,
         bad.scene_for(2)
     nocache = scene
     nocache.settings.dsm_cache = str(tmp_path / "cache")
-    assert sh.Shot(nocache, frames="1", exr=tmp_path / "x.exr").scene_for(1).settings.dsm_cache == str(tmp_path / "cache")
+    inherited = sh.Shot(nocache, frames="1", exr=tmp_path / "x.exr").scene_for(1).settings.dsm_cache
+    assert inherited == str(tmp_path / "cache")
     assert sh.Shot(nocache, frames="1", exr=tmp_path / "x.exr", dsm_cache=False).scene_for(1).settings.dsm_cache is None
     nocache.settings.dsm_cache = None
 
@@ -461,9 +462,9 @@ def test_cli_shot_bad_input_is_one_line_exit_2(cli, blob_vdb, tmp_path):
     line = error_line(cli("shot", p, "--exr", "out/still.exr"))
     assert "still.exr: the output has no frame token" in line and "4 frames" in line
     line = error_line(cli("shot", p, "--workers", "0"))
-    assert "--workers must be >= 1" in line
+    assert "workers must be >= 1, got 0" in line                  # render_shot's own check
     line = error_line(cli("shot", p, "--workers", "2", "--scheduler", "tcp://127.0.0.1:8786"))
-    assert "give one" in line
+    assert "not both" in line
     line = error_line(cli("shot", tmp_path / "nope.py"))
     assert "nope.py: no such file" in line
     bad = write_script(tmp_path / "bad", blob_vdb, define="shot = Shot(scene, frames='1-2', exr='a.####.exr')\n"

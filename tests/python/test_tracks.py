@@ -29,6 +29,12 @@ def _parse_error(fn, *args, **kw) -> str:
     return str(e.value)
 
 
+def _io_error(fn, *args, **kw) -> str:
+    with pytest.raises(cumulo.IoError) as e:
+        fn(*args, **kw)
+    return str(e.value)
+
+
 BASIC = """
     # cumulo track v1
     # exported from Maya: camera1, frames 1-3
@@ -351,8 +357,9 @@ def test_unknown_rotation_order_and_missing_file(tmp_path):
     with pytest.raises(cumulo.ParseError):
         tracks.rotation_matrix(0, 0, 0, "ZZZ")
     missing = tmp_path / "nope.track"
-    assert _parse_error(tracks.read_track, missing) == f"{missing}: no such file"
-    assert _parse_error(tracks.read_chan, tmp_path / "nope.chan") == f"{tmp_path / 'nope.chan'}: no such file"
+    assert _io_error(tracks.read_track, missing) == f"{missing}: no such file"
+    assert _io_error(tracks.read_chan, tmp_path / "nope.chan") == f"{tmp_path / 'nope.chan'}: no such file"
+    assert _io_error(tracks.read_track, tmp_path) == f"{tmp_path}: is a folder, not a track file"
     bad = tmp_path / "latin.track"
     bad.write_bytes(b"# cumulo track v1\nframe px py pz ax ay az\n1 0 0 0 0 0 0 # caf\xe9\n")
     assert _parse_error(tracks.read_track, bad) == f"{bad}:3: not UTF-8 text"

@@ -44,9 +44,6 @@ def run(args) -> int:
     if not scene.exr and not scene.png and not scene.deep:
         from .. import InputError
         raise InputError(f"{args.settings}: no output (give <output exr=...> or -o)")
-    rn.check_output(scene.exr, "exr")
-    rn.check_output(scene.png, "png")
-    rn.check_output(scene.deep, "exr")
     update, close = progress_bar(args.quiet)
     try:
         result = rn.render(scene, progress=update, log=lambda m: print(f"cumulo render: {m}", file=sys.stderr))

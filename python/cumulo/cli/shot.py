@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from .. import Error, InputError
+from .. import Error
 
 
 def add_parser(sub):
@@ -29,10 +29,6 @@ def add_parser(sub):
 
 def run(args) -> int:
     from .. import shot as sh
-    if args.workers < 1:
-        raise InputError(f"--workers must be >= 1, got {args.workers}")
-    if args.scheduler and args.workers != 1:
-        raise InputError("--workers and --scheduler: give one (local processes or a Dask cluster)")
     frames = sh.parse_frames(args.frames) if args.frames is not None else None
     shot = sh.load_shot(args.script, frames=frames, exr=args.exr, png=args.png, deep=args.deep,
                         overrides=args.set)
