@@ -9,18 +9,23 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 option(CUMULO_BUILD_TESTS "Build the GoogleTest binary" OFF)
 option(CUMULO_BUILD_PYTHON "Build the nanobind module cumulo._core" ON)
-option(CUMULO_NATIVE "Tune for this machine's CPU (-march=native)" ON)
+# The instruction set the core is built for. The default, x86-64-v3 (AVX2,
+# FMA, BMI2: Intel Haswell and AMD Zen onwards), runs on every machine of a
+# farm built since ~2015; "native" tunes for the build machine and may die
+# with SIGILL on an older farm node; "" adds no flag (the compiler's
+# default, x86-64: SSE2 only). docs/building.md has what each costs.
+set(CUMULO_ARCH "x86-64-v3" CACHE STRING "-march= for the core: x86-64-v3 (default), x86-64-v2, native, or empty")
 
-# Debian ships only FindOpenVDB.cmake (BUILD-NOTES 2). APPEND: scikit-build-core
-# already sets the variable. FindOpenVDB makes TBB::tbb itself (BUILD-NOTES 3).
+# Debian ships only FindOpenVDB.cmake (docs/building.md, pitfall 2). APPEND: scikit-build-core
+# already sets the variable. FindOpenVDB makes TBB::tbb itself (docs/building.md, pitfall 3).
 list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB)
 find_package(OpenVDB REQUIRED)
 find_package(Threads REQUIRED)
-# CONFIG: without it the old FindOpenEXR.cmake on the module path wins (BUILD-NOTES 4).
+# CONFIG: without it the old FindOpenEXR.cmake on the module path wins (docs/building.md, pitfall 4).
 find_package(OpenEXR 3 CONFIG REQUIRED)
 find_package(OpenImageIO CONFIG REQUIRED)
 # Debian's OpenImageIO target lists /usr/include/opencv4, which does not
-# exist: CMake would fail at generate time (BUILD-NOTES 5).
+# exist: CMake would fail at generate time (docs/building.md, pitfall 5).
 get_target_property(_oiio_inc OpenImageIO::OpenImageIO INTERFACE_INCLUDE_DIRECTORIES)
 if(_oiio_inc)
   list(FILTER _oiio_inc EXCLUDE REGEX "opencv")
@@ -30,6 +35,8 @@ endif()
 # ---- the C++ core -----------------------------------------------------------
 add_library(cumulo_core STATIC
   src/cumulo/error.cpp
+  src/cumulo/memory.cpp
+  src/cumulo/grid_hash.cpp
   src/cumulo/io/atomic_file.cpp
   src/cumulo/io/vdb_file.cpp
   src/cumulo/io/image.cpp
@@ -51,11 +58,11 @@ add_library(cumulo_core STATIC
 target_include_directories(cumulo_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(cumulo_core PUBLIC OpenVDB::openvdb OpenEXR::OpenEXR Threads::Threads)
 target_compile_options(cumulo_core PRIVATE -Wall -Wextra -Wno-unused-parameter)
-if(CUMULO_NATIVE)
-  # ~25% on the samplers (BUILD-NOTES, sample rates). It changes float
-  # rounding (FMA), so never compare bit-exact values across builds; results
-  # stay bit-identical across thread counts.
-  target_compile_options(cumulo_core PUBLIC -march=native)
+if(CUMULO_ARCH AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
+  # It changes float rounding (FMA contraction, vector widths), so never
+  # compare bit-exact values across builds of different CUMULO_ARCH; results
+  # stay bit-identical across thread counts within one build.
+  target_compile_options(cumulo_core PUBLIC -march=${CUMULO_ARCH})
 endif()
 
 # ---- what needs OpenImageIO -------------------------------------------------
@@ -84,7 +91,7 @@ if(CUMULO_BUILD_PYTHON)
   )
   target_link_libraries(_core PRIVATE cumulo_core)
   # Export only the init symbol, or libopenvdb binds to the module's copies of
-  # std:: template instances and crashes in openvdb::initialize() (BUILD-NOTES 1).
+  # std:: template instances and crashes in openvdb::initialize() (docs/building.md, pitfall 1).
   target_link_options(_core PRIVATE
     -Wl,--version-script=${CMAKE_CURRENT_SOURCE_DIR}/bindings/python/exports.map)
   # cumulo._imageio: image files and compositing; imported on first use.

@@ -2,7 +2,7 @@
 PY      := .venv/bin/python
 BUILD   := build/cmake
 
-.PHONY: deps build demo test test-cpp test-python clean
+.PHONY: deps build demo test test-cpp test-python lint format clean
 
 deps:
 	@bash scripts/install-deps.sh
@@ -29,6 +29,18 @@ test-cpp:
 
 test-python:
 	@$(PY) -m pytest
+
+# The tree's style: ruff (pyproject.toml) for the Python, .clang-format for
+# the C++ (`make format` applies it), no trailing whitespace (.editorconfig).
+CLANG_FORMAT ?= clang-format-19
+lint: deps
+	@$(PY) -m ruff check python tests bench examples
+	@$(CLANG_FORMAT) --dry-run --Werror $$(git ls-files '*.cpp' '*.h')
+	@if git grep -nI '[[:space:]]$$' -- ':!*.md'; then echo "make lint: trailing whitespace (above)"; exit 1; fi
+	@echo "make lint: clean"
+
+format:
+	@$(CLANG_FORMAT) -i $$(git ls-files '*.cpp' '*.h')
 
 clean:
 	rm -rf build out

@@ -55,8 +55,12 @@ def main() -> int:
     try:
         s = rn.Scene(**{**base.__dict__})
         s.settings = rn.RenderSettings(K=8.0, dsm_cache=os.path.join(tmp, "cache"))
-        t = time.perf_counter(); rn.render(orbit(s, 1)); first = time.perf_counter() - t
-        t = time.perf_counter(); rn.render(orbit(s, 2)); later = time.perf_counter() - t
+        t = time.perf_counter()
+        rn.render(orbit(s, 1))
+        first = time.perf_counter() - t
+        t = time.perf_counter()
+        rn.render(orbit(s, 2))
+        later = time.perf_counter() - t
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     print(f"{a.frames} frames, {w}x{h}, {os.path.basename(a.vdb)}, 2 lights (256³ frustum DSMs), EXR + PNG per frame\n")

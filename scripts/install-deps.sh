@@ -10,7 +10,7 @@ PKGS=(
   libopenvdb-dev libboost-iostreams-dev libblosc-dev zlib1g-dev
   libtbb-dev libopenexr-dev libimath-dev libopenimageio-dev
   openimageio-tools libopenvdb-tools libgtest-dev
-  libllvm19
+  libllvm19 clang-format-19
 )
 missing=()
 for p in "${PKGS[@]}"; do
@@ -33,7 +33,7 @@ fi
 # Build requirements are installed into the venv so that `pip install
 # --no-build-isolation` reuses the CMake build folder between runs.
 .venv/bin/python -m pip install -q --disable-pip-version-check \
-  "scikit-build-core>=0.10" "nanobind>=2.0" numpy pytest hypothesis tqdm \
+  "scikit-build-core>=0.10" "nanobind>=2.0" numpy pytest hypothesis tqdm ruff \
   "dask[distributed]>=2023" "Pillow>=9"
 # Validation against an independent renderer (tests/python/test_mitsuba.py);
 # its llvm variant uses Debian's libllvm19 above.

@@ -16,18 +16,27 @@ namespace cumulo::python {
 void bind_image_io(nb::module_& m)
 {
     using nb::arg;
-    m.def("read_gobo", [](const std::string& path, bool alpha) {
-        nb::gil_scoped_release release;
-        return std::make_shared<io::Gobo>(io::read_gobo(path, alpha));
-    }, arg("path"), arg("use_alpha") = true);
-    m.def("write_png", [](const std::string& p, const io::Image& img, std::array<float, 3> bg) {
-        nb::gil_scoped_release release;
-        io::write_png(p, img, bg.data());
-    }, arg("path"), arg("image"), arg("background"));
-    m.def("read_image", [](const std::string& p, bool lin) {
-        nb::gil_scoped_release release;
-        return io::read_image(p, lin);
-    }, arg("path"), arg("linearize_srgb") = true);
+    m.def(
+        "read_gobo",
+        [](const std::string& path, bool alpha) {
+            nb::gil_scoped_release release;
+            return std::make_shared<io::Gobo>(io::read_gobo(path, alpha));
+        },
+        arg("path"), arg("use_alpha") = true);
+    m.def(
+        "write_png",
+        [](const std::string& p, const io::Image& img, std::array<float, 3> bg) {
+            nb::gil_scoped_release release;
+            io::write_png(p, img, bg.data());
+        },
+        arg("path"), arg("image"), arg("background"));
+    m.def(
+        "read_image",
+        [](const std::string& p, bool lin) {
+            nb::gil_scoped_release release;
+            return io::read_image(p, lin);
+        },
+        arg("path"), arg("linearize_srgb") = true);
 }
 
 } // namespace cumulo::python

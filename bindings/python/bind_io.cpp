@@ -3,7 +3,7 @@
 #include "common.h"
 #include "cumulo/error.h"
 #include "cumulo/io/vdb_file.h"
-#include "cumulo/model/level_set.h"
+#include "cumulo/grid_hash.h"
 
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
@@ -21,8 +21,8 @@ openvdb::FloatGrid::Ptr float_grid(const Grid& g, const char* what)
     if (!g.ptr) throw InputError(std::string(what) + ": empty grid handle");
     auto f = openvdb::gridPtrCast<openvdb::FloatGrid>(g.ptr);
     if (!f)
-        throw InputError(std::string(what) + ": grid '" + g.ptr->getName() + "' holds " +
-                         g.ptr->valueType() + " values, not float");
+        throw InputError(std::string(what) + ": grid '" + g.ptr->getName() + "' holds " + g.ptr->valueType() +
+                         " values, not float");
     return f;
 }
 
@@ -50,15 +50,14 @@ void set_meta(Grid& g, const std::string& key, nb::handle value)
 {
     using namespace openvdb;
     try {
-    if (nb::isinstance<nb::bool_>(value)) g.ptr->insertMeta(key, BoolMetadata(nb::cast<bool>(value)));
-    else if (nb::isinstance<nb::int_>(value)) g.ptr->insertMeta(key, Int64Metadata(nb::cast<int64_t>(value)));
-    else if (nb::isinstance<nb::float_>(value)) g.ptr->insertMeta(key, DoubleMetadata(nb::cast<double>(value)));
-    else if (nb::isinstance<nb::str>(value)) g.ptr->insertMeta(key, StringMetadata(nb::cast<std::string>(value)));
-    else if (nb::isinstance<nb::tuple>(value) || nb::isinstance<nb::list>(value)) {
-        auto t = nb::cast<std::array<double, 3>>(value);
-        g.ptr->insertMeta(key, Vec3DMetadata(Vec3d(t[0], t[1], t[2])));
-    } else
-        throw InputError("metadata '" + key + "': use bool, int, float, str or a 3-tuple");
+        if (nb::isinstance<nb::bool_>(value)) g.ptr->insertMeta(key, BoolMetadata(nb::cast<bool>(value)));
+        else if (nb::isinstance<nb::int_>(value)) g.ptr->insertMeta(key, Int64Metadata(nb::cast<int64_t>(value)));
+        else if (nb::isinstance<nb::float_>(value)) g.ptr->insertMeta(key, DoubleMetadata(nb::cast<double>(value)));
+        else if (nb::isinstance<nb::str>(value)) g.ptr->insertMeta(key, StringMetadata(nb::cast<std::string>(value)));
+        else if (nb::isinstance<nb::tuple>(value) || nb::isinstance<nb::list>(value)) {
+            auto t = nb::cast<std::array<double, 3>>(value);
+            g.ptr->insertMeta(key, Vec3DMetadata(Vec3d(t[0], t[1], t[2])));
+        } else throw InputError("metadata '" + key + "': use bool, int, float, str or a 3-tuple");
     } catch (const nb::cast_error&) {
         throw InputError("metadata '" + key + "': use bool, a 64-bit int, float, str or a 3-tuple of numbers");
     } catch (const std::bad_cast&) {
@@ -143,9 +142,8 @@ void copy_to_array(const Grid& g, Dense3 out, std::array<int, 3> origin)
     openvdb::tools::copyToDense(*fg, dense);
 }
 
-Grid grid_from_array(CDense3 array, std::array<int, 3> origin,
-                     std::array<std::array<double, 4>, 4> m, float background, float tolerance,
-                     const std::string& name, const std::string& grid_class)
+Grid grid_from_array(CDense3 array, std::array<int, 3> origin, std::array<std::array<double, 4>, 4> m, float background,
+                     float tolerance, const std::string& name, const std::string& grid_class)
 {
     auto xf = transform_from(m);
     auto grid = openvdb::FloatGrid::create(background);
@@ -153,7 +151,8 @@ Grid grid_from_array(CDense3 array, std::array<int, 3> origin,
     grid->setName(name);
     grid->setGridClass(openvdb::GridBase::stringToGridClass(grid_class));
     const openvdb::Coord lo(origin[0], origin[1], origin[2]);
-    const openvdb::Coord hi = lo + openvdb::Coord(int(array.shape(0)) - 1, int(array.shape(1)) - 1, int(array.shape(2)) - 1);
+    const openvdb::Coord hi =
+        lo + openvdb::Coord(int(array.shape(0)) - 1, int(array.shape(1)) - 1, int(array.shape(2)) - 1);
     // Read the numpy buffer in place (no copy): Dense wraps the pointer.
     openvdb::tools::Dense<const float, openvdb::tools::LayoutZYX> dense(openvdb::CoordBBox(lo, hi), array.data());
     {
@@ -168,67 +167,81 @@ Grid grid_from_array(CDense3 array, std::array<int, 3> origin,
 void bind_io(nb::module_& m)
 {
     nb::class_<Grid>(m, "Grid", "A handle on an OpenVDB grid (shared, not copied).")
-        .def_prop_rw("name", [](const Grid& g) { return g.ptr->getName(); },
-                     [](Grid& g, const std::string& n) { g.ptr->setName(n); })
+        .def_prop_rw(
+            "name", [](const Grid& g) { return g.ptr->getName(); },
+            [](Grid& g, const std::string& n) { g.ptr->setName(n); })
         .def_prop_ro("value_type", [](const Grid& g) { return g.ptr->valueType(); })
-        .def_prop_rw("grid_class",
-                     [](const Grid& g) { return openvdb::GridBase::gridClassToString(g.ptr->getGridClass()); },
-                     [](Grid& g, const std::string& c) { g.ptr->setGridClass(openvdb::GridBase::stringToGridClass(c)); },
-                     "'level set', 'fog volume', 'staggered' or 'unknown'")
-        .def_prop_ro("voxel_size", [](const Grid& g) {
-            const auto v = g.ptr->voxelSize();
-            return std::array<double, 3>{v.x(), v.y(), v.z()};
-        })
+        .def_prop_rw(
+            "grid_class", [](const Grid& g) { return openvdb::GridBase::gridClassToString(g.ptr->getGridClass()); },
+            [](Grid& g, const std::string& c) { g.ptr->setGridClass(openvdb::GridBase::stringToGridClass(c)); },
+            "'level set', 'fog volume', 'staggered' or 'unknown'")
+        .def_prop_ro("voxel_size",
+                     [](const Grid& g) {
+                         const auto v = g.ptr->voxelSize();
+                         return std::array<double, 3>{v.x(), v.y(), v.z()};
+                     })
         .def_prop_ro("index_to_world", &index_to_world)
         .def_prop_ro("active_voxel_count", [](const Grid& g) { return g.ptr->activeVoxelCount(); })
-        .def_prop_ro("active_bbox", [](const Grid& g) -> nb::object {
-            const openvdb::CoordBBox b = g.ptr->evalActiveVoxelBoundingBox();
-            if (b.empty()) return nb::none();
-            return nb::make_tuple(nb::make_tuple(b.min().x(), b.min().y(), b.min().z()),
-                                  nb::make_tuple(b.max().x(), b.max().y(), b.max().z()));
-        })
-        .def_prop_rw("save_float_as_half", [](const Grid& g) { return g.ptr->saveFloatAsHalf(); },
-                     [](Grid& g, bool h) { g.ptr->setSaveFloatAsHalf(h); })
+        .def_prop_ro("active_bbox",
+                     [](const Grid& g) -> nb::object {
+                         const openvdb::CoordBBox b = g.ptr->evalActiveVoxelBoundingBox();
+                         if (b.empty()) return nb::none();
+                         return nb::make_tuple(nb::make_tuple(b.min().x(), b.min().y(), b.min().z()),
+                                               nb::make_tuple(b.max().x(), b.max().y(), b.max().z()));
+                     })
+        .def_prop_rw(
+            "save_float_as_half", [](const Grid& g) { return g.ptr->saveFloatAsHalf(); },
+            [](Grid& g, bool h) { g.ptr->setSaveFloatAsHalf(h); })
         .def_prop_ro("background", [](const Grid& g) { return float_grid(g, "background")->background(); })
         .def("info", &info_dict, "What `cumulo info` prints, as a dict.")
         .def("metadata", &metadata, "Grid metadata as a dict of Python values.")
         .def("set_metadata", &set_meta, nb::arg("key"), nb::arg("value"))
-        .def("copy", [](const Grid& g) { return Grid{g.ptr->deepCopyGrid()}; }, "A deep copy.")
-        .def("content_hash", [](const Grid& g) { return model::content_hash(*float_grid(g, "content_hash")); },
-             "64-bit hash of the values and topology (float grids).")
+        .def(
+            "copy", [](const Grid& g) { return Grid{g.ptr->deepCopyGrid()}; }, "A deep copy.")
+        .def(
+            "content_hash", [](const Grid& g) { return cumulo::content_hash(*float_grid(g, "content_hash")); },
+            "64-bit hash of the values and topology (float grids).")
         .def("_copy_to_array", &copy_to_array, nb::arg("out"), nb::arg("origin"))
         .def("__repr__", [](const Grid& g) {
             return "<cumulo.Grid '" + g.ptr->getName() + "' " + g.ptr->valueType() + ", " +
-                   std::to_string(g.ptr->activeVoxelCount()) + " active voxels>";
+                std::to_string(g.ptr->activeVoxelCount()) + " active voxels>";
         });
 
-    m.def("read_vdb", [](const std::string& path) {
-        openvdb::GridPtrVec grids;
-        {
+    m.def(
+        "read_vdb",
+        [](const std::string& path) {
+            openvdb::GridPtrVec grids;
+            {
+                nb::gil_scoped_release release;
+                grids = io::read_vdb(path);
+            }
+            std::vector<Grid> out;
+            for (auto& g : grids) out.push_back(Grid{g});
+            return out;
+        },
+        nb::arg("path"));
+    m.def(
+        "read_vdb_grid",
+        [](const std::string& path, const std::string& name) {
+            openvdb::GridBase::Ptr g;
+            {
+                nb::gil_scoped_release release;
+                g = io::read_vdb_grid(path, name);
+            }
+            return Grid{g};
+        },
+        nb::arg("path"), nb::arg("name"), "One grid by name; the file's other grids are skipped, not read.");
+    m.def(
+        "write_vdb",
+        [](const std::string& path, const std::vector<Grid>& grids) {
+            openvdb::GridCPtrVec v;
+            for (const Grid& g : grids) v.push_back(g.ptr);
             nb::gil_scoped_release release;
-            grids = io::read_vdb(path);
-        }
-        std::vector<Grid> out;
-        for (auto& g : grids) out.push_back(Grid{g});
-        return out;
-    }, nb::arg("path"));
-    m.def("read_vdb_grid", [](const std::string& path, const std::string& name) {
-        openvdb::GridBase::Ptr g;
-        {
-            nb::gil_scoped_release release;
-            g = io::read_vdb_grid(path, name);
-        }
-        return Grid{g};
-    }, nb::arg("path"), nb::arg("name"), "One grid by name; the file's other grids are skipped, not read.");
-    m.def("write_vdb", [](const std::string& path, const std::vector<Grid>& grids) {
-        openvdb::GridCPtrVec v;
-        for (const Grid& g : grids) v.push_back(g.ptr);
-        nb::gil_scoped_release release;
-        io::write_vdb(path, v);
-    }, nb::arg("path"), nb::arg("grids"));
-    m.def("_grid_from_array", &grid_from_array, nb::arg("array"), nb::arg("origin"),
-          nb::arg("index_to_world"), nb::arg("background"), nb::arg("tolerance"), nb::arg("name"),
-          nb::arg("grid_class"));
+            io::write_vdb(path, v);
+        },
+        nb::arg("path"), nb::arg("grids"));
+    m.def("_grid_from_array", &grid_from_array, nb::arg("array"), nb::arg("origin"), nb::arg("index_to_world"),
+          nb::arg("background"), nb::arg("tolerance"), nb::arg("name"), nb::arg("grid_class"));
 }
 
 } // namespace cumulo::python

@@ -5,6 +5,7 @@
 #include "cumulo/error.h"
 #include "cumulo/model/advect.h"
 #include "cumulo/model/displace.h"
+#include "cumulo/memory.h"
 #include "cumulo/model/level_set.h"
 #include "cumulo/model/mesh.h"
 #include "cumulo/model/primitives.h"
@@ -36,9 +37,14 @@ void bind_model(nb::module_& m)
         .def_rw("fjump", &noise::FractalParams::fjump)
         .def_rw("roughness", &noise::FractalParams::roughness)
         .def_rw("frequency", &noise::FractalParams::frequency)
-        .def_prop_rw("translate",
-            [](const noise::FractalParams& p) { return std::array<float, 3>{p.translate[0], p.translate[1], p.translate[2]}; },
-            [](noise::FractalParams& p, std::array<float, 3> t) { for (int i = 0; i < 3; ++i) p.translate[i] = t[i]; });
+        .def_prop_rw(
+            "translate",
+            [](const noise::FractalParams& p) {
+                return std::array<float, 3>{p.translate[0], p.translate[1], p.translate[2]};
+            },
+            [](noise::FractalParams& p, std::array<float, 3> t) {
+                for (int i = 0; i < 3; ++i) p.translate[i] = t[i];
+            });
 
     nb::class_<NoiseLayer>(m, "NoiseLayer")
         .def(nb::init<>())
@@ -58,16 +64,19 @@ void bind_model(nb::module_& m)
         .def_rw("time", &Advection::time)
         .def_rw("substeps", &Advection::substeps)
         .def_rw("masked", &Advection::masked)
-        .def_prop_rw("mask_from", [](const Advection& a) { return from_vec(a.mask_from); },
-                     [](Advection& a, V3 v) { a.mask_from = to_vec(v); })
-        .def_prop_rw("mask_to", [](const Advection& a) { return from_vec(a.mask_to); },
-                     [](Advection& a, V3 v) { a.mask_to = to_vec(v); });
+        .def_prop_rw(
+            "mask_from", [](const Advection& a) { return from_vec(a.mask_from); },
+            [](Advection& a, V3 v) { a.mask_from = to_vec(v); })
+        .def_prop_rw(
+            "mask_to", [](const Advection& a) { return from_vec(a.mask_to); },
+            [](Advection& a, V3 v) { a.mask_to = to_vec(v); });
 
     nb::class_<Sphere>(m, "Sphere")
         .def(nb::init<>())
-        .def("__init__", [](Sphere* s, V3 c, double r) { new (s) Sphere{to_vec(c), r}; }, arg("center"), arg("radius"))
-        .def_prop_rw("center", [](const Sphere& s) { return from_vec(s.center); },
-                     [](Sphere& s, V3 v) { s.center = to_vec(v); })
+        .def(
+            "__init__", [](Sphere* s, V3 c, double r) { new (s) Sphere{to_vec(c), r}; }, arg("center"), arg("radius"))
+        .def_prop_rw(
+            "center", [](const Sphere& s) { return from_vec(s.center); }, [](Sphere& s, V3 v) { s.center = to_vec(v); })
         .def_rw("radius", &Sphere::radius);
 
     nb::class_<SphereCluster>(m, "SphereCluster")
@@ -85,16 +94,20 @@ void bind_model(nb::module_& m)
         .def_prop_ro("point_count", [](const Mesh& s) { return s.points.size(); })
         .def_prop_ro("triangle_count", [](const Mesh& s) { return s.triangles.size(); })
         .def_prop_ro("quad_count", [](const Mesh& s) { return s.quads.size(); })
-        .def("bounds", [](const Mesh& s) {
-            auto [lo, hi] = s.bounds();
-            return std::pair<V3, V3>(from_vec(lo), from_vec(hi));
-        })
+        .def("bounds",
+             [](const Mesh& s) {
+                 auto [lo, hi] = s.bounds();
+                 return std::pair<V3, V3>(from_vec(lo), from_vec(hi));
+             })
         .def("surface_area", &Mesh::surface_area)
-        .def("scaled", [](const Mesh& s, double k, V3 t) {
-            Mesh o = s;
-            for (auto& p : o.points) p = openvdb::Vec3s(openvdb::Vec3d(p) * k + to_vec(t));
-            return o;
-        }, arg("factor"), arg("translate") = V3{0, 0, 0}, "A copy scaled by factor, then translated.");
+        .def(
+            "scaled",
+            [](const Mesh& s, double k, V3 t) {
+                Mesh o = s;
+                for (auto& p : o.points) p = openvdb::Vec3s(openvdb::Vec3d(p) * k + to_vec(t));
+                return o;
+            },
+            arg("factor"), arg("translate") = V3{0, 0, 0}, "A copy scaled by factor, then translated.");
 
     nb::class_<MeshTopology>(m, "MeshTopology")
         .def_ro("edge_count", &MeshTopology::edge_count)
@@ -114,98 +127,131 @@ void bind_model(nb::module_& m)
 
     m.def("read_mesh", &read_mesh, arg("path"), nb::call_guard<nb::gil_scoped_release>());
     m.def("analyze_topology", &analyze_topology, arg("mesh"));
-    m.def("mesh_to_level_set", [](const Mesh& mesh, double vs, double hw, double r) {
-        MeshConversion rep;
-        openvdb::FloatGrid::Ptr g;
-        {
+    m.def(
+        "mesh_to_level_set",
+        [](const Mesh& mesh, double vs, double hw, double r) {
+            MeshConversion rep;
+            openvdb::FloatGrid::Ptr g;
+            {
+                nb::gil_scoped_release release;
+                g = mesh_to_level_set(mesh, vs, hw, r, &rep);
+            }
+            return std::make_pair(Grid{g}, rep);
+        },
+        arg("mesh"), arg("voxel_size"), arg("half_width") = 3.0, arg("closing_radius") = -1.0);
+    m.def(
+        "sphere_cluster_level_set",
+        [](const SphereCluster& c, double vs, double hw) {
             nb::gil_scoped_release release;
-            g = mesh_to_level_set(mesh, vs, hw, r, &rep);
-        }
-        return std::make_pair(Grid{g}, rep);
-    }, arg("mesh"), arg("voxel_size"), arg("half_width") = 3.0, arg("closing_radius") = -1.0);
-    m.def("sphere_cluster_level_set", [](const SphereCluster& c, double vs, double hw) {
-        nb::gil_scoped_release release;
-        return Grid{sphere_cluster_level_set(c, vs, hw)};
-    }, arg("cluster"), arg("voxel_size"), arg("half_width") = 3.0);
-    m.def("displace", [](const Grid& g, const NoiseLayer& layer, const NoiseLayer* prev, double hw,
-                         const NoiseLayer* next) {
-        auto fg = float_grid(g, "displace");
-        nb::gil_scoped_release release;
-        return Grid{displace(*fg, layer, prev, hw, next)};
-    }, arg("surface"), arg("layer"), arg("previous").none() = nb::none(), arg("half_width") = 3.0,
-       arg("next").none() = nb::none());
+            return Grid{sphere_cluster_level_set(c, vs, hw)};
+        },
+        arg("cluster"), arg("voxel_size"), arg("half_width") = 3.0);
+    m.def(
+        "displace",
+        [](const Grid& g, const NoiseLayer& layer, const NoiseLayer* prev, double hw, const NoiseLayer* next) {
+            auto fg = float_grid(g, "displace");
+            nb::gil_scoped_release release;
+            return Grid{displace(*fg, layer, prev, hw, next)};
+        },
+        arg("surface"), arg("layer"), arg("previous").none() = nb::none(), arg("half_width") = 3.0,
+        arg("next").none() = nb::none());
     m.def("validate_layer", &validate, arg("layer"), arg("where"));
-    m.def("advect", [](const Grid& g, const Advection& a, double hw) {
-        auto fg = float_grid(g, "advect");
-        nb::gil_scoped_release release;
-        return Grid{advect(*fg, a, hw)};
-    }, arg("surface"), arg("advection"), arg("half_width") = 3.0);
+    m.def(
+        "advect",
+        [](const Grid& g, const Advection& a, double hw) {
+            auto fg = float_grid(g, "advect");
+            nb::gil_scoped_release release;
+            return Grid{advect(*fg, a, hw)};
+        },
+        arg("surface"), arg("advection"), arg("half_width") = 3.0);
     m.def("validate_advection", [](const Advection& a) { make_velocity(a); }, arg("advection"));
-    m.def("fog_from_level_set", [](const Grid& g, double falloff) {
-        auto fg = float_grid(g, "fog_from_level_set");
-        nb::gil_scoped_release release;
-        return Grid{fog_from_level_set(*fg, falloff)};
-    }, arg("surface"), arg("falloff"));
-    m.def("rebuild", [](const Grid& g, double ex, double in, double iso, double vs) {
-        auto fg = float_grid(g, "rebuild");
-        nb::gil_scoped_release release;
-        return Grid{rebuild(*fg, ex, in, iso, vs)};
-    }, arg("surface"), arg("exterior_voxels") = 3.0, arg("interior_voxels") = 3.0, arg("isovalue") = 0.0,
-       arg("voxel_size") = 0.0, "levelSetRebuild; voxel_size > 0 resamples to it.");
-    m.def("combine_max", [](const Grid& a, const Grid& b) {
-        auto fa = float_grid(a, "combine_max"), fb = float_grid(b, "combine_max");
-        if (fa->transform() != fb->transform())
-            throw InputError("combine_max: the grids need the same transform (voxel size and offset)");
-        nb::gil_scoped_release release;
-        openvdb::FloatGrid::Ptr out = fa->deepCopy(), other = fb->deepCopy();
-        openvdb::tools::compMax(*out, *other);  // OpenVDB's composite: per-voxel max
-        return Grid{out};
-    }, arg("a"), arg("b"), "Per-voxel maximum of two float grids (openvdb::tools::compMax), e.g. fog densities.");
-    m.def("default_voxel_size", [](V3 lo, V3 hi, double n) { return default_voxel_size(to_vec(lo), to_vec(hi), n); },
-          arg("lo"), arg("hi"), arg("voxels_across") = 200.0);
+    m.def(
+        "fog_from_level_set",
+        [](const Grid& g, double falloff) {
+            auto fg = float_grid(g, "fog_from_level_set");
+            nb::gil_scoped_release release;
+            return Grid{fog_from_level_set(*fg, falloff)};
+        },
+        arg("surface"), arg("falloff"));
+    m.def(
+        "rebuild",
+        [](const Grid& g, double ex, double in, double iso, double vs) {
+            auto fg = float_grid(g, "rebuild");
+            nb::gil_scoped_release release;
+            return Grid{rebuild(*fg, ex, in, iso, vs)};
+        },
+        arg("surface"), arg("exterior_voxels") = 3.0, arg("interior_voxels") = 3.0, arg("isovalue") = 0.0,
+        arg("voxel_size") = 0.0, "levelSetRebuild; voxel_size > 0 resamples to it.");
+    m.def(
+        "combine_max",
+        [](const Grid& a, const Grid& b) {
+            auto fa = float_grid(a, "combine_max"), fb = float_grid(b, "combine_max");
+            if (fa->transform() != fb->transform())
+                throw InputError("combine_max: the grids need the same transform (voxel size and offset)");
+            nb::gil_scoped_release release;
+            openvdb::FloatGrid::Ptr out = fa->deepCopy(), other = fb->deepCopy();
+            openvdb::tools::compMax(*out, *other);  // OpenVDB's composite: per-voxel max
+            return Grid{out};
+        },
+        arg("a"), arg("b"), "Per-voxel maximum of two float grids (openvdb::tools::compMax), e.g. fog densities.");
+    m.def(
+        "default_voxel_size", [](V3 lo, V3 hi, double n) { return default_voxel_size(to_vec(lo), to_vec(hi), n); },
+        arg("lo"), arg("hi"), arg("voxels_across") = 200.0);
     m.def("check_voxel_size", &check_voxel_size, arg("value"), arg("field"));
     m.def("estimate_band_bytes", &estimate_band_bytes, arg("area"), arg("voxel_size"), arg("band_voxels"));
     m.def("check_memory", &check_memory, arg("bytes"), arg("what"), arg("advice") = "use a larger voxel size");
     m.def("available_memory_bytes", &available_memory_bytes);
 
     // Samplers for tests and tools: world points (N, 3) float32 → arrays.
-    m.def("sample_grid", [](const Grid& g, Points pts) {
-        auto fg = float_grid(g, "sample_grid");
-        std::vector<float> out(pts.shape(0));
-        const openvdb::FloatGrid::ConstAccessor acc = fg->getConstAccessor();
-        openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler>
-            s(acc, fg->transform());
-        for (size_t i = 0; i < out.size(); ++i)
-            out[i] = s.wsSample(openvdb::Vec3d(pts(i, 0), pts(i, 1), pts(i, 2)));
-        return to_numpy(std::move(out), {pts.shape(0)});
-    }, arg("grid"), arg("points"), "Trilinear samples at world points.");
-    m.def("sample_velocity", [](const Advection& a, Points pts) {
-        const CurlNoiseVelocity v = make_velocity(a);
-        std::vector<float> out(pts.shape(0) * 3);
-        for (size_t i = 0; i < pts.shape(0); ++i) {
-            const float x[3] = {pts(i, 0), pts(i, 1), pts(i, 2)};
-            v.eval(x, &out[3 * i]);
-        }
-        return to_numpy(std::move(out), {pts.shape(0), 3});
-    }, arg("advection"), arg("points"));
-    m.def("sample_noise", [](const NoiseLayer& layer, Points pts) {
-        const noise::FractalNoise n = make_noise(layer);
-        std::vector<float> out(pts.shape(0) * 4);
-        for (size_t i = 0; i < pts.shape(0); ++i) {
-            const float x[3] = {pts(i, 0), pts(i, 1), pts(i, 2)};
-            out[4 * i] = n.eval(x, &out[4 * i + 1]);
-        }
-        return to_numpy(std::move(out), {pts.shape(0), 4});
-    }, arg("layer"), arg("points"), "Fractal noise value and gradient: columns f, df/dx, df/dy, df/dz.");
-    m.def("sample_displacement", [](const NoiseLayer& layer, const NoiseLayer* prev, Points pts) {
-        const LayerDisplacement D(layer, prev);
-        std::vector<float> out(pts.shape(0));
-        for (size_t i = 0; i < out.size(); ++i) {
-            const float x[3] = {pts(i, 0), pts(i, 1), pts(i, 2)};
-            out[i] = D(x);
-        }
-        return to_numpy(std::move(out), {pts.shape(0)});
-    }, arg("layer"), arg("previous").none(), arg("points"));
+    m.def(
+        "sample_grid",
+        [](const Grid& g, Points pts) {
+            auto fg = float_grid(g, "sample_grid");
+            std::vector<float> out(pts.shape(0));
+            const openvdb::FloatGrid::ConstAccessor acc = fg->getConstAccessor();
+            openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> s(
+                acc, fg->transform());
+            for (size_t i = 0; i < out.size(); ++i)
+                out[i] = s.wsSample(openvdb::Vec3d(pts(i, 0), pts(i, 1), pts(i, 2)));
+            return to_numpy(std::move(out), {pts.shape(0)});
+        },
+        arg("grid"), arg("points"), "Trilinear samples at world points.");
+    m.def(
+        "sample_velocity",
+        [](const Advection& a, Points pts) {
+            const CurlNoiseVelocity v = make_velocity(a);
+            std::vector<float> out(pts.shape(0) * 3);
+            for (size_t i = 0; i < pts.shape(0); ++i) {
+                const float x[3] = {pts(i, 0), pts(i, 1), pts(i, 2)};
+                v.eval(x, &out[3 * i]);
+            }
+            return to_numpy(std::move(out), {pts.shape(0), 3});
+        },
+        arg("advection"), arg("points"));
+    m.def(
+        "sample_noise",
+        [](const NoiseLayer& layer, Points pts) {
+            const noise::FractalNoise n = make_noise(layer);
+            std::vector<float> out(pts.shape(0) * 4);
+            for (size_t i = 0; i < pts.shape(0); ++i) {
+                const float x[3] = {pts(i, 0), pts(i, 1), pts(i, 2)};
+                out[4 * i] = n.eval(x, &out[4 * i + 1]);
+            }
+            return to_numpy(std::move(out), {pts.shape(0), 4});
+        },
+        arg("layer"), arg("points"), "Fractal noise value and gradient: columns f, df/dx, df/dy, df/dz.");
+    m.def(
+        "sample_displacement",
+        [](const NoiseLayer& layer, const NoiseLayer* prev, Points pts) {
+            const LayerDisplacement D(layer, prev);
+            std::vector<float> out(pts.shape(0));
+            for (size_t i = 0; i < out.size(); ++i) {
+                const float x[3] = {pts(i, 0), pts(i, 1), pts(i, 2)};
+                out[i] = D(x);
+            }
+            return to_numpy(std::move(out), {pts.shape(0)});
+        },
+        arg("layer"), arg("previous").none(), arg("points"));
 }
 
 } // namespace cumulo::python

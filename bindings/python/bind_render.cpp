@@ -24,7 +24,12 @@ namespace cumulo::python {
 namespace {
 using V3 = std::array<double, 3>;
 V3 get3(const double* d) { return {d[0], d[1], d[2]}; }
-void set3(double* d, V3 v) { d[0] = v[0]; d[1] = v[1]; d[2] = v[2]; }
+void set3(double* d, V3 v)
+{
+    d[0] = v[0];
+    d[1] = v[1];
+    d[2] = v[2];
+}
 
 /// A light with its map and gobo, as Python hands it to render().
 struct RenderLightPy {
@@ -63,7 +68,7 @@ using ImageArray = nb::ndarray<nb::numpy, float, nb::ndim<3>>;
 using CImage3 = nb::ndarray<const float, nb::ndim<3>, nb::c_contig, nb::device::cpu>;
 } // namespace
 
-#define V3PROP(Class, field) \
+#define V3PROP(Class, field)                                                                                           \
     def_prop_rw(#field, [](const Class& o) { return get3(o.field); }, [](Class& o, V3 v) { set3(o.field, v); })
 
 void bind_render(nb::module_& m)
@@ -83,21 +88,27 @@ void bind_render(nb::module_& m)
         .def_rw("far_clip", &render::CameraDesc::far_clip);
     m.def("validate_camera", [](const render::CameraDesc& d) { render::make_camera(d); }, arg("camera"));
     m.def("hfov_from_focal", &render::hfov_from_focal, arg("focal_mm"), arg("aperture_inches"));
-    m.def("camera_ray", [](const render::CameraDesc& d, float px, float py) {
-        const render::Camera c = render::make_camera(d);
-        const render::Vec3 v = c.direction(px, py);
-        return std::array<float, 3>{v.x, v.y, v.z};
-    }, arg("camera"), arg("px"), arg("py"), "World direction through film position (px, py) in pixels.");
+    m.def(
+        "camera_ray",
+        [](const render::CameraDesc& d, float px, float py) {
+            const render::Camera c = render::make_camera(d);
+            const render::Vec3 v = c.direction(px, py);
+            return std::array<float, 3>{v.x, v.y, v.z};
+        },
+        arg("camera"), arg("px"), arg("py"), "World direction through film position (px, py) in pixels.");
 
     nb::class_<light::LightDesc>(m, "LightDesc")
         .def(nb::init<>())
         .def_rw("name", &light::LightDesc::name)
-        .def_prop_rw("type", [](const light::LightDesc& l) { return std::string(light::to_string(l.type)); },
-                     [](light::LightDesc& l, const std::string& s) { l.type = light_type(s); })
-        .def_prop_rw("shadow", [](const light::LightDesc& l) { return std::string(light::to_string(l.shadow)); },
-                     [](light::LightDesc& l, const std::string& s) { l.shadow = shadow_grid(s); })
-        .def_prop_rw("decay", [](const light::LightDesc& l) { return std::string(decay_name(l.decay)); },
-                     [](light::LightDesc& l, const std::string& s) { l.decay = decay(s); })
+        .def_prop_rw(
+            "type", [](const light::LightDesc& l) { return std::string(light::to_string(l.type)); },
+            [](light::LightDesc& l, const std::string& s) { l.type = light_type(s); })
+        .def_prop_rw(
+            "shadow", [](const light::LightDesc& l) { return std::string(light::to_string(l.shadow)); },
+            [](light::LightDesc& l, const std::string& s) { l.shadow = shadow_grid(s); })
+        .def_prop_rw(
+            "decay", [](const light::LightDesc& l) { return std::string(decay_name(l.decay)); },
+            [](light::LightDesc& l, const std::string& s) { l.decay = decay(s); })
         .V3PROP(light::LightDesc, color)
         .def_rw("intensity", &light::LightDesc::intensity)
         .V3PROP(light::LightDesc, direction)
@@ -105,28 +116,41 @@ void bind_render(nb::module_& m)
         .def_rw("cone_degrees", &light::LightDesc::cone_degrees)
         .def_rw("penumbra_degrees", &light::LightDesc::penumbra_degrees)
         .def_rw("dsm_k", &light::LightDesc::dsm_k)
-        .def_prop_rw("frustum_resolution",
-            [](const light::LightDesc& l) { return std::array<int, 3>{l.frustum_resolution[0], l.frustum_resolution[1], l.frustum_resolution[2]}; },
-            [](light::LightDesc& l, std::array<int, 3> r) { for (int i = 0; i < 3; ++i) l.frustum_resolution[i] = r[i]; })
+        .def_prop_rw(
+            "frustum_resolution",
+            [](const light::LightDesc& l) {
+                return std::array<int, 3>{l.frustum_resolution[0], l.frustum_resolution[1], l.frustum_resolution[2]};
+            },
+            [](light::LightDesc& l, std::array<int, 3> r) {
+                for (int i = 0; i < 3; ++i) l.frustum_resolution[i] = r[i];
+            })
         .def_rw("box_voxel_size", &light::LightDesc::box_voxel_size)
         .def_rw("gobo", &light::LightDesc::gobo)
         .def_rw("gobo_alpha", &light::LightDesc::gobo_alpha)
         .V3PROP(light::LightDesc, gobo_point)
         .V3PROP(light::LightDesc, gobo_normal)
         .V3PROP(light::LightDesc, gobo_up)
-        .def_prop_rw("gobo_size", [](const light::LightDesc& l) { return std::array<double, 2>{l.gobo_size[0], l.gobo_size[1]}; },
-                     [](light::LightDesc& l, std::array<double, 2> s) { l.gobo_size[0] = s[0]; l.gobo_size[1] = s[1]; });
+        .def_prop_rw(
+            "gobo_size",
+            [](const light::LightDesc& l) { return std::array<double, 2>{l.gobo_size[0], l.gobo_size[1]}; },
+            [](light::LightDesc& l, std::array<double, 2> s) {
+                l.gobo_size[0] = s[0];
+                l.gobo_size[1] = s[1];
+            });
     m.def("validate_light", &render::validate_light, arg("light"));
-    m.def("check_light_placement", [](const render::Volume& v, const light::LightDesc& l) {
+    m.def(
+        "check_light_placement",
+        [](const render::Volume& v, const light::LightDesc& l) {
         // A frustum must be able to hold the cloud: fit one (cheap) now, so a
         // misplaced light fails before any map is built.
-        if (l.shadow != light::ShadowGrid::Frustum) return;
-        try {
-            light::light_frustum(v, l);
-        } catch (const InputError& e) {
-            throw InputError("light '" + l.name + "': " + e.what());
-        }
-    }, arg("volume"), arg("light"));
+            if (l.shadow != light::ShadowGrid::Frustum) return;
+            try {
+                light::light_frustum(v, l);
+            } catch (const InputError& e) {
+                throw InputError("light '" + l.name + "': " + e.what());
+            }
+        },
+        arg("volume"), arg("light"));
 
     nb::class_<render::RenderSettings>(m, "RenderSettings")
         .def(nb::init<>())
@@ -149,11 +173,14 @@ void bind_render(nb::module_& m)
         .def_prop_ro("bounds", [](const render::Volume& v) { return std::make_pair(get3(v.lo), get3(v.hi)); })
         .def_prop_ro("hash", [](const render::Volume& v) { return v.hash; })
         .def_prop_ro("max_value", [](const render::Volume& v) { return v.max_value; });
-    m.def("make_volume", [](const Grid& g) {
-        auto fg = float_grid(g, "make_volume");
-        nb::gil_scoped_release release;
-        return render::make_volume(fg);
-    }, arg("density"));
+    m.def(
+        "make_volume",
+        [](const Grid& g) {
+            auto fg = float_grid(g, "make_volume");
+            nb::gil_scoped_release release;
+            return render::make_volume(fg);
+        },
+        arg("density"));
 
     nb::class_<light::DsmOptions>(m, "DsmOptions")
         .def(nb::init<>())
@@ -166,93 +193,132 @@ void bind_render(nb::module_& m)
         .def_ro("key", &light::DeepShadowMap::key)
         .def_ro("cache_path", &light::DeepShadowMap::cache_path)
         .def_prop_ro("grid", [](const light::DeepShadowMap& d) { return Grid{d.grid}; })
-        .def("sample", [](const light::DeepShadowMap& d, Points pts) {
-            const render::BrickView& tri = d.bricks->view;
-            const light::FrustumLookup frustum(d.frustum);
+        .def(
+            "sample",
+            [](const light::DeepShadowMap& d, Points pts) {
+                const render::BrickView& tri = d.bricks->view;
+                const light::FrustumLookup frustum(d.frustum);
+                std::vector<float> out(pts.shape(0));
+                for (size_t i = 0; i < out.size(); ++i) {
+                    const render::Vec3 X{pts(i, 0), pts(i, 1), pts(i, 2)};
+                    const render::Vec3 ijk =
+                        d.kind == light::ShadowGrid::Frustum ? frustum.to_index(X) : d.world_to_index.point(X);
+                    out[i] = tri(ijk);
+                }
+                return to_numpy(std::move(out), {pts.shape(0)});
+            },
+            arg("points"), "Optical depth (trilinear) at world points.");
+    m.def(
+        "build_dsm",
+        [](const render::Volume& v, const light::LightDesc& l, const light::DsmOptions& o) {
+            render::validate_light(l);
+            nb::gil_scoped_release release;
+            return std::make_shared<light::DeepShadowMap>(light::build_dsm(v, l, o));
+        },
+        arg("volume"), arg("light"), arg("options"));
+    m.def("dsm_key", &light::dsm_key, arg("volume"), arg("light"), arg("options"));
+    m.def(
+        "estimate_dsm_bytes",
+        [](const render::Volume& v, const light::LightDesc& l, const light::DsmOptions& o) {
+            render::validate_light(l);
+            nb::gil_scoped_release release;
+            return light::estimate_dsm_bytes(v, l, o);
+        },
+        arg("volume"), arg("light"), arg("options"), "Rough bytes the light's DSM holds while a frame renders.");
+    m.def(
+        "march_optical_depth",
+        [](const render::Volume& v, const light::LightDesc& l, Points pts, double step) {
             std::vector<float> out(pts.shape(0));
             for (size_t i = 0; i < out.size(); ++i) {
-                const render::Vec3 X{pts(i, 0), pts(i, 1), pts(i, 2)};
-                const render::Vec3 ijk = d.kind == light::ShadowGrid::Frustum ? frustum.to_index(X)
-                                                                               : d.world_to_index.point(X);
-                out[i] = tri(ijk);
+                const double X[3] = {pts(i, 0), pts(i, 1), pts(i, 2)};
+                out[i] = float(light::march_optical_depth(v, l, X, step));
             }
             return to_numpy(std::move(out), {pts.shape(0)});
-        }, arg("points"), "Optical depth (trilinear) at world points.");
-    m.def("build_dsm", [](const render::Volume& v, const light::LightDesc& l, const light::DsmOptions& o) {
-        render::validate_light(l);
-        nb::gil_scoped_release release;
-        return std::make_shared<light::DeepShadowMap>(light::build_dsm(v, l, o));
-    }, arg("volume"), arg("light"), arg("options"));
-    m.def("dsm_key", &light::dsm_key, arg("volume"), arg("light"), arg("options"));
-    m.def("estimate_dsm_bytes", [](const render::Volume& v, const light::LightDesc& l, const light::DsmOptions& o) {
-        render::validate_light(l);
-        nb::gil_scoped_release release;
-        return light::estimate_dsm_bytes(v, l, o);
-    }, arg("volume"), arg("light"), arg("options"), "Rough bytes the light's DSM holds while a frame renders.");
-    m.def("march_optical_depth", [](const render::Volume& v, const light::LightDesc& l, Points pts, double step) {
-        std::vector<float> out(pts.shape(0));
-        for (size_t i = 0; i < out.size(); ++i) {
-            const double X[3] = {pts(i, 0), pts(i, 1), pts(i, 2)};
-            out[i] = float(light::march_optical_depth(v, l, X, step));
-        }
-        return to_numpy(std::move(out), {pts.shape(0)});
-    }, arg("volume"), arg("light"), arg("points"), arg("step"), "Brute-force optical depth toward the light.");
+        },
+        arg("volume"), arg("light"), arg("points"), arg("step"), "Brute-force optical depth toward the light.");
 
     nb::class_<io::Gobo>(m, "Gobo")
         .def_ro("width", &io::Gobo::width)
         .def_ro("height", &io::Gobo::height)
         .def("mean", [](const io::Gobo& g) {
-            double s = 0; for (float v : g.data) s += v; return g.data.empty() ? 0.0 : s / double(g.data.size());
+            double s = 0;
+            for (float v : g.data) s += v;
+            return g.data.empty() ? 0.0 : s / double(g.data.size());
         });
     nb::class_<io::Image>(m, "Image")
         .def(nb::init<>())
-        .def("__init__", [](io::Image* img, CImage3 a, std::vector<std::string> names) {
-            if (a.shape(2) != names.size()) throw InputError("image: channel names do not match the array's last axis");
-            new (img) io::Image(int(a.shape(1)), int(a.shape(0)), names);
-            std::memcpy(img->data.data(), a.data(), img->data.size() * sizeof(float));
-        }, arg("array"), arg("channels"))
+        .def(
+            "__init__",
+            [](io::Image* img, CImage3 a, std::vector<std::string> names) {
+                if (a.shape(2) != names.size())
+                    throw InputError("image: channel names do not match the array's last axis");
+                new (img) io::Image(int(a.shape(1)), int(a.shape(0)), names);
+                std::memcpy(img->data.data(), a.data(), img->data.size() * sizeof(float));
+            },
+            arg("array"), arg("channels"))
         .def_ro("width", &io::Image::width)
         .def_ro("height", &io::Image::height)
         .def_ro("channels", &io::Image::channels)
-        .def_prop_ro("array", [](nb::handle self) {
-            io::Image& img = nb::cast<io::Image&>(self);
-            return ImageArray(img.data.data(), {size_t(img.height), size_t(img.width), img.channels.size()}, self);
-        }, "A numpy view (height, width, channels) of the pixels (no copy).");
+        .def_prop_ro(
+            "array",
+            [](nb::handle self) {
+                io::Image& img = nb::cast<io::Image&>(self);
+                return ImageArray(img.data.data(), {size_t(img.height), size_t(img.width), img.channels.size()}, self);
+            },
+            "A numpy view (height, width, channels) of the pixels (no copy).");
     nb::class_<io::ExrOptions>(m, "ExrOptions")
         .def(nb::init<>())
         .def_rw("half", &io::ExrOptions::half)
         .def_rw("compression", &io::ExrOptions::compression)
         .def_rw("attributes", &io::ExrOptions::attributes);
-    m.def("write_exr", [](const std::string& p, const io::Image& img, const io::ExrOptions& o) {
-        nb::gil_scoped_release release;
-        io::write_exr(p, img, o);
-    }, arg("path"), arg("image"), arg("options"));
+    m.def(
+        "write_exr",
+        [](const std::string& p, const io::Image& img, const io::ExrOptions& o) {
+            nb::gil_scoped_release release;
+            io::write_exr(p, img, o);
+        },
+        arg("path"), arg("image"), arg("options"));
     nb::class_<io::DeepImage>(m, "DeepImage")
         .def(nb::init<>())
         .def_ro("width", &io::DeepImage::width)
         .def_ro("height", &io::DeepImage::height)
         .def_ro("channels", &io::DeepImage::channels)
         .def_prop_ro("sample_count", &io::DeepImage::sample_count)
-        .def_prop_ro("counts", [](nb::handle self) {
-            io::DeepImage& d = nb::cast<io::DeepImage&>(self);
-            return nb::ndarray<nb::numpy, std::uint32_t, nb::ndim<2>>(d.count.data(), {size_t(d.height), size_t(d.width)}, self);
-        }, "Samples per pixel (height, width), a view.")
-        .def_prop_ro("offsets", [](nb::handle self) {
-            io::DeepImage& d = nb::cast<io::DeepImage&>(self);
-            return nb::ndarray<nb::numpy, std::uint32_t, nb::ndim<2>>(d.offset.data(), {size_t(d.height), size_t(d.width)}, self);
-        }, "First sample of each pixel (height, width), a view.")
-        .def_prop_ro("samples", [](nb::handle self) {
-            io::DeepImage& d = nb::cast<io::DeepImage&>(self);
-            return nb::ndarray<nb::numpy, float, nb::ndim<2>>(d.data.data(), {size_t(d.sample_count()), d.channels.size()}, self);
-        }, "All samples (N, channels), pixel by pixel, front to back, a view.");
+        .def_prop_ro(
+            "counts",
+            [](nb::handle self) {
+                io::DeepImage& d = nb::cast<io::DeepImage&>(self);
+                return nb::ndarray<nb::numpy, std::uint32_t, nb::ndim<2>>(d.count.data(),
+                                                                          {size_t(d.height), size_t(d.width)}, self);
+            },
+            "Samples per pixel (height, width), a view.")
+        .def_prop_ro(
+            "offsets",
+            [](nb::handle self) {
+                io::DeepImage& d = nb::cast<io::DeepImage&>(self);
+                return nb::ndarray<nb::numpy, std::uint32_t, nb::ndim<2>>(d.offset.data(),
+                                                                          {size_t(d.height), size_t(d.width)}, self);
+            },
+            "First sample of each pixel (height, width), a view.")
+        .def_prop_ro(
+            "samples",
+            [](nb::handle self) {
+                io::DeepImage& d = nb::cast<io::DeepImage&>(self);
+                return nb::ndarray<nb::numpy, float, nb::ndim<2>>(d.data.data(),
+                                                                  {size_t(d.sample_count()), d.channels.size()}, self);
+            },
+            "All samples (N, channels), pixel by pixel, front to back, a view.");
     nb::class_<io::DeepExrOptions>(m, "DeepExrOptions")
         .def(nb::init<>())
         .def_rw("half", &io::DeepExrOptions::half)
         .def_rw("attributes", &io::DeepExrOptions::attributes);
-    m.def("write_deep_exr", [](const std::string& p, const io::DeepImage& d, const io::DeepExrOptions& o) {
-        nb::gil_scoped_release release;
-        io::write_deep_exr(p, d, o);
-    }, arg("path"), arg("image"), arg("options"));
+    m.def(
+        "write_deep_exr",
+        [](const std::string& p, const io::DeepImage& d, const io::DeepExrOptions& o) {
+            nb::gil_scoped_release release;
+            io::write_deep_exr(p, d, o);
+        },
+        arg("path"), arg("image"), arg("options"));
 
     nb::class_<render::RenderStats>(m, "RenderStats")
         .def_ro("seconds", &render::RenderStats::seconds)
@@ -260,66 +326,79 @@ void bind_render(nb::module_& m)
         .def_ro("dsm_lookups", &render::RenderStats::dsm_lookups)
         .def_ro("threads", &render::RenderStats::threads);
     nb::class_<RenderLightPy>(m, "RenderLight")
-        .def("__init__", [](RenderLightPy* r, const light::LightDesc& d, std::shared_ptr<light::DeepShadowMap> dsm,
-                            std::shared_ptr<io::Gobo> gobo) { new (r) RenderLightPy{d, std::move(dsm), std::move(gobo)}; },
-             arg("light"), arg("dsm").none(), arg("gobo").none())
+        .def(
+            "__init__",
+            [](RenderLightPy* r, const light::LightDesc& d, std::shared_ptr<light::DeepShadowMap> dsm,
+               std::shared_ptr<io::Gobo> gobo) { new (r) RenderLightPy{d, std::move(dsm), std::move(gobo)}; },
+            arg("light"), arg("dsm").none(), arg("gobo").none())
         .def_ro("light", &RenderLightPy::desc);
 
-    m.def("render", [](const render::Volume& v, const render::CameraDesc& cd, const std::vector<RenderLightPy>& lights,
-                       const render::RenderSettings& s, nb::object progress, bool want_deep) {
-        const render::Camera cam = render::make_camera(cd);
-        std::vector<render::RenderLight> rl;
-        for (const auto& l : lights) rl.push_back({l.desc, l.dsm.get(), l.gobo.get()});
-        render::RenderControl ctl;
-        render::RenderStats stats;
-        io::Image img;
-        io::DeepImage deep;
-        std::exception_ptr err;
-        std::mutex mutex;
-        std::condition_variable finished;
-        bool done = false;
-        bool interrupted = false;
-        {
-            nb::gil_scoped_release release;
+    m.def(
+        "render",
+        [](const render::Volume& v, const render::CameraDesc& cd, const std::vector<RenderLightPy>& lights,
+           const render::RenderSettings& s, nb::object progress, bool want_deep) {
+            const render::Camera cam = render::make_camera(cd);
+            std::vector<render::RenderLight> rl;
+            for (const auto& l : lights) rl.push_back({l.desc, l.dsm.get(), l.gobo.get()});
+            render::RenderControl ctl;
+            render::RenderStats stats;
+            io::Image img;
+            io::DeepImage deep;
+            std::exception_ptr err;
+            std::mutex mutex;
+            std::condition_variable finished;
+            bool done = false;
+            bool interrupted = false;
+            {
+                nb::gil_scoped_release release;
             // The frame renders on a worker thread; this one polls for
             // Ctrl-C and reports progress every 50 ms, so an interrupt stops
             // it cleanly, and wakes as soon as the frame is done (a plain
             // sleep cost every render up to 50 ms at the end).
-            std::thread worker([&] {
-                try { img = render::render(v, cam, rl, s, &ctl, &stats, want_deep ? &deep : nullptr); }
-                catch (...) { err = std::current_exception(); }
-                std::lock_guard<std::mutex> lock(mutex);
-                done = true;
-                finished.notify_one();
-            });
-            for (;;) {
-                {
-                    std::unique_lock<std::mutex> lock(mutex);
-                    if (finished.wait_for(lock, std::chrono::milliseconds(50), [&] { return done; })) break;
+                std::thread worker([&] {
+                    try {
+                        img = render::render(v, cam, rl, s, &ctl, &stats, want_deep ? &deep : nullptr);
+                    } catch (...) {
+                        err = std::current_exception();
+                    }
+                    std::lock_guard<std::mutex> lock(mutex);
+                    done = true;
+                    finished.notify_one();
+                });
+                for (;;) {
+                    {
+                        std::unique_lock<std::mutex> lock(mutex);
+                        if (finished.wait_for(lock, std::chrono::milliseconds(50), [&] { return done; })) break;
+                    }
+                    nb::gil_scoped_acquire acquire;
+                    if (PyErr_CheckSignals() != 0) {
+                        PyErr_Clear();
+                        ctl.cancel = true;
+                        interrupted = true;
+                    }
+                    if (!progress.is_none() && !interrupted) {
+                        try {
+                            progress(ctl.tiles_done.load(), ctl.tiles_total.load());
+                        } catch (...) {
+                            ctl.cancel = true;
+                            worker.join();
+                            throw;
+                        }
+                    }
                 }
-                nb::gil_scoped_acquire acquire;
-                if (PyErr_CheckSignals() != 0) {
-                    PyErr_Clear();
-                    ctl.cancel = true;
-                    interrupted = true;
-                }
-                if (!progress.is_none() && !interrupted) {
-                    try { progress(ctl.tiles_done.load(), ctl.tiles_total.load()); }
-                    catch (...) { ctl.cancel = true; worker.join(); throw; }
-                }
+                worker.join();
             }
-            worker.join();
-        }
         // The last report (all tiles done): the loop above stops at once.
-        if (!progress.is_none() && !interrupted && !err) progress(ctl.tiles_done.load(), ctl.tiles_total.load());
-        if (interrupted) {
-            PyErr_SetNone(PyExc_KeyboardInterrupt);
-            throw nb::python_error();
-        }
-        if (err) std::rethrow_exception(err);
-        return nb::make_tuple(std::move(img), stats, want_deep ? nb::cast(std::move(deep)) : nb::none());
-    }, arg("volume"), arg("camera"), arg("lights"), arg("settings"), arg("progress").none() = nb::none(),
-       arg("deep") = false, "Returns (image, stats, deep image or None).");
+            if (!progress.is_none() && !interrupted && !err) progress(ctl.tiles_done.load(), ctl.tiles_total.load());
+            if (interrupted) {
+                PyErr_SetNone(PyExc_KeyboardInterrupt);
+                throw nb::python_error();
+            }
+            if (err) std::rethrow_exception(err);
+            return nb::make_tuple(std::move(img), stats, want_deep ? nb::cast(std::move(deep)) : nb::none());
+        },
+        arg("volume"), arg("camera"), arg("lights"), arg("settings"), arg("progress").none() = nb::none(),
+        arg("deep") = false, "Returns (image, stats, deep image or None).");
 }
 
 } // namespace cumulo::python

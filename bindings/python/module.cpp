@@ -17,13 +17,11 @@ std::unique_ptr<tbb::global_control> g_threads;
 void set_threads(int n)
 {
     g_threads.reset();
-    if (n > 0) g_threads = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, size_t(n));
+    if (n > 0)
+        g_threads = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, size_t(n));
 }
 
-int get_threads()
-{
-    return int(tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism));
-}
+int get_threads() { return int(tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism)); }
 } // namespace
 
 NB_MODULE(_core, m)

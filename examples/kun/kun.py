@@ -57,7 +57,7 @@ def build_sea(path: str, voxels_across: float, seed: int = 7) -> str:
     rng = np.random.default_rng(seed)
     layout = [(-14.0, -6.0, 7.0), (-4.0, -2.0, 9.0), (7.0, -8.0, 8.0), (16.0, 0.0, 6.0), (2.0, 8.0, 6.5)]
     vs = 9.0 / voxels_across  # one voxel size for all (a 9-unit cloud gets voxels_across)
-    density = surface = None
+    density = None
     for i, (x, z, size) in enumerate(layout):
         s = model.preset("thesis")
         s.voxel_size = vs

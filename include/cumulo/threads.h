@@ -16,8 +16,8 @@ namespace cumulo {
 inline int allowed_threads()
 {
     const std::size_t arena = std::size_t(std::max(1, tbb::this_task_arena::max_concurrency()));
-    return int(std::max<std::size_t>(1, std::min(arena,
-        tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism))));
+    return int(std::max<std::size_t>(
+        1, std::min(arena, tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism))));
 }
 
 } // namespace cumulo

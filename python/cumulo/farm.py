@@ -44,8 +44,9 @@ def check_address(address: str) -> str:
 def _import_distributed():
     try:
         import distributed
-    except ImportError as e:  # pragma: no cover - a dependency
-        raise InputError(f"--scheduler needs the 'distributed' package (pip install \"dask[distributed]\"): {e}") from None
+    except ImportError as e:  # pragma: no cover - the optional 'farm' extra
+        raise InputError("--scheduler needs Dask's 'distributed' package "
+                         f"(pip install \"cumulo[farm]\"): {e}") from None
     return distributed
 
 

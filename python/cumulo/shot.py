@@ -96,7 +96,8 @@ class Shot:
             self.source = _abs(self.base, scene)
             base_scene = rn.load_scene(self.source)
         else:
-            raise InputError(f"Shot: scene must be a cumulo.render.Scene or a settings file, not {type(scene).__name__}")
+            raise InputError("Shot: scene must be a cumulo.render.Scene or a settings file, "
+                             f"not {type(scene).__name__}")
         if overrides:
             base_scene = rn.apply_overrides(base_scene, list(overrides))
         self.scene = base_scene

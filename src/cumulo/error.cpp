@@ -2,9 +2,6 @@
 
 namespace cumulo {
 
-std::string file_message(const std::string& path, const std::string& message)
-{
-    return path + ": " + message;
-}
+std::string file_message(const std::string& path, const std::string& message) { return path + ": " + message; }
 
 } // namespace cumulo

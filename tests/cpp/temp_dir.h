@@ -26,16 +26,15 @@ protected:
         std::random_device rd;
         const auto stamp = std::chrono::steady_clock::now().time_since_epoch().count();
         dir_ = std::filesystem::temp_directory_path() /
-               ("cumulo_test_" + prefix_ + "_" + std::to_string(stamp) + "_" + std::to_string(rd()) + "_" +
-                std::to_string(counter++));
+            ("cumulo_test_" + prefix_ + "_" + std::to_string(stamp) + "_" + std::to_string(rd()) + "_" +
+             std::to_string(counter++));
         std::filesystem::create_directories(dir_);
     }
 
     void TearDown() override
     {
         std::error_code ec;
-        std::filesystem::permissions(dir_, std::filesystem::perms::owner_all,
-                                     std::filesystem::perm_options::add, ec);
+        std::filesystem::permissions(dir_, std::filesystem::perms::owner_all, std::filesystem::perm_options::add, ec);
         std::filesystem::remove_all(dir_, ec);
     }
 

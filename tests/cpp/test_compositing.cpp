@@ -34,8 +34,8 @@ protected:
         static std::atomic<unsigned> counter{0};
         std::random_device rd;
         dir_ = fs::temp_directory_path() /
-               ("cumulo_test_comp_" + std::to_string(std::chrono::steady_clock::now().time_since_epoch().count()) +
-                "_" + std::to_string(rd()) + "_" + std::to_string(counter++));
+            ("cumulo_test_comp_" + std::to_string(std::chrono::steady_clock::now().time_since_epoch().count()) + "_" +
+             std::to_string(rd()) + "_" + std::to_string(counter++));
         fs::create_directories(dir_);
     }
     void TearDown() override
@@ -95,9 +95,8 @@ TEST_F(Compositing, MergeOfOverlappingSamplesIsExactAndTidy)
     ASSERT_EQ(m.height, 2);
     EXPECT_TRUE(is_tidy(m));
     EXPECT_EQ(m.count[0], 3u);  // [1,2] [2,3] [3,4]
-    const auto [c, a] = analytic({{1, 2, A.sigma, A.emit},
-                                  {2, 3, A.sigma + B.sigma, A.emit + B.emit},
-                                  {3, 4, B.sigma, B.emit}});
+    const auto [c, a] =
+        analytic({{1, 2, A.sigma, A.emit}, {2, 3, A.sigma + B.sigma, A.emit + B.emit}, {3, 4, B.sigma, B.emit}});
     const Image f = deep_flatten(path("m.exr"));
     EXPECT_NEAR(f.at(1, 1, f.channel_index("R")), c, 1e-5);
     EXPECT_NEAR(f.at(1, 1, f.channel_index("A")), a, 1e-5);
@@ -125,9 +124,8 @@ TEST_F(Compositing, ReadingSplitsRealOverlapsWithinOnePixel)
     EXPECT_EQ(untidy, 4u);
     EXPECT_TRUE(is_tidy(t));
     EXPECT_EQ(t.count[3], 3u);
-    const auto [c, a] = analytic({{1, 2, A.sigma, A.emit},
-                                  {2, 3, A.sigma + B.sigma, A.emit + B.emit},
-                                  {3, 4, B.sigma, B.emit}});
+    const auto [c, a] =
+        analytic({{1, 2, A.sigma, A.emit}, {2, 3, A.sigma + B.sigma, A.emit + B.emit}, {3, 4, B.sigma, B.emit}});
     const Image f = deep_flatten(path("overlap.exr"));
     EXPECT_NEAR(f.at(0, 1, 0), c, 1e-5);
     EXPECT_NEAR(f.at(0, 1, 3), a, 1e-5);

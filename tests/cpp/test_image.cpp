@@ -45,10 +45,7 @@ float srgb_encode(float v)
     return v <= 0.0031308f ? 12.92f * v : 1.055f * std::pow(v, 1.0f / 2.4f) - 0.055f;
 }
 
-bool on_path(const std::string& tool)
-{
-    return std::system(("command -v " + tool + " >/dev/null 2>&1").c_str()) == 0;
-}
+bool on_path(const std::string& tool) { return std::system(("command -v " + tool + " >/dev/null 2>&1").c_str()) == 0; }
 
 std::string run_capture(const std::string& command)
 {
@@ -116,10 +113,8 @@ void expect_same_values(const Image& written, const Image& read, bool half)
         for (int y = 0; y < written.height; ++y)
             for (int x = 0; x < written.width; ++x) {
                 const float w = written.at(x, y, c), r = read.at(x, y, rc);
-                if (exact)
-                    EXPECT_EQ(r, w) << name << " at " << x << "," << y;
-                else
-                    EXPECT_NEAR(r, w, 1e-3f * std::fabs(w)) << name << " at " << x << "," << y;
+                if (exact) EXPECT_EQ(r, w) << name << " at " << x << "," << y;
+                else EXPECT_NEAR(r, w, 1e-3f * std::fabs(w)) << name << " at " << x << "," << y;
             }
     }
 }
@@ -164,10 +159,8 @@ TEST_F(ImageIo, ExrRoundTripHalf)
     const auto formats = file_channel_formats(file);
     ASSERT_EQ(formats.size(), aov_channels.size());
     for (const auto& [name, type] : formats) {
-        if (name == "Z")
-            EXPECT_EQ(type, OIIO::TypeDesc::FLOAT) << name;
-        else
-            EXPECT_EQ(type, OIIO::TypeDesc::HALF) << name;
+        if (name == "Z") EXPECT_EQ(type, OIIO::TypeDesc::FLOAT) << name;
+        else EXPECT_EQ(type, OIIO::TypeDesc::HALF) << name;
     }
 
     // Header attributes.

@@ -109,8 +109,8 @@ TEST_F(MeshIo, ObjCubeOfQuads)
 TEST_F(MeshIo, ObjUpperCaseExtensionAndSlashForms)
 {
     const Mesh m = read_mesh(write("tri.OBJ",
-        "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\r\nvt 0 0\nvn 0 0 1\n"
-        "f 1/1 2/1/1 3//1\nf 2/1/1 4//1 3\n"));
+                                   "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\r\nvt 0 0\nvn 0 0 1\n"
+                                   "f 1/1 2/1/1 3//1\nf 2/1/1 4//1 3\n"));
     ASSERT_EQ(m.triangles.size(), 2u);
     EXPECT_EQ(m.triangles[0], openvdb::Vec3I(0, 1, 2));
     EXPECT_EQ(m.triangles[1], openvdb::Vec3I(1, 3, 2));
@@ -119,8 +119,7 @@ TEST_F(MeshIo, ObjUpperCaseExtensionAndSlashForms)
 TEST_F(MeshIo, ObjNegativeIndices)
 {
     // Relative indices count back from the last vertex defined so far.
-    const Mesh m = read_mesh(write("neg.obj",
-        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf -3 -2 -1\nv 1 1 0\nf -3 -1 -2\n"));
+    const Mesh m = read_mesh(write("neg.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf -3 -2 -1\nv 1 1 0\nf -3 -1 -2\n"));
     ASSERT_EQ(m.triangles.size(), 2u);
     EXPECT_EQ(m.triangles[0], openvdb::Vec3I(0, 1, 2));
     EXPECT_EQ(m.triangles[1], openvdb::Vec3I(1, 3, 2));
@@ -129,8 +128,8 @@ TEST_F(MeshIo, ObjNegativeIndices)
 TEST_F(MeshIo, ObjPentagonIsFanTriangulated)
 {
     const Mesh m = read_mesh(write("pent.obj",
-        "v 1 0 0\nv 0.309 0.951 0\nv -0.809 0.588 0\nv -0.809 -0.588 0\nv 0.309 -0.951 0\n"
-        "f 1 2 3 4 5\n"));
+                                   "v 1 0 0\nv 0.309 0.951 0\nv -0.809 0.588 0\nv -0.809 -0.588 0\nv 0.309 -0.951 0\n"
+                                   "f 1 2 3 4 5\n"));
     EXPECT_EQ(m.quads.size(), 0u);
     ASSERT_EQ(m.triangles.size(), 3u);
     EXPECT_EQ(m.triangles[0], openvdb::Vec3I(0, 1, 2));
@@ -145,13 +144,13 @@ TEST_F(MeshIo, ObjPentagonIsFanTriangulated)
 TEST_F(MeshIo, PlyAscii)
 {
     const Mesh m = read_mesh(write("a.ply",
-        "ply\nformat ascii 1.0\ncomment made by hand\nobj_info none\n"
-        "element vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
-        "property float confidence\n"
-        "element face 2\nproperty list uchar int vertex_indices\nproperty uchar flags\n"
-        "end_header\n"
-        "0 0 0 1\n1 0 0 1\n1 1 0 0.5\n0 1 0 1\n"
-        "3 0 1 2 7\n3 0 2 3 7\n"));
+                                   "ply\nformat ascii 1.0\ncomment made by hand\nobj_info none\n"
+                                   "element vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
+                                   "property float confidence\n"
+                                   "element face 2\nproperty list uchar int vertex_indices\nproperty uchar flags\n"
+                                   "end_header\n"
+                                   "0 0 0 1\n1 0 0 1\n1 1 0 0.5\n0 1 0 1\n"
+                                   "3 0 1 2 7\n3 0 2 3 7\n"));
     EXPECT_EQ(m.points.size(), 4u);
     ASSERT_EQ(m.triangles.size(), 2u);
     EXPECT_EQ(m.points[2], openvdb::Vec3s(1, 1, 0));
@@ -161,13 +160,12 @@ TEST_F(MeshIo, PlyAscii)
 
 TEST_F(MeshIo, PlyBinaryLittleEndianWithExtraProperties)
 {
-    std::string s =
-        "ply\r\nformat binary_little_endian 1.0\r\n"
-        "element vertex 4\r\nproperty double x\r\nproperty double y\r\nproperty double z\r\n"
-        "property uchar red\r\nproperty float confidence\r\nproperty list uchar float extra\r\n"
-        "element face 2\r\nproperty int material\r\nproperty list uchar int vertex_indices\r\n"
-        "element edge 1\r\nproperty int vertex1\r\nproperty int vertex2\r\n"
-        "end_header\r\n";
+    std::string s = "ply\r\nformat binary_little_endian 1.0\r\n"
+                    "element vertex 4\r\nproperty double x\r\nproperty double y\r\nproperty double z\r\n"
+                    "property uchar red\r\nproperty float confidence\r\nproperty list uchar float extra\r\n"
+                    "element face 2\r\nproperty int material\r\nproperty list uchar int vertex_indices\r\n"
+                    "element edge 1\r\nproperty int vertex1\r\nproperty int vertex2\r\n"
+                    "end_header\r\n";
     const double xyz[4][3] = {{0, 0, 0}, {2, 0, 0}, {2, 2, 0}, {0, 2, 0}};
     for (int i = 0; i < 4; ++i) {
         for (double c : xyz[i]) put<double>(s, c, false);
@@ -196,12 +194,11 @@ TEST_F(MeshIo, PlyBinaryLittleEndianWithExtraProperties)
 
 std::string big_endian_ply()
 {
-    std::string s =
-        "ply\nformat binary_big_endian 1.0\n"
-        "element vertex 3\nproperty int16 flag\nproperty float32 x\nproperty float32 y\n"
-        "property float32 z\nproperty uint8 alpha\n"
-        "element face 1\nproperty list int ushort vertex_index\n"
-        "end_header\n";
+    std::string s = "ply\nformat binary_big_endian 1.0\n"
+                    "element vertex 3\nproperty int16 flag\nproperty float32 x\nproperty float32 y\n"
+                    "property float32 z\nproperty uint8 alpha\n"
+                    "element face 1\nproperty list int ushort vertex_index\n"
+                    "end_header\n";
     const float xyz[3][3] = {{0, 0, 0}, {1.5f, 0, 0}, {0, -2.25f, 3}};
     for (const auto& p : xyz) {
         put<int16_t>(s, -7, true);
@@ -228,14 +225,14 @@ TEST_F(MeshIo, PlyBinaryBigEndian)
 TEST_F(MeshIo, Off)
 {
     const Mesh m = read_mesh(write("sq.off",
-        "OFF # a square and a triangle\n"
-        "# counts follow\n"
-        "5 2 0\n"
-        "0 0 0\n1 0 0\n1 1 0\n0 1 0\n"
-        "\n"
-        "0.5 0.5 1 # apex\n"
-        "4 0 1 2 3\n"
-        "3 0 1 4 255 0 0\n"));  // a face colour after the indices
+                                   "OFF # a square and a triangle\n"
+                                   "# counts follow\n"
+                                   "5 2 0\n"
+                                   "0 0 0\n1 0 0\n1 1 0\n0 1 0\n"
+                                   "\n"
+                                   "0.5 0.5 1 # apex\n"
+                                   "4 0 1 2 3\n"
+                                   "3 0 1 4 255 0 0\n"));  // a face colour after the indices
     EXPECT_EQ(m.points.size(), 5u);
     ASSERT_EQ(m.quads.size(), 1u);
     ASSERT_EQ(m.triangles.size(), 1u);
@@ -245,8 +242,8 @@ TEST_F(MeshIo, Off)
 
 TEST_F(MeshIo, OffCountsOnHeaderLineAndColouredVertices)
 {
-    const Mesh m = read_mesh(write("c.off",
-        "COFF 3 1 0\n0 0 0 255 0 0 255\n1 0 0 0 255 0 255\n0 1 0 0 0 255 255\n3 0 1 2\n"));
+    const Mesh m =
+        read_mesh(write("c.off", "COFF 3 1 0\n0 0 0 255 0 0 255\n1 0 0 0 255 0 255\n0 1 0 0 0 255 255\n3 0 1 2\n"));
     EXPECT_EQ(m.points.size(), 3u);
     EXPECT_EQ(m.triangles.size(), 1u);
 }
@@ -282,8 +279,8 @@ TEST_F(MeshIo, OpenCubeHasOneHole)
 TEST_F(MeshIo, NonManifoldEdgeIsCounted)
 {
     // Three triangles sharing the edge 0-1.
-    const MeshTopology t = analyze_topology(read_mesh(write("fin.obj",
-        "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\nf 1 2 3\nf 2 1 4\nf 1 2 5\n")));
+    const MeshTopology t = analyze_topology(
+        read_mesh(write("fin.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 -1 0\nv 0 0 1\nf 1 2 3\nf 2 1 4\nf 1 2 5\n")));
     EXPECT_EQ(t.nonmanifold_edges, 1u);
     EXPECT_EQ(t.boundary_edges, 6u);
     EXPECT_FALSE(t.closed());
@@ -319,10 +316,11 @@ TEST_F(MeshIo, GarbageObjLineIsParseErrorWithLine)
 
 TEST_F(MeshIo, MalformedAsciiPlyNamesTheLine)
 {
-    const std::string msg = error_of<cumulo::ParseError>(write("bad.ply",
-        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
-        "element face 1\nproperty list uchar int vertex_indices\nend_header\n"
-        "0 0 0\n1 0\n0 1 0\n3 0 1 2\n"));
+    const std::string msg = error_of<cumulo::ParseError>(
+        write("bad.ply",
+              "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+              "element face 1\nproperty list uchar int vertex_indices\nend_header\n"
+              "0 0 0\n1 0\n0 1 0\n3 0 1 2\n"));
     EXPECT_NE(msg.find("line 11: "), std::string::npos) << msg;
 }
 
@@ -340,8 +338,7 @@ TEST_F(MeshIo, TruncatedBinaryPlyIsParseError)
 
 TEST_F(MeshIo, NanVertexIsInputError)
 {
-    const std::string msg =
-        error_of<cumulo::InputError>(write("nan.obj", "v 0 0 0\nv 1 nan 0\nv 0 1 0\nf 1 2 3\n"));
+    const std::string msg = error_of<cumulo::InputError>(write("nan.obj", "v 0 0 0\nv 1 nan 0\nv 0 1 0\nf 1 2 3\n"));
     EXPECT_NE(msg.find("vertex 1"), std::string::npos) << msg;
     error_of<cumulo::InputError>(write("inf.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 inf 0\n3 0 1 2\n"));
     error_of<cumulo::InputError>(write("big.obj", "v 0 0 0\nv 1 1e39 0\nv 0 1 0\nf 1 2 3\n"));
@@ -352,10 +349,11 @@ TEST_F(MeshIo, IndexOutOfRangeIsInputError)
     error_of<cumulo::InputError>(write("oor.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n"));
     error_of<cumulo::InputError>(write("oorneg.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf -1 -2 -4\n"));
     error_of<cumulo::InputError>(write("oor.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n"));
-    error_of<cumulo::InputError>(write("oor.ply",
-        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
-        "element face 1\nproperty list uchar int vertex_indices\nend_header\n"
-        "0 0 0\n1 0 0\n0 1 0\n3 0 1 -1\n"));
+    error_of<cumulo::InputError>(
+        write("oor.ply",
+              "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+              "element face 1\nproperty list uchar int vertex_indices\nend_header\n"
+              "0 0 0\n1 0 0\n0 1 0\n3 0 1 -1\n"));
 }
 
 TEST_F(MeshIo, EmptyMeshIsInputError)
@@ -396,9 +394,9 @@ TEST_F(MeshIo, BunnyAsciiPlyHasHoles)
     const auto [lo, hi] = m.bounds();
     EXPECT_LE(t.widest_hole(), (hi - lo).length());
 
-    std::cout << "bunny: " << t.edge_count << " edges, " << t.boundary_edges << " boundary, "
-              << t.nonmanifold_edges << " non-manifold, " << t.hole_diameters.size()
-              << " holes, bbox diagonal " << (hi - lo).length() << "; hole diameters:";
+    std::cout << "bunny: " << t.edge_count << " edges, " << t.boundary_edges << " boundary, " << t.nonmanifold_edges
+              << " non-manifold, " << t.hole_diameters.size() << " holes, bbox diagonal " << (hi - lo).length()
+              << "; hole diameters:";
     for (double d : t.hole_diameters) std::cout << ' ' << d;
     std::cout << std::endl;
 }

@@ -10,6 +10,8 @@
 #include "cumulo/model/advect.h"
 #include "cumulo/model/displace.h"
 #include "cumulo/model/level_set.h"
+#include "cumulo/grid_hash.h"
+#include "cumulo/memory.h"
 #include "cumulo/model/mesh.h"
 #include "cumulo/model/primitives.h"
 
@@ -37,6 +39,9 @@ using openvdb::Coord;
 using openvdb::FloatGrid;
 using openvdb::Vec3d;
 using namespace cumulo::model;
+using cumulo::available_memory_bytes;
+using cumulo::check_memory;
+using cumulo::content_hash;
 
 namespace {
 
@@ -71,7 +76,9 @@ double longest_side(const Mesh& m)
     return std::max({hi.x() - lo.x(), hi.y() - lo.y(), hi.z() - lo.z()});
 }
 
-struct Tri { Vec3d a, b, c; };
+struct Tri {
+    Vec3d a, b, c;
+};
 
 std::vector<Tri> triangles_of(const Mesh& m)
 {
@@ -97,7 +104,10 @@ std::vector<Vec3d> vertex_normals(const Mesh& m)
         n[c] += fn;
     };
     for (const auto& f : m.triangles) add(f[0], f[1], f[2]);
-    for (const auto& q : m.quads) { add(q[0], q[1], q[2]); add(q[0], q[2], q[3]); }
+    for (const auto& q : m.quads) {
+        add(q[0], q[1], q[2]);
+        add(q[0], q[2], q[3]);
+    }
     for (auto& v : n) {
         const double l = v.length();
         if (l > 0.0) v /= l;
@@ -313,8 +323,7 @@ TEST_F(Model, ClosedKittenConvertsDirectlyWithCorrectSigns)
         const float phi = sample(*g, p);
         if ((phi < 0.f) != bool(c0)) {
             if (++wrong <= 5)
-                ADD_FAILURE() << "sign wrong at " << p << ": phi " << phi << ", parity " << c0 << ", distance "
-                              << dist;
+                ADD_FAILURE() << "sign wrong at " << p << ": phi " << phi << ", parity " << c0 << ", distance " << dist;
         }
         // In the band the value is the distance (within a voxel).
         if (dist < 2.5 * vs && std::fabs(std::fabs(phi) - dist) > vs) ++far_off;
@@ -361,8 +370,7 @@ TEST_F(Model, OpenBunnyIsClosedWithoutLeaking)
     const Vec3d pad = (hi - lo) * 0.1 + Vec3d(2.0 * vs);
     const Vec3d plo = lo - pad, phi_ = hi + pad;
     for (int c = 0; c < 8; ++c) {
-        const Vec3d corner((c & 1) ? phi_.x() : plo.x(), (c & 2) ? phi_.y() : plo.y(),
-                           (c & 4) ? phi_.z() : plo.z());
+        const Vec3d corner((c & 1) ? phi_.x() : plo.x(), (c & 2) ? phi_.y() : plo.y(), (c & 4) ? phi_.z() : plo.z());
         EXPECT_GT(sample(*g, corner), 0.f) << corner;
         EXPECT_GT(sample(*g, corner + (corner - (lo + hi) * 0.5) * 10.0), 0.f);
     }
@@ -694,35 +702,35 @@ TEST_F(Model, DisplacedSurfaceLiesBetweenOffsetAndOffsetPlusAmplitude)
 {
   // 0.25: a band of 13 voxels, swept on the grid; 0.8: 27, widened on the
   // coarse grid (widen_band).
-  for (const float A : {0.25f, 0.8f}) {
-    SCOPED_TRACE(A);
-    const float O = 0.1f;
-    auto d = displace(*sphere(), noise_layer(A, O));
-    const auto pts = zero_surface_points(*d);
-    ASSERT_GT(pts.size(), 1000u);
-    double lo = 1e9, hi = -1e9;
-    size_t bad = 0;
-    for (const Vec3d& p : pts) {
-        const double phi0 = sphere_sdf(p);
-        lo = std::min(lo, phi0);
-        hi = std::max(hi, phi0);
-        if (phi0 < O - kVs || phi0 > A + O + kVs) ++bad;
-    }
-    EXPECT_EQ(bad, 0u) << "original φ on the new surface ranges over [" << lo << ", " << hi << "], allowed ["
-                       << O - kVs << ", " << A + O + kVs << "]";
+    for (const float A : {0.25f, 0.8f}) {
+        SCOPED_TRACE(A);
+        const float O = 0.1f;
+        auto d = displace(*sphere(), noise_layer(A, O));
+        const auto pts = zero_surface_points(*d);
+        ASSERT_GT(pts.size(), 1000u);
+        double lo = 1e9, hi = -1e9;
+        size_t bad = 0;
+        for (const Vec3d& p : pts) {
+            const double phi0 = sphere_sdf(p);
+            lo = std::min(lo, phi0);
+            hi = std::max(hi, phi0);
+            if (phi0 < O - kVs || phi0 > A + O + kVs) ++bad;
+        }
+        EXPECT_EQ(bad, 0u) << "original φ on the new surface ranges over [" << lo << ", " << hi << "], allowed ["
+                           << O - kVs << ", " << A + O + kVs << "]";
     // The noise really displaces (not just the offset): a wide spread.
-    EXPECT_GT(hi - lo, 0.4 * A) << lo << " .. " << hi;
+        EXPECT_GT(hi - lo, 0.4 * A) << lo << " .. " << hi;
     // The displacement at each point is D read on the original surface:
     // compare with LayerDisplacement at the closest point of the sphere.
-    const LayerDisplacement D(noise_layer(A, O), nullptr);
-    size_t close = 0;
-    for (const Vec3d& p : pts) {
-        const Vec3d cpt = kCenter + (p - kCenter).unitSafe() * kRadius;
-        const float x[3] = {float(cpt.x()), float(cpt.y()), float(cpt.z())};
-        close += std::fabs(sphere_sdf(p) - D(x)) < kVs;
+        const LayerDisplacement D(noise_layer(A, O), nullptr);
+        size_t close = 0;
+        for (const Vec3d& p : pts) {
+            const Vec3d cpt = kCenter + (p - kCenter).unitSafe() * kRadius;
+            const float x[3] = {float(cpt.x()), float(cpt.y()), float(cpt.z())};
+            close += std::fabs(sphere_sdf(p) - D(x)) < kVs;
+        }
+        EXPECT_GE(double(close) / pts.size(), 0.9);
     }
-    EXPECT_GE(double(close) / pts.size(), 0.9);
-  }
 }
 
 TEST_F(Model, ChainedLayersMatchLayersOneAtATime)
@@ -903,8 +911,14 @@ TEST_F(Model, MaskedAdvectionMovesTheMaskedInEndMore)
         const Vec3d w = s->transform().indexToWorld(it.getCoord());
         const double dy = w.y() - kCenter.y();
         const double diff = std::fabs(double(sample(*a, w)) - double(*it));
-        if (dy < -0.75) { change_a += diff; ++na; }
-        if (dy > 0.75) { change_b += diff; ++nb; }
+        if (dy < -0.75) {
+            change_a += diff;
+            ++na;
+        }
+        if (dy > 0.75) {
+            change_b += diff;
+            ++nb;
+        }
     }
     ASSERT_GT(na, 200u);
     ASSERT_GT(nb, 200u);
@@ -1007,7 +1021,9 @@ TEST_F(Model, ResultsDoNotDependOnThreadCount)
     const double bvs = longest_side(bunny()) / 40.0;
 
     NoiseLayer wide = noise_layer(0.8f, 0.f, 9);  // a band of 24 voxels: widen_band's coarse grid
-    struct Hashes { std::uint64_t d1, d2, wide, adv, kit, bun; };
+    struct Hashes {
+        std::uint64_t d1, d2, wide, adv, kit, bun;
+    };
     auto run = [&](int threads) {
         tbb::global_control limit(tbb::global_control::max_allowed_parallelism, size_t(threads));
         Hashes h;

@@ -21,7 +21,9 @@ using cumulo::noise::PerlinNoise;
 
 namespace {
 
-struct P3 { float v[3]; };
+struct P3 {
+    float v[3];
+};
 
 /// Random points in [lo, hi)^3, reproducible.
 std::vector<P3> random_points(size_t n, float lo, float hi, unsigned seed)
@@ -37,8 +39,8 @@ std::vector<P3> random_points(size_t n, float lo, float hi, unsigned seed)
 /// Analytic gradient against central differences (computed in double from
 /// float evaluations at offsets exactly representable around p).
 template <typename F>
-void expect_gradient_matches(const F& f, const std::vector<P3>& pts, float h, double rel_tol,
-                             double abs_tol, const char* what)
+void expect_gradient_matches(const F& f, const std::vector<P3>& pts, float h, double rel_tol, double abs_tol,
+                             const char* what)
 {
     int bad = 0;
     double worst = 0.0;
@@ -60,8 +62,8 @@ void expect_gradient_matches(const F& f, const std::vector<P3>& pts, float h, do
         if (err > abs_tol + rel_tol * gn) {
             if (++bad <= 5)
                 ADD_FAILURE() << what << ": gradient at (" << p.v[0] << ", " << p.v[1] << ", " << p.v[2]
-                              << ") analytic (" << g[0] << ", " << g[1] << ", " << g[2] << ") vs FD ("
-                              << fd[0] << ", " << fd[1] << ", " << fd[2] << ")";
+                              << ") analytic (" << g[0] << ", " << g[1] << ", " << g[2] << ") vs FD (" << fd[0] << ", "
+                              << fd[1] << ", " << fd[2] << ")";
         }
     }
     EXPECT_EQ(bad, 0) << what << ": worst error / tolerance = " << worst;
@@ -170,8 +172,7 @@ TEST(PerlinNoise, AnalyticGradientMatchesFiniteDifferences)
     for (std::uint64_t seed : {0ull, 42ull}) {
         const PerlinNoise n = PerlinNoise::make(seed);
         auto f = [&](const float x[3], float* g) { return n.eval(x, g); };
-        expect_gradient_matches(f, random_points(3000, -20.f, 20.f, unsigned(seed) + 17), 1e-3f, 2e-3,
-                                2e-3, "perlin");
+        expect_gradient_matches(f, random_points(3000, -20.f, 20.f, unsigned(seed) + 17), 1e-3f, 2e-3, 2e-3, "perlin");
     }
     // The gradient is not trivially zero, and at a lattice point it is the
     // corner's gradient vector (one of the 12 edges: two components ±1).
@@ -259,10 +260,8 @@ TEST(FractalNoise, BoundedByOne)
     // Including settings where every octave has the same weight and scale
     // (fjump = 1, roughness = 1) and many octaves.
     const FractalParams settings[] = {
-        {3.f, 2.f, 0.5f, 1.f, {0.f, 0.f, 0.f}},
-        {1.f, 2.f, 0.5f, 0.7f, {0.f, 0.f, 0.f}},
-        {8.f, 1.f, 1.f, 1.3f, {1.f, 2.f, 3.f}},
-        {16.f, 2.1f, 0.9f, 0.25f, {0.f, 0.f, 0.f}},
+        {3.f, 2.f, 0.5f, 1.f, {0.f, 0.f, 0.f}},   {1.f, 2.f, 0.5f, 0.7f, {0.f, 0.f, 0.f}},
+        {8.f, 1.f, 1.f, 1.3f, {1.f, 2.f, 3.f}},   {16.f, 2.1f, 0.9f, 0.25f, {0.f, 0.f, 0.f}},
         {2.5f, 3.f, 0.7f, 2.f, {-4.f, 0.f, 9.f}},
     };
     for (const FractalParams& s : settings) {
@@ -300,15 +299,14 @@ TEST(FractalNoise, FractionalOctavesBlendTheLastOctave)
                 ASSERT_GE(got, std::min(a, b) - 2e-6);
                 ASSERT_LE(got, std::max(a, b) + 2e-6);
             }
-            if (std::fabs(a - b) > 1e-3 && std::fabs(f25.eval(p.v) - a) > 1e-4 &&
-                std::fabs(f25.eval(p.v) - b) > 1e-4)
+            if (std::fabs(a - b) > 1e-3 && std::fabs(f25.eval(p.v) - a) > 1e-4 && std::fabs(f25.eval(p.v) - b) > 1e-4)
                 ++strictly_between;
         }
         EXPECT_GT(strictly_between, 4000) << "2.5 octaves is neither 2 nor 3";
     }
     // Continuity in the octave count: 2.999 is close to 3, 2.001 close to 2.
-    const FractalNoise f2 = make_fractal(13, 2.f), f3 = make_fractal(13, 3.f),
-                       f2p = make_fractal(13, 2.001f), f3m = make_fractal(13, 2.999f);
+    const FractalNoise f2 = make_fractal(13, 2.f), f3 = make_fractal(13, 3.f), f2p = make_fractal(13, 2.001f),
+                       f3m = make_fractal(13, 2.999f);
     for (const P3& p : random_points(2000, -10.f, 10.f, 32)) {
         ASSERT_NEAR(f2p.eval(p.v), f2.eval(p.v), 1e-3);
         ASSERT_NEAR(f3m.eval(p.v), f3.eval(p.v), 1e-3);
@@ -354,8 +352,7 @@ TEST(FractalNoise, AnalyticGradientMatchesFiniteDifferences)
         auto fn = [&](const float x[3], float* g) { return f.eval(x, g); };
         // h relative to the finest octave's wavelength.
         const float finest = s.frequency * std::pow(s.fjump, std::ceil(s.octaves) - 1.f);
-        expect_gradient_matches(fn, random_points(2000, -8.f, 8.f, 51), 1e-3f / finest, 5e-3, 5e-3 * finest,
-                                "fractal");
+        expect_gradient_matches(fn, random_points(2000, -8.f, 8.f, 51), 1e-3f / finest, 5e-3, 5e-3 * finest, "fractal");
     }
 }
 

@@ -47,26 +47,26 @@ openvdb::FloatGrid::Ptr mixed_grid(float background)
 TEST(Bricks, MatchBoxSamplerEverywhere)
 {
     for (bool drop : {false, true})
-    for (float bg : {0.f, 0.5f}) {
-        auto g = mixed_grid(bg);
-        auto map = render::make_bricks(*g, "test grid", drop);
-        const openvdb::tools::GridSampler<openvdb::FloatGrid, openvdb::tools::BoxSampler> ref(*g);
-        std::mt19937 rng(11);
-        std::uniform_real_distribution<float> x(-40.f, 400.f), y(-30.f, 140.f), z(-30.f, 140.f);
-        double worst = 0.0;
-        for (int i = 0; i < 200000; ++i) {
-            const Vec3 p{x(rng), y(rng), z(rng)};
-            const double want = ref.isSample(openvdb::Vec3d(p.x, p.y, p.z));
-            worst = std::max(worst, std::fabs(double(map->view(p)) - want));
-        }
-        EXPECT_LT(worst, 2e-6) << "background " << bg << " drop " << drop;
+        for (float bg : {0.f, 0.5f}) {
+            auto g = mixed_grid(bg);
+            auto map = render::make_bricks(*g, "test grid", drop);
+            const openvdb::tools::GridSampler<openvdb::FloatGrid, openvdb::tools::BoxSampler> ref(*g);
+            std::mt19937 rng(11);
+            std::uniform_real_distribution<float> x(-40.f, 400.f), y(-30.f, 140.f), z(-30.f, 140.f);
+            double worst = 0.0;
+            for (int i = 0; i < 200000; ++i) {
+                const Vec3 p{x(rng), y(rng), z(rng)};
+                const double want = ref.isSample(openvdb::Vec3d(p.x, p.y, p.z));
+                worst = std::max(worst, std::fabs(double(map->view(p)) - want));
+            }
+            EXPECT_LT(worst, 2e-6) << "background " << bg << " drop " << drop;
         // Exactly on voxel centres the value is the voxel's own.
-        auto acc = g->getConstAccessor();
-        for (int i = -22; i < 300; i += 3) {
-            const openvdb::Coord c(i, i % 17 - 3, (i * 7) % 31 - 9);
-            EXPECT_EQ(map->view(Vec3{float(c.x()), float(c.y()), float(c.z())}), acc.getValue(c)) << c;
+            auto acc = g->getConstAccessor();
+            for (int i = -22; i < 300; i += 3) {
+                const openvdb::Coord c(i, i % 17 - 3, (i * 7) % 31 - 9);
+                EXPECT_EQ(map->view(Vec3{float(c.x()), float(c.y()), float(c.z())}), acc.getValue(c)) << c;
+            }
         }
-    }
 }
 
 TEST(Bricks, ConstantCellsShareOneBrickAndEmptyCellsHaveNone)
@@ -98,7 +98,6 @@ TEST(Bricks, ConstantCellsShareOneBrickAndEmptyCellsHaveNone)
     EXPECT_EQ(em->cells, 0u);
     EXPECT_EQ(em->view(Vec3{1.f, 2.f, 3.f}), 0.25f);
 }
-
 
 // Cells that read only background leaves are empty with drop_background:
 // the marcher skips them (their lookups are the background either way, as

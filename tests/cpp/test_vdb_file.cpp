@@ -4,6 +4,7 @@
 
 #include "temp_dir.h"
 #include "cumulo/error.h"
+#include "cumulo/grid_hash.h"
 #include "cumulo/io/vdb_file.h"
 #include "cumulo/model/level_set.h"
 #include "cumulo/model/primitives.h"
@@ -192,7 +193,8 @@ openvdb::FloatGrid::Ptr filled(const std::string& name, int n, float seed)
     auto acc = g->getAccessor();
     for (int x = 0; x < n; ++x)
         for (int y = 0; y < n; ++y)
-            for (int z = 0; z < n; ++z) acc.setValue(openvdb::Coord(x, y, z), seed + 1e-3f * float(x * n * n + y * n + z));
+            for (int z = 0; z < n; ++z)
+                acc.setValue(openvdb::Coord(x, y, z), seed + 1e-3f * float(x * n * n + y * n + z));
     return g;
 }
 
@@ -211,7 +213,7 @@ TEST_F(VdbFile, OneGridReadEqualsTheFullReadOnEverySharedFile)
             EXPECT_EQ(one->saveFloatAsHalf(), whole->saveFloatAsHalf()) << f;
             EXPECT_EQ(one->memUsage(), whole->memUsage()) << f;
             auto a = openvdb::gridPtrCast<openvdb::FloatGrid>(one), b = openvdb::gridPtrCast<openvdb::FloatGrid>(whole);
-            if (a && b) EXPECT_EQ(cumulo::model::content_hash(*a), cumulo::model::content_hash(*b)) << f;
+            if (a && b) EXPECT_EQ(cumulo::content_hash(*a), cumulo::content_hash(*b)) << f;
         }
 }
 
@@ -259,7 +261,7 @@ TEST_F(VdbFile, OneGridIsReadWithoutDecodingTheOthers)
         auto g = openvdb::gridPtrCast<openvdb::FloatGrid>(read_vdb_grid(path, name));
         ASSERT_TRUE(g) << name;
         EXPECT_EQ(g->getName(), name);
-        EXPECT_EQ(cumulo::model::content_hash(*g), cumulo::model::content_hash(*want)) << name;
+        EXPECT_EQ(cumulo::content_hash(*g), cumulo::content_hash(*want)) << name;
     }
     // Cut inside the first grid: every grid of the file is refused (the
     // descriptors after it cannot be read). Cut inside the last: the first
@@ -273,7 +275,7 @@ TEST_F(VdbFile, OneGridIsReadWithoutDecodingTheOthers)
     const std::string late = write("late.vdb", bytes.substr(0, bytes.size() - 100));
     auto first = openvdb::gridPtrCast<openvdb::FloatGrid>(read_vdb_grid(late, "density"));
     ASSERT_TRUE(first);
-    EXPECT_EQ(cumulo::model::content_hash(*first), cumulo::model::content_hash(*density));
+    EXPECT_EQ(cumulo::content_hash(*first), cumulo::content_hash(*density));
     const std::string msg = io_error_of([&] { read_vdb_grid(late, "temperature"); }, "late temperature");
     EXPECT_TRUE(contains(msg, late)) << msg;
 }
@@ -290,7 +292,7 @@ TEST_F(VdbFile, InstancedGridIsReadWithItsTree)
     auto g = openvdb::gridPtrCast<openvdb::FloatGrid>(read_vdb_grid(path, "density_alias"));
     ASSERT_TRUE(g);
     EXPECT_EQ(g->getName(), "density_alias");
-    EXPECT_EQ(cumulo::model::content_hash(*g), cumulo::model::content_hash(*density));
+    EXPECT_EQ(cumulo::content_hash(*g), cumulo::content_hash(*density));
 }
 
 TEST_F(VdbFile, TextFileIsNotAVdb)
@@ -324,7 +326,7 @@ TEST_F(VdbFile, WriteRoundTripPreservesContentAndLeavesNoTemporary)
     c.base_height = 0.1;
     auto grid = cumulo::model::sphere_cluster_level_set(c, 0.05);
     grid->insertMeta("cumulo_note", openvdb::StringMetadata("round trip"));
-    const std::uint64_t before = cumulo::model::content_hash(*grid);
+    const std::uint64_t before = cumulo::content_hash(*grid);
 
     const std::string path = (dir_ / "cloud.vdb").string();
     openvdb::MetaMap file_meta;
@@ -339,7 +341,7 @@ TEST_F(VdbFile, WriteRoundTripPreservesContentAndLeavesNoTemporary)
     EXPECT_EQ(fg->getName(), "surface");
     EXPECT_EQ(fg->getGridClass(), openvdb::GRID_LEVEL_SET);
     EXPECT_EQ(fg->activeVoxelCount(), grid->activeVoxelCount());
-    EXPECT_EQ(cumulo::model::content_hash(*fg), before);
+    EXPECT_EQ(cumulo::content_hash(*fg), before);
     auto note = fg->getMetadata<openvdb::StringMetadata>("cumulo_note");
     ASSERT_TRUE(note);
     EXPECT_EQ(note->value(), "round trip");
@@ -351,8 +353,8 @@ TEST_F(VdbFile, WriteRoundTripPreservesContentAndLeavesNoTemporary)
     EXPECT_EQ(listing(), std::vector<std::string>{"cloud.vdb"});
     auto again = openvdb::gridPtrCast<openvdb::FloatGrid>(read_vdb_grid(path, "surface"));
     ASSERT_TRUE(again);
-    EXPECT_EQ(cumulo::model::content_hash(*again), cumulo::model::content_hash(*other));
-    EXPECT_NE(cumulo::model::content_hash(*again), before);
+    EXPECT_EQ(cumulo::content_hash(*again), cumulo::content_hash(*other));
+    EXPECT_NE(cumulo::content_hash(*again), before);
 }
 
 TEST_F(VdbFile, WriteIntoMissingFolderIsIoError)

@@ -46,7 +46,9 @@ struct GridInfo {
     openvdb::Index64 memory_bytes = 0;
     bool saved_as_half = false;
     std::string background;     ///< the background value as text
-    struct Meta { std::string name, type, value; };
+    struct Meta {
+        std::string name, type, value;
+    };
     std::vector<Meta> metadata;
 };
 

@@ -21,10 +21,8 @@
 namespace cumulo::light {
 
 struct DsmOptions {
-    /// March step in density voxels (accuracy of the accumulation). One
-    /// voxel: ½ gave the same maps within the brute-force tests' error and
-    /// the same image (bench: mean 0.9906 vs 0.9908 of converged) for twice
-    /// the samples (BENCHMARKS.md).
+    /// March step in density voxels: the spacing of the samples summed into
+    /// each map value (what a finer step changes: BENCHMARKS.md).
     double step_voxels = 1.0;
     /// Folder for cached DSMs; "" = no cache.
     std::string cache_dir;
@@ -57,7 +55,7 @@ std::uint64_t dsm_key(const render::Volume& volume, const LightDesc& light, cons
 /// map that cannot fit is refused before minutes of work and an OOM kill.
 /// A frustum map stores only voxels between a column's first and last
 /// density: its full size bounds it, and when that bound exceeds 64 MiB a
-/// coarse build (at most 48 across, 4-voxel steps, ~2.5 ms) counts what it
+/// coarse build (at most 48 across, 4-voxel steps) counts what it
 /// stores and is scaled to the real resolution (over-, not under-estimating:
 /// a coarse voxel's border spans several fine ones). A box map: the density
 /// leaves' footprint at the box voxel size, or for box voxels over two
@@ -70,7 +68,6 @@ DeepShadowMap build_dsm(const render::Volume& volume, const LightDesc& light, co
 
 /// Optical depth from X toward the light by brute-force marching (the
 /// reference the DSMs are tested against).
-double march_optical_depth(const render::Volume& volume, const LightDesc& light, const double X[3],
-                           double step_world);
+double march_optical_depth(const render::Volume& volume, const LightDesc& light, const double X[3], double step_world);
 
 } // namespace cumulo::light

@@ -49,9 +49,15 @@ struct FrustumLookup {
 
     FrustumLookup() = default;
     explicit FrustumLookup(const FrustumMap& m)
-        : origin(m.origin), ex(m.ax * (float(m.nx - 1) / m.width)), ey(m.ay * (float(m.nx - 1) / m.width)),
-          ez(m.az * (1.f / m.width)), gamma(m.gamma), kz(float(m.nz - 1) / m.depth),
-          cx(0.5f * float(m.nx - 1)), cy(0.5f * float(m.ny - 1)) {}
+        : origin(m.origin),
+          ex(m.ax * (float(m.nx - 1) / m.width)),
+          ey(m.ay * (float(m.nx - 1) / m.width)),
+          ez(m.az * (1.f / m.width)),
+          gamma(m.gamma),
+          kz(float(m.nz - 1) / m.depth),
+          cx(0.5f * float(m.nx - 1)),
+          cy(0.5f * float(m.ny - 1))
+    {}
 
     CUMULO_HOSTDEV CUMULO_INLINE Vec3 to_index(Vec3 X) const
     {
@@ -73,8 +79,7 @@ openvdb::math::Transform::Ptr to_openvdb(const FrustumMap& m);
 /// (and no wider than @a max_half_angle_deg when > 0).
 /// @throw InputError when the light is inside the box (a frustum cannot
 ///        hold it: use a box grid) or the box is empty.
-FrustumMap fit_frustum(bool distant, const double position[3], const double direction[3],
-                       const double lo[3], const double hi[3], int nx, int ny, int nz,
-                       double max_half_angle_deg = 0.0);
+FrustumMap fit_frustum(bool distant, const double position[3], const double direction[3], const double lo[3],
+                       const double hi[3], int nx, int ny, int nz, double max_half_angle_deg = 0.0);
 
 } // namespace cumulo::light

@@ -65,8 +65,7 @@ CurlNoiseVelocity make_velocity(const Advection& adv);
 /// Pelfrey 2011) and the level set is rebuilt from them (meshToLevelSet).
 /// No band as wide as the displacement and no resampling blur, unlike a
 /// backtrace on a widened band. Multi-threaded, deterministic.
-openvdb::FloatGrid::Ptr advect(const openvdb::FloatGrid& surface, const Advection& adv,
-                               double half_width = 3.0);
+openvdb::FloatGrid::Ptr advect(const openvdb::FloatGrid& surface, const Advection& adv, double half_width = 3.0);
 
 /// The largest |v| at @a points (the surface's: what advect moves, and
 /// what sets its substeps). Deterministic.

@@ -16,8 +16,7 @@ void check_voxel_size(double v, const std::string& field);
 
 /// The voxel size that puts @a voxels_across voxels along the longest side
 /// of a box (cumulo's default: 200).
-double default_voxel_size(const openvdb::Vec3d& lo, const openvdb::Vec3d& hi,
-                          double voxels_across = 200.0);
+double default_voxel_size(const openvdb::Vec3d& lo, const openvdb::Vec3d& hi, double voxels_across = 200.0);
 
 /// How a mesh became a level set, for logs and metadata.
 struct MeshConversion {
@@ -48,10 +47,8 @@ struct MeshConversion {
 /// @throw InputError bad voxel size, a hole too wide to close, a mesh that
 ///                   encloses no volume, or a result that fails the sanity
 ///                   check (outside corner must be outside)
-openvdb::FloatGrid::Ptr mesh_to_level_set(const Mesh& mesh, double voxel_size,
-                                          double half_width_voxels = 3.0,
-                                          double closing_radius = -1.0,
-                                          MeshConversion* report = nullptr);
+openvdb::FloatGrid::Ptr mesh_to_level_set(const Mesh& mesh, double voxel_size, double half_width_voxels = 3.0,
+                                          double closing_radius = -1.0, MeshConversion* report = nullptr);
 
 /// Marks @a out a level set made from @a from: its name and metadata, class
 /// level set. Returns @a out.
@@ -60,9 +57,8 @@ openvdb::FloatGrid::Ptr as_level_set_of(openvdb::FloatGrid::Ptr out, const openv
 /// levelSetRebuild with an asymmetric band (in voxels), keeping name,
 /// class and metadata. With @a voxel_size > 0 the result is resampled to
 /// that voxel size (a new linear transform).
-openvdb::FloatGrid::Ptr rebuild(const openvdb::FloatGrid& surface, double exterior_voxels,
-                                double interior_voxels, double isovalue = 0.0,
-                                double voxel_size = 0.0);
+openvdb::FloatGrid::Ptr rebuild(const openvdb::FloatGrid& surface, double exterior_voxels, double interior_voxels,
+                                double isovalue = 0.0, double voxel_size = 0.0);
 
 /// Makes a narrow-band signed distance field of the zero crossing of any
 /// field whose sign is right (a displaced level set, say): the voxels next
@@ -71,16 +67,14 @@ openvdb::FloatGrid::Ptr rebuild(const openvdb::FloatGrid& surface, double exteri
 /// rebuild() — no mesh — and the zero crossing stays where it was (the
 /// linear crossings along the axes), so it is what displace() ends with.
 /// Bands in voxels; keeps name and metadata; class level set.
-openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& field, double exterior_voxels,
-                                   double interior_voxels);
+openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& field, double exterior_voxels, double interior_voxels);
 
 /// Widens a narrow-band level set to a band of @a exterior_voxels outside
 /// and @a interior_voxels inside: solved by fast sweeping on a grid twice as
 /// coarse (an eighth of the voxels; the distance far from a surface varies
 /// slowly) and interpolated, the input's own values kept near the surface.
 /// What a wide displacement layer (eq. 4.1) needs, for a fraction of the cost.
-openvdb::FloatGrid::Ptr widen_band(const openvdb::FloatGrid& level_set, double exterior_voxels,
-                                   double interior_voxels);
+openvdb::FloatGrid::Ptr widen_band(const openvdb::FloatGrid& level_set, double exterior_voxels, double interior_voxels);
 
 /// Fog density in [0, 1] from a level set (openvdb::tools::sdfToFogVolume):
 /// 0 at the surface rising linearly to 1 at depth @a falloff (world units),
@@ -91,17 +85,5 @@ openvdb::FloatGrid::Ptr fog_from_level_set(const openvdb::FloatGrid& surface, do
 /// over @a area world units² of surface at @a voxel_size, with the few copies
 /// the modelling steps keep alive.
 double estimate_band_bytes(double area, double voxel_size, double band_voxels);
-
-/// MemAvailable from /proc/meminfo (bytes), or 0 if unknown.
-double available_memory_bytes();
-
-/// @throw InputError naming @a what and both figures when @a bytes exceed
-///        75% of the memory available now, ending with @a advice.
-void check_memory(double bytes, const std::string& what, const std::string& advice = "use a larger voxel size");
-
-/// A 64-bit hash of a float grid's content: transform, background, class,
-/// every voxel and tile (coordinates, active state, value bits), in the tree's
-/// deterministic order. Same grid → same hash, whatever the thread count.
-std::uint64_t content_hash(const openvdb::FloatGrid& grid);
 
 } // namespace cumulo::model

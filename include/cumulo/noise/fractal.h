@@ -37,14 +37,17 @@ struct FractalNoise {
         int whole = int(P.octaves);
         float frac = P.octaves - float(whole);
         int count = whole + (frac > 0.f ? 1 : 0);
-        if (count > kMaxOctaves) { count = kMaxOctaves; frac = 0.f; whole = kMaxOctaves; }
+        if (count > kMaxOctaves) {
+            count = kMaxOctaves;
+            frac = 0.f;
+            whole = kMaxOctaves;
+        }
         float sum = 0.f, wsum = 0.f, amp = 1.f, freq = P.frequency;
         float g[3] = {0.f, 0.f, 0.f};
         for (int i = 0; i < count; ++i) {
             const float w = (i < whole) ? amp : amp * frac;
             float p[3], gi[3];
-            for (int a = 0; a < 3; ++a)
-                p[a] = freq * (x[a] - P.translate[a]) + octave_shift(i, a);
+            for (int a = 0; a < 3; ++a) p[a] = freq * (x[a] - P.translate[a]) + octave_shift(i, a);
             const float n = perlin.eval(p, gradient ? gi : nullptr);
             sum += w * n;
             wsum += w;

@@ -28,12 +28,12 @@ struct PerlinNoise {
         // The 12 edge directions of Perlin 2002, indexed by the low 4 bits
         // (12..15 repeat four of them so no modulo is needed).
         static constexpr signed char G[16][3] = {
-            {1, 1, 0}, {-1, 1, 0}, {1, -1, 0}, {-1, -1, 0},
-            {1, 0, 1}, {-1, 0, 1}, {1, 0, -1}, {-1, 0, -1},
-            {0, 1, 1}, {0, -1, 1}, {0, 1, -1}, {0, -1, -1},
-            {1, 1, 0}, {0, -1, 1}, {-1, 1, 0}, {0, -1, -1}};
+            {1, 1, 0}, {-1, 1, 0}, {1, -1, 0}, {-1, -1, 0}, {1, 0, 1}, {-1, 0, 1}, {1, 0, -1}, {-1, 0, -1},
+            {0, 1, 1}, {0, -1, 1}, {0, 1, -1}, {0, -1, -1}, {1, 1, 0}, {0, -1, 1}, {-1, 1, 0}, {0, -1, -1}};
         const signed char* v = G[hash & 15];
-        g[0] = v[0]; g[1] = v[1]; g[2] = v[2];
+        g[0] = v[0];
+        g[1] = v[1];
+        g[2] = v[2];
         return v[0] * x + v[1] * y + v[2] * z;
     }
 
@@ -50,7 +50,7 @@ struct PerlinNoise {
         const int X = ci[0], Y = ci[1], Z = ci[2];
         const int A = perm[X] + Y, AA = perm[A] + Z, AB = perm[A + 1] + Z;
         const int B = perm[X + 1] + Y, BA = perm[B] + Z, BB = perm[B + 1] + Z;
-        const int h[8] = {perm[AA], perm[BA], perm[AB], perm[BB],
+        const int h[8] = {perm[AA],     perm[BA],     perm[AB],     perm[BB],
                           perm[AA + 1], perm[BA + 1], perm[AB + 1], perm[BB + 1]};
         float d[8], g[8][3];
         for (int c = 0; c < 8; ++c) {
@@ -79,7 +79,9 @@ struct PerlinNoise {
                 gy += sy * dv * wx * wz * d[c] + wgt * g[c][1];
                 gz += sz * dw * wx * wy * d[c] + wgt * g[c][2];
             }
-            gradient[0] = gx; gradient[1] = gy; gradient[2] = gz;
+            gradient[0] = gx;
+            gradient[1] = gy;
+            gradient[2] = gz;
         }
         return value;
     }

@@ -18,7 +18,7 @@ struct BrickMap {
     BrickView view;
     std::vector<std::int32_t> index;
     std::vector<std::uint64_t> bits;  ///< see BrickView::bits
-    /// Not zero-filled first (100+ MiB for a cloud): make_bricks writes every value, in parallel.
+    /// Not zero-filled first: make_bricks writes every value, in parallel.
     std::vector<float, UninitializedAllocator<float>> data;
     std::size_t cells = 0;   ///< occupied cells
     std::size_t bricks = 0;  ///< bricks stored (constant cells share one per value; dropped ones stay stored)

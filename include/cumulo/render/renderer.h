@@ -63,8 +63,8 @@ struct RenderControl {
 /// With @a deep, also fills it with the frame's deep samples (channels R, G,
 /// B, A, Z, ZBack [, <light>.R/.G/.B]); compositing them gives the flat image.
 io::Image render(const Volume& volume, const Camera& camera, const std::vector<RenderLight>& lights,
-                 const RenderSettings& settings, RenderControl* control = nullptr,
-                 RenderStats* stats = nullptr, io::DeepImage* deep = nullptr);
+                 const RenderSettings& settings, RenderControl* control = nullptr, RenderStats* stats = nullptr,
+                 io::DeepImage* deep = nullptr);
 
 /// Checks a light description (names the light and the field).
 void validate_light(const light::LightDesc& light);

@@ -45,7 +45,8 @@ def add_parser(sub):
                    help="drop samples behind a sample of alpha >= 1")
     m.set_defaults(run=run_merge)
 
-    h = ops.add_parser("holdout", help="the flat image of SRC held out by HOLDOUT (volumetric, like Nuke's DeepHoldout)")
+    h = ops.add_parser("holdout",
+                       help="the flat image of SRC held out by HOLDOUT (volumetric, like Nuke's DeepHoldout)")
     h.add_argument("source", help="deep EXR to hold out")
     h.add_argument("holdout", help="deep EXR whose opaque samples hold it out")
     h.add_argument("-o", "--output", required=True, help="deep EXR output")

@@ -14,14 +14,13 @@ fs::path temporary_for(const std::string& path)
     const fs::path target(path);
     const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
     std::error_code ec;
-    if (!fs::is_directory(dir, ec))
-        throw IoError(file_message(path, "folder '" + dir.string() + "' does not exist"));
+    if (!fs::is_directory(dir, ec)) throw IoError(file_message(path, "folder '" + dir.string() + "' does not exist"));
     if (::access(dir.c_str(), W_OK) != 0)
         throw IoError(file_message(path, "folder '" + dir.string() + "' is not writable"));
     if (fs::is_directory(target, ec)) throw IoError(file_message(path, "is a directory"));
     static std::atomic<unsigned> counter{0};
-    return dir / ("." + target.filename().string() + ".tmp" + std::to_string(::getpid()) + "_" +
-                  std::to_string(counter++));
+    return dir /
+        ("." + target.filename().string() + ".tmp" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
 }
 
 void commit_temporary(const fs::path& tmp, const std::string& path)

@@ -51,7 +51,8 @@ int index_of(const std::vector<std::string>& names, const std::string& n)
 /// ImageBufAlgo results carry their error in the buffer.
 OIIO::ImageBuf checked(OIIO::ImageBuf buf, const std::string& path, const char* what)
 {
-    if (buf.has_error()) throw IoError(file_message(path, std::string(what) + " failed: " + oiio_message(buf.geterror())));
+    if (buf.has_error())
+        throw IoError(file_message(path, std::string(what) + " failed: " + oiio_message(buf.geterror())));
     return buf;
 }
 
@@ -65,7 +66,7 @@ std::string size_text(const OIIO::ImageSpec& s)
 bool same_display(const OIIO::ImageSpec& a, const OIIO::ImageSpec& b)
 {
     return a.full_x == b.full_x && a.full_y == b.full_y && a.full_width == b.full_width &&
-           a.full_height == b.full_height;
+        a.full_height == b.full_height;
 }
 
 /// An open file: its spec, and the deep samples or flat pixels.
@@ -109,8 +110,8 @@ Loaded load(const std::string& path)
     if (!ok) {
         const std::string msg = oiio_message(in->geterror());
         in->close();
-        throw IoError(file_message(path, std::string("unreadable or truncated ") + (L.deep ? "deep " : "") +
-                                             "image: " + msg));
+        throw IoError(
+            file_message(path, std::string("unreadable or truncated ") + (L.deep ? "deep " : "") + "image: " + msg));
     }
     in->close();
     return L;
@@ -194,8 +195,7 @@ int tidy_pixel(std::vector<float>& px, int n, const std::vector<std::string>& na
         const float z = px[size_t(s) * nc + 4], b = px[size_t(s) * nc + 5];
         if (!std::isfinite(z) || std::isnan(b))
             throw InputError(where + ": a sample has a depth that is not a number (Z " + std::to_string(z) + ")");
-        if (b < z)
-            throw InputError(where + ": a sample has ZBack " + std::to_string(b) + " < Z " + std::to_string(z));
+        if (b < z) throw InputError(where + ": a sample has ZBack " + std::to_string(b) + " < Z " + std::to_string(z));
     }
     Order o = order_of(px, n, nc);
     if (o == Order::Tidy) return n;
@@ -235,9 +235,8 @@ int tidy_pixel(std::vector<float>& px, int n, const std::vector<std::string>& na
 /// A DeepImage over the display window of @a spec from @a dd (over the
 /// data window of @a spec), channels @a canonical taken by name (see
 /// channel_map), samples made tidy.
-DeepImage to_deep_image(const OIIO::ImageSpec& spec, const OIIO::DeepData& dd,
-                        const std::vector<std::string>& srcnames, const std::vector<std::string>& canonical,
-                        const std::string& path, size_t* fixed = nullptr)
+DeepImage to_deep_image(const OIIO::ImageSpec& spec, const OIIO::DeepData& dd, const std::vector<std::string>& srcnames,
+                        const std::vector<std::string>& canonical, const std::string& path, size_t* fixed = nullptr)
 {
     const std::vector<int> map = channel_map(srcnames, canonical);
     const int nc = int(canonical.size());
@@ -260,8 +259,7 @@ DeepImage to_deep_image(const OIIO::ImageSpec& spec, const OIIO::DeepData& dd,
             if (!n) continue;
             px.resize(size_t(n) * nc);
             for (int s = 0; s < n; ++s)
-                for (int c = 0; c < nc; ++c)
-                    px[size_t(s) * nc + c] = map[c] < 0 ? 0.0f : dd.deep_value(sp, map[c], s);
+                for (int c = 0; c < nc; ++c) px[size_t(s) * nc + c] = map[c] < 0 ? 0.0f : dd.deep_value(sp, map[c], s);
             n = tidy_pixel(px, n, canonical,
                            file_message(path, "pixel (" + std::to_string(x) + ", " + std::to_string(y) + ")"), fixed);
             if (img.sample_count() + size_t(n) > 0xffffffffull)
@@ -321,8 +319,8 @@ DeepImage canonical(const DeepInput& in, const std::vector<std::string>& names)
 void check_same_display(const DeepInput& a, const DeepInput& b)
 {
     if (!same_display(a.file.spec, b.file.spec))
-        throw InputError(a.file.path + " and " + b.file.path + " have different resolutions: " +
-                         size_text(a.file.spec) + " and " + size_text(b.file.spec));
+        throw InputError(a.file.path + " and " + b.file.path +
+                         " have different resolutions: " + size_text(a.file.spec) + " and " + size_text(b.file.spec));
 }
 
 // ---- flat ----------------------------------------------------------------------
@@ -404,11 +402,11 @@ void check_grades(const std::string& in, const std::vector<PassGrade>& grades, c
             msg += packed ? "an RGB-packed image: its passes are R, G, B" : "passes: " + join(passes);
             throw InputError(file_message(in, msg + ")"));
         }
-        if (!seen.insert(g.name).second)
-            throw InputError(file_message(in, "pass '" + g.name + "' is graded twice"));
+        if (!seen.insert(g.name).second) throw InputError(file_message(in, "pass '" + g.name + "' is graded twice"));
         for (float v : {g.color[0], g.color[1], g.color[2], g.intensity})
             if (!std::isfinite(v) || v < 0)
-                throw InputError(file_message(in, "pass '" + g.name + "': colour and intensity must be finite and >= 0"));
+                throw InputError(
+                    file_message(in, "pass '" + g.name + "': colour and intensity must be finite and >= 0"));
     }
 }
 
@@ -433,8 +431,10 @@ Image comp(const std::string& in, const std::vector<PassGrade>& grades, const st
     const bool packed = passes.empty();
     if (packed) {
         if (index_of(names, "R") < 0 || index_of(names, "G") < 0 || index_of(names, "B") < 0)
-            throw InputError(file_message(in, "no light passes (<name>.R/.G/.B) and no R, G, B to use as an "
-                                              "RGB pack (channels: " + join(names) + ")"));
+            throw InputError(file_message(in,
+                                          "no light passes (<name>.R/.G/.B) and no R, G, B to use as an "
+                                          "RGB pack (channels: " +
+                                              join(names) + ")"));
         passes = {"R", "G", "B"};
     }
     check_grades(in, grades, passes, packed);
@@ -471,7 +471,8 @@ Image comp(const std::string& in, const std::vector<PassGrade>& grades, const st
     for (const OIIO::ImageBuf& layer : layers)
         out = checked(OIIO::ImageBufAlgo::channel_append(out, layer), in, "channel_append");
     const int z = index_of(names, "Z");
-    if (z >= 0) out = checked(OIIO::ImageBufAlgo::channel_append(out, renamed(src, {z}, {"Z"}, {}, in)), in, "channel_append");
+    if (z >= 0)
+        out = checked(OIIO::ImageBufAlgo::channel_append(out, renamed(src, {z}, {"Z"}, {}, in)), in, "channel_append");
     return to_image(out, in);
 }
 
@@ -545,22 +546,20 @@ Image deep_flatten(const std::string& in)
     return flatten_image(canonical(d, d.names), in);
 }
 
-void deep_flatten(const std::string& in, const std::string& out)
-{
-    write_exr(out, deep_flatten(in), float_exr());
-}
+void deep_flatten(const std::string& in, const std::string& out) { write_exr(out, deep_flatten(in), float_exr()); }
 
 void deep_merge(const std::vector<std::string>& inputs, const std::string& out, bool occlusion_cull)
 {
-    if (inputs.size() < 2) throw InputError("deep merge needs at least two inputs, got " + std::to_string(inputs.size()));
+    if (inputs.size() < 2)
+        throw InputError("deep merge needs at least two inputs, got " + std::to_string(inputs.size()));
     std::vector<DeepInput> in;
     for (const std::string& p : inputs) in.push_back(open_deep(p));
     std::set<std::string> first(in[0].names.begin(), in[0].names.end());
     for (size_t i = 1; i < in.size(); ++i) {
         check_same_display(in[0], in[i]);
         if (std::set<std::string>(in[i].names.begin(), in[i].names.end()) != first)
-            throw InputError(in[0].file.path + " and " + in[i].file.path + " have different channels: " +
-                             join(in[0].names, ",") + " and " + join(in[i].names, ","));
+            throw InputError(in[0].file.path + " and " + in[i].file.path +
+                             " have different channels: " + join(in[0].names, ",") + " and " + join(in[i].names, ","));
     }
     // All inputs in the first one's channel order, float, display window.
     OIIO::ImageBuf acc = to_deep_buf(canonical(in[0], in[0].names));
@@ -681,10 +680,7 @@ std::pair<float, float> range_of(const DepthPlanes& P)
 
 } // namespace
 
-std::pair<float, float> depth_range(const std::string& in)
-{
-    return range_of(depth_planes(in));
-}
+std::pair<float, float> depth_range(const std::string& in) { return range_of(depth_planes(in)); }
 
 Image depth(const std::string& in, bool normalized)
 {

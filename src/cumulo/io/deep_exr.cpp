@@ -68,9 +68,9 @@ void write_deep_exr(const std::string& path, const DeepImage& img, const DeepExr
                                              sizeof(unsigned int) * img.width));
         for (int c = 0; c < nc; ++c) {
             const bool h = opt.half && !is_depth(img.channels[c]);
-            fb.insert(img.channels[c], Imf::DeepSlice(h ? Imf::HALF : Imf::FLOAT, reinterpret_cast<char*>(ptrs[c].data()),
-                                                      sizeof(char*), sizeof(char*) * img.width,
-                                                      (h ? sizeof(Imath::half) : sizeof(float)) * nc));
+            fb.insert(img.channels[c],
+                      Imf::DeepSlice(h ? Imf::HALF : Imf::FLOAT, reinterpret_cast<char*>(ptrs[c].data()), sizeof(char*),
+                                     sizeof(char*) * img.width, (h ? sizeof(Imath::half) : sizeof(float)) * nc));
         }
         {
             Imf::DeepScanLineOutputFile file(tmp.c_str(), header);

@@ -25,12 +25,10 @@ namespace fs = std::filesystem;
 
 namespace cumulo::io {
 
-Image::Image(int w, int h, std::vector<std::string> names, bool zero)
-    : width(w), height(h), channels(std::move(names))
+Image::Image(int w, int h, std::vector<std::string> names, bool zero) : width(w), height(h), channels(std::move(names))
 {
     if (w < 0 || h < 0)
-        throw InputError("image size must not be negative (" + std::to_string(w) + " x " +
-                         std::to_string(h) + ")");
+        throw InputError("image size must not be negative (" + std::to_string(w) + " x " + std::to_string(h) + ")");
     const size_t n = size_t(w) * size_t(h) * channels.size();
     if (zero) data.assign(n, 0.0f);
     else data.resize(n);
@@ -48,17 +46,17 @@ namespace detail {
 void check_image(const std::string& path, const Image& image)
 {
     if (image.width <= 0 || image.height <= 0)
-        throw InputError(file_message(path, "cannot write an empty image (" +
-                                                std::to_string(image.width) + " x " +
-                                                std::to_string(image.height) + ")"));
+        throw InputError(file_message(path,
+                                      "cannot write an empty image (" + std::to_string(image.width) + " x " +
+                                          std::to_string(image.height) + ")"));
     if (image.channels.empty()) throw InputError(file_message(path, "cannot write an image without channels"));
     const size_t expected = size_t(image.width) * size_t(image.height) * image.channels.size();
     if (image.data.size() != expected)
-        throw InputError(file_message(path, "image data has " + std::to_string(image.data.size()) +
-                                                " values, " + std::to_string(image.width) + " x " +
-                                                std::to_string(image.height) + " x " +
-                                                std::to_string(image.channels.size()) + " = " +
-                                                std::to_string(expected) + " expected"));
+        throw InputError(file_message(path,
+                                      "image data has " + std::to_string(image.data.size()) + " values, " +
+                                          std::to_string(image.width) + " x " + std::to_string(image.height) + " x " +
+                                          std::to_string(image.channels.size()) + " = " + std::to_string(expected) +
+                                          " expected"));
 }
 
 } // namespace detail
@@ -69,13 +67,12 @@ void write_exr(const std::string& path, const Image& image, const ExrOptions& op
     std::set<std::string> seen;
     for (const std::string& name : image.channels) {
         if (name.empty()) throw InputError(file_message(path, "empty channel name"));
-        if (!seen.insert(name).second)
-            throw InputError(file_message(path, "channel '" + name + "' appears twice"));
+        if (!seen.insert(name).second) throw InputError(file_message(path, "channel '" + name + "' appears twice"));
     }
     static const std::pair<const char*, Imf::Compression> kinds[] = {
-        {"none", Imf::NO_COMPRESSION}, {"rle", Imf::RLE_COMPRESSION},   {"zips", Imf::ZIPS_COMPRESSION},
-        {"zip", Imf::ZIP_COMPRESSION}, {"piz", Imf::PIZ_COMPRESSION},   {"pxr24", Imf::PXR24_COMPRESSION},
-        {"b44", Imf::B44_COMPRESSION}, {"b44a", Imf::B44A_COMPRESSION}, {"dwaa", Imf::DWAA_COMPRESSION},
+        {"none", Imf::NO_COMPRESSION},  {"rle", Imf::RLE_COMPRESSION},   {"zips", Imf::ZIPS_COMPRESSION},
+        {"zip", Imf::ZIP_COMPRESSION},  {"piz", Imf::PIZ_COMPRESSION},   {"pxr24", Imf::PXR24_COMPRESSION},
+        {"b44", Imf::B44_COMPRESSION},  {"b44a", Imf::B44A_COMPRESSION}, {"dwaa", Imf::DWAA_COMPRESSION},
         {"dwab", Imf::DWAB_COMPRESSION}};
     Imf::Compression compression = Imf::NUM_COMPRESSION_METHODS;
     std::string known;
@@ -84,7 +81,8 @@ void write_exr(const std::string& path, const Image& image, const ExrOptions& op
         known += std::string(known.empty() ? "" : ", ") + name;
     }
     if (compression == Imf::NUM_COMPRESSION_METHODS)
-        throw InputError(file_message(path, "unknown EXR compression '" + options.compression + "' (one of " + known + ")"));
+        throw InputError(
+            file_message(path, "unknown EXR compression '" + options.compression + "' (one of " + known + ")"));
 
     // Written through OpenEXR itself: OIIO's writer converted and
     // interleaved the channels on one thread (about 1 s for an HD frame of
@@ -116,7 +114,8 @@ void write_exr(const std::string& path, const Image& image, const ExrOptions& op
             tbb::parallel_for(tbb::blocked_range<size_t>(0, npix, 4096), [&](const tbb::blocked_range<size_t>& r) {
                 for (size_t i = r.begin(); i != r.end(); ++i)
                     for (size_t c = 0; c < nch; ++c)
-                        if (half_of[c] != size_t(-1)) halves[i * nh + half_of[c]] = Imath::half(image.data[i * nch + c]);
+                        if (half_of[c] != size_t(-1))
+                            halves[i * nh + half_of[c]] = Imath::half(image.data[i * nch + c]);
             });
         Imf::FrameBuffer fb;
         const size_t xs = sizeof(float) * nch, ys = xs * size_t(image.width);
@@ -128,7 +127,9 @@ void write_exr(const std::string& path, const Image& image, const ExrOptions& op
             if (half)
                 fb.insert(name, Imf::Slice(Imf::HALF, reinterpret_cast<char*>(halves.get() + half_of[c]), hxs, hys));
             else
-                fb.insert(name, Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(const_cast<float*>(image.data.data()) + c), xs, ys));
+                fb.insert(
+                    name,
+                    Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(const_cast<float*>(image.data.data()) + c), xs, ys));
         }
         Imf::OutputFile file(tmp.c_str(), header, threads);
         file.setFrameBuffer(fb);

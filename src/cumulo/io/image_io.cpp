@@ -36,14 +36,14 @@ namespace {
 /// Writes @a pixels (of type @a format, interleaved as @a spec says) to @a path
 /// with the OIIO plugin @a plugin: first to a hidden temporary file in the same
 /// folder, then renamed over @a path, so a reader never sees half a file.
-void write_atomically(const std::string& path, const char* plugin, const OIIO::ImageSpec& spec,
-                      OIIO::TypeDesc format, const void* pixels)
+void write_atomically(const std::string& path, const char* plugin, const OIIO::ImageSpec& spec, OIIO::TypeDesc format,
+                      const void* pixels)
 {
     const fs::path tmp = temporary_for(path);
     // The plugin is chosen by name: the temporary file's extension means nothing to OIIO.
     auto out = OIIO::ImageOutput::create(plugin);
-    if (!out) throw IoError(file_message(path, "no OpenImageIO writer for " + std::string(plugin) + ": " +
-                                                   oiio_message({})));
+    if (!out)
+        throw IoError(file_message(path, "no OpenImageIO writer for " + std::string(plugin) + ": " + oiio_message({})));
     bool ok = out->open(tmp.string(), spec);
     if (ok) ok = out->write_image(format, pixels);
     std::string msg = ok ? std::string() : oiio_message(out->geterror());
@@ -66,8 +66,7 @@ void write_png(const std::string& path, const Image& image, const float backgrou
 {
     check_image(path, image);
     const int r = image.channel_index("R"), g = image.channel_index("G"), b = image.channel_index("B");
-    if (r < 0 || g < 0 || b < 0)
-        throw InputError(file_message(path, "a PNG preview needs channels R, G and B"));
+    if (r < 0 || g < 0 || b < 0) throw InputError(file_message(path, "a PNG preview needs channels R, G and B"));
     const int a = image.channel_index("A");
     const int src[3] = {r, g, b};
 
@@ -138,7 +137,7 @@ Image read_image(const std::string& path, bool linearize_srgb)
     const bool unassociated = spec.get_int_attribute("oiio:UnassociatedAlpha", 0) != 0;
     const OIIO::TypeDesc::BASETYPE base = OIIO::TypeDesc::BASETYPE(spec.format.basetype);
     const bool integer8or16 = base == OIIO::TypeDesc::UINT8 || base == OIIO::TypeDesc::UINT16 ||
-                              base == OIIO::TypeDesc::INT8 || base == OIIO::TypeDesc::INT16;
+        base == OIIO::TypeDesc::INT8 || base == OIIO::TypeDesc::INT16;
     std::string colorspace = spec.get_string_attribute("oiio:ColorSpace");
     std::transform(colorspace.begin(), colorspace.end(), colorspace.begin(),
                    [](unsigned char ch) { return char(std::tolower(ch)); });
@@ -151,8 +150,7 @@ Image read_image(const std::string& path, bool linearize_srgb)
     for (size_t i = 0; i < npix; ++i) {
         float* p = &image.data[i * nch];
         for (size_t c = 0; c < nch; ++c) {
-            if (int(c) == alpha || is_alpha_name(image.channels[c]) || is_depth_channel(image.channels[c]))
-                continue;
+            if (int(c) == alpha || is_alpha_name(image.channels[c]) || is_depth_channel(image.channels[c])) continue;
             if (linearize) p[c] = srgb_decode(p[c]);
             if (unassociated && alpha >= 0) p[c] *= p[alpha];
         }
@@ -195,12 +193,9 @@ Gobo read_gobo(const std::string& path, bool use_alpha)
     for (size_t i = 0; i < npix; ++i) {
         const float* p = &image.data[i * nch];
         float v;
-        if (from_alpha)
-            v = p[alpha];
-        else if (r >= 0 && g >= 0 && b >= 0)
-            v = 0.2126f * p[r] + 0.7152f * p[g] + 0.0722f * p[b];
-        else
-            v = p[single];
+        if (from_alpha) v = p[alpha];
+        else if (r >= 0 && g >= 0 && b >= 0) v = 0.2126f * p[r] + 0.7152f * p[g] + 0.0722f * p[b];
+        else v = p[single];
         gobo.data[i] = std::isfinite(v) ? std::clamp(v, 0.0f, 1.0f) : 0.0f;
     }
     return gobo;

@@ -16,8 +16,7 @@ inline float srgb_encode(float linear)
 {
     if (!(linear > 0.0f)) return 0.0f;  // also NaN
     if (linear >= 1.0f) return 1.0f;
-    return linear <= 0.0031308f ? 12.92f * linear
-                                : 1.055f * std::pow(linear, 1.0f / 2.4f) - 0.055f;
+    return linear <= 0.0031308f ? 12.92f * linear : 1.055f * std::pow(linear, 1.0f / 2.4f) - 0.055f;
 }
 
 inline float srgb_decode(float encoded)

@@ -54,9 +54,10 @@ void check_voxel_count(const std::string& path, const openvdb::GridBase& g)
 {
     auto count = g.getMetadata<openvdb::Int64Metadata>(openvdb::GridBase::META_FILE_VOXEL_COUNT);
     if (count && openvdb::Index64(count->value()) != g.activeVoxelCount())
-        throw IoError(file_message(path, "truncated or corrupt VDB file: grid '" + g.getName() + "' has " +
-                                             std::to_string(g.activeVoxelCount()) + " of its " +
-                                             std::to_string(count->value()) + " voxels"));
+        throw IoError(file_message(path,
+                                   "truncated or corrupt VDB file: grid '" + g.getName() + "' has " +
+                                       std::to_string(g.activeVoxelCount()) + " of its " +
+                                       std::to_string(count->value()) + " voxels"));
 }
 
 [[noreturn]] void rethrow_as_io_error(const std::string& path, const std::exception& e)
@@ -90,7 +91,10 @@ public:
     {
         fallback = false;
         readHeader(is);
-        if (!inputHasGridOffsets()) { fallback = true; return nullptr; }
+        if (!inputHasGridOffsets()) {
+            fallback = true;
+            return nullptr;
+        }
         openvdb::io::StreamMetadata::Ptr meta(new openvdb::io::StreamMetadata);
         openvdb::io::setStreamMetadataPtr(is, meta, /*transfer=*/false);
         openvdb::io::setVersion(is, libraryVersion(), fileVersion());
@@ -108,14 +112,16 @@ public:
             if (!is) return nullptr;  // past the end: the caller reports it
             if (gd.getEndPos() <= at || gd.getEndPos() > file_size)
                 throw Damaged("truncated or corrupt VDB file: grid '" + gd.gridName() + "' ends at byte " +
-                              std::to_string(gd.getEndPos()) + " of a " + std::to_string(file_size) +
-                              "-byte file");
+                              std::to_string(gd.getEndPos()) + " of a " + std::to_string(file_size) + "-byte file");
             names.push_back(gd.gridName());
             if (gd.gridName() != name) {
                 gd.seekToEnd(is);
                 continue;
             }
-            if (gd.isInstance()) { fallback = true; return nullptr; }
+            if (gd.isInstance()) {
+                fallback = true;
+                return nullptr;
+            }
             openvdb::GridBase::Ptr grid = openvdb::GridBase::createGrid(gd.gridType());
             grid->setSaveFloatAsHalf(gd.saveFloatAsHalf());
             Archive::readGrid(grid, gd, is);
@@ -191,8 +197,7 @@ openvdb::GridBase::Ptr read_vdb_grid(const std::string& path, const std::string&
     throw IoError(file_message(path, "no grid named '" + name + "' (grids: " + list + ")"));
 }
 
-void write_vdb(const std::string& path, const openvdb::GridCPtrVec& grids,
-               const openvdb::MetaMap& file_metadata)
+void write_vdb(const std::string& path, const openvdb::GridCPtrVec& grids, const openvdb::MetaMap& file_metadata)
 {
     initialize();
     const fs::path tmp = temporary_for(path);
@@ -233,8 +238,7 @@ GridInfo describe_grid(const openvdb::GridBase& grid)
         const openvdb::CoordBBox& b = info.index_bbox;
         openvdb::Vec3d lo(std::numeric_limits<double>::max()), hi(-std::numeric_limits<double>::max());
         for (int c = 0; c < 8; ++c) {
-            const openvdb::Vec3d ijk((c & 1) ? b.max().x() : b.min().x(),
-                                     (c & 2) ? b.max().y() : b.min().y(),
+            const openvdb::Vec3d ijk((c & 1) ? b.max().x() : b.min().x(), (c & 2) ? b.max().y() : b.min().y(),
                                      (c & 4) ? b.max().z() : b.min().z());
             const openvdb::Vec3d w = xf.indexToWorld(ijk);
             lo = openvdb::math::minComponent(lo, w);
@@ -247,12 +251,9 @@ GridInfo describe_grid(const openvdb::GridBase& grid)
     info.leaf_count = tree->leafCount();
     {
         std::ostringstream os;
-        if (grid.isType<openvdb::FloatGrid>())
-            os << static_cast<const openvdb::FloatGrid&>(grid).background();
-        else if (grid.isType<openvdb::DoubleGrid>())
-            os << static_cast<const openvdb::DoubleGrid&>(grid).background();
-        else if (grid.isType<openvdb::Vec3SGrid>())
-            os << static_cast<const openvdb::Vec3SGrid&>(grid).background();
+        if (grid.isType<openvdb::FloatGrid>()) os << static_cast<const openvdb::FloatGrid&>(grid).background();
+        else if (grid.isType<openvdb::DoubleGrid>()) os << static_cast<const openvdb::DoubleGrid&>(grid).background();
+        else if (grid.isType<openvdb::Vec3SGrid>()) os << static_cast<const openvdb::Vec3SGrid&>(grid).background();
         info.background = os.str();
     }
     for (auto it = grid.beginMeta(); it != grid.endMeta(); ++it) {

@@ -51,9 +51,16 @@ struct Hasher {
     void bytes(const void* p, size_t n)
     {
         const auto* c = static_cast<const unsigned char*>(p);
-        for (size_t i = 0; i < n; ++i) { h ^= c[i]; h *= 1099511628211ull; }
+        for (size_t i = 0; i < n; ++i) {
+            h ^= c[i];
+            h *= 1099511628211ull;
+        }
     }
-    template <typename T> void add(const T& v) { bytes(&v, sizeof(T)); }
+    template <typename T>
+    void add(const T& v)
+    {
+        bytes(&v, sizeof(T));
+    }
 };
 
 double box_voxel(const render::Volume& volume, const LightDesc& light)
@@ -114,7 +121,10 @@ void clip_to_cells(const BrickView& b, Vec3 a, Vec3 dv, float m, long& qa, long&
     for (int ax = 0; ax < 3; ++ax) {
         const double lo = double(b.c0[ax]) * 8.0, hi = double(b.c0[ax] + b.n[ax]) * 8.0;
         if (dvv[ax] == 0.f) {
-            if (av[ax] < lo || av[ax] >= hi) { qb = qa; return; }
+            if (av[ax] < lo || av[ax] >= hi) {
+                qb = qa;
+                return;
+            }
             continue;
         }
         double t0 = (lo - av[ax]) / dvv[ax], t1 = (hi - av[ax]) / dvv[ax];
@@ -122,7 +132,10 @@ void clip_to_cells(const BrickView& b, Vec3 a, Vec3 dv, float m, long& qa, long&
         tin = std::max(tin, t0);
         tout = std::min(tout, t1);
     }
-    if (!(tout >= tin)) { qb = qa; return; }
+    if (!(tout >= tin)) {
+        qb = qa;
+        return;
+    }
     // t = (q + 0.5)/m  <=>  q = t·m − 0.5
     const double q0 = std::floor(tin * m - 0.5) - 2.0, q1 = std::ceil(tout * m - 0.5) + 3.0;
     if (q0 > double(qa)) qa = std::min(qb, long(q0));
@@ -195,9 +208,13 @@ DeepShadowMap build_frustum(const render::Volume& v, const LightDesc& light, con
                 for (int cj = 0; cj < kC; ++cj)
                     for (int ci = 0; ci < kC; ++ci) {
                         const int c = cj * kC + ci, i = i0 + ci, j = j0 + cj;
-                        first[c] = nz; last[c] = -1;
+                        first[c] = nz;
+                        last[c] = -1;
                         float* col = &tau[size_t(c) * nz];
-                        if (i < 0 || j < 0 || i >= F.nx || j >= F.ny) { std::fill(col, col + nz, 0.f); continue; }
+                        if (i < 0 || j < 0 || i >= F.nx || j >= F.ny) {
+                            std::fill(col, col + nz, 0.f);
+                            continue;
+                        }
                         // A frustum ray is a straight line and the map is
                         // affine in k along it: X(k) = X(0) + k·V. Every
                         // segment [k−1, k] has the same length and the same
@@ -232,7 +249,10 @@ DeepShadowMap build_frustum(const render::Volume& v, const LightDesc& light, con
                             int rem = int(q % m);
                             for (int k = 0; k < n; ++k) {
                                 seg[size_t(kk)] += rho[k];
-                                if (++rem == m) { rem = 0; ++kk; }
+                                if (++rem == m) {
+                                    rem = 0;
+                                    ++kk;
+                                }
                             }
                         }
                         // τ(k) = Σ_{k' ≤ k} seg·w: 0 before ka, constant from kb
@@ -241,7 +261,10 @@ DeepShadowMap build_frustum(const render::Volume& v, const LightDesc& light, con
                         const float w = len / float(m);
                         std::fill(col, col + ka, 0.f);
                         for (int k = ka; k < kb; ++k) {
-                            if (seg[k] > 0.f) { first[c] = std::min(first[c], k - 1); last[c] = k; }
+                            if (seg[k] > 0.f) {
+                                first[c] = std::min(first[c], k - 1);
+                                last[c] = k;
+                            }
                             acc_tau += seg[k] * w;
                             col[k] = acc_tau;
                         }
@@ -347,7 +370,10 @@ DeepShadowMap build_box(const render::Volume& v, const LightDesc& light, const D
     openvdb::tree::LeafManager<openvdb::FloatTree> leaves(grid->tree());
     leaves.foreach([&](openvdb::FloatTree::LeafNodeType& leaf, size_t) {
         for (auto it = leaf.beginValueAll(); it; ++it) {
-            if (!it.isValueOn()) { it.setValue(0.f); continue; }
+            if (!it.isValueOn()) {
+                it.setValue(0.f);
+                continue;
+            }
             const openvdb::Vec3d w = xform->indexToWorld(it.getCoord());
             it.setValue(optical_depth(v, density, light, Vec3{float(w.x()), float(w.y()), float(w.z())}, step, cap));
         }
@@ -373,8 +399,7 @@ FrustumMap light_frustum(const render::Volume& v, const LightDesc& light)
     const double* dir = light.type == LightType::Point ? zero : light.direction;
     const double half = light.type == LightType::Spot ? 0.5 * light.cone_degrees : 0.0;
     const int* res = light.frustum_resolution;
-    return fit_frustum(light.type == LightType::Distant, light.position, dir, v.lo, v.hi, res[0], res[1], res[2],
-                       half);
+    return fit_frustum(light.type == LightType::Distant, light.position, dir, v.lo, v.hi, res[0], res[1], res[2], half);
 }
 
 std::uint64_t dsm_key(const render::Volume& volume, const LightDesc& light, const DsmOptions& options)
@@ -385,7 +410,11 @@ std::uint64_t dsm_key(const render::Volume& volume, const LightDesc& light, cons
     h.add(volume.hash);
     h.add(int(light.type));
     h.add(int(light.shadow));
-    for (int a = 0; a < 3; ++a) { h.add(light.position[a]); h.add(light.direction[a]); h.add(light.frustum_resolution[a]); }
+    for (int a = 0; a < 3; ++a) {
+        h.add(light.position[a]);
+        h.add(light.direction[a]);
+        h.add(light.frustum_resolution[a]);
+    }
     if (light.type == LightType::Spot) h.add(light.cone_degrees);
     if (light.shadow == ShadowGrid::Box) {
         h.add(box_voxel(volume, light));
@@ -480,8 +509,8 @@ DeepShadowMap build_dsm(const render::Volume& volume, const LightDesc& light, co
             }
         }
     }
-    dsm = light.shadow == ShadowGrid::Frustum ? build_frustum(volume, light, options)
-                                              : build_box(volume, light, options);
+    dsm =
+        light.shadow == ShadowGrid::Frustum ? build_frustum(volume, light, options) : build_box(volume, light, options);
     dsm.grid->setName("dsm");
     dsm.grid->insertMeta("cumulo_light", openvdb::StringMetadata(light.name));
     dsm.grid->insertMeta("cumulo_shadow", openvdb::StringMetadata(to_string(light.shadow)));

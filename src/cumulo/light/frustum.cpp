@@ -42,9 +42,8 @@ void basis(Vec3 forward, Vec3& ax, Vec3& ay)
 }
 } // namespace
 
-FrustumMap fit_frustum(bool distant, const double position[3], const double direction[3],
-                       const double lo[3], const double hi[3], int nx, int ny, int nz,
-                       double max_half_angle_deg)
+FrustumMap fit_frustum(bool distant, const double position[3], const double direction[3], const double lo[3],
+                       const double hi[3], int nx, int ny, int nz, double max_half_angle_deg)
 {
     if (nx < 2 || ny < 2 || nz < 2 || nx > 8192 || ny > 8192 || nz > 8192)
         throw InputError("frustum resolution must be 2..8192 on each axis");
@@ -55,7 +54,9 @@ FrustumMap fit_frustum(bool distant, const double position[3], const double dire
         corners[c] = {float((c & 1) ? hi[0] : lo[0]), float((c & 2) ? hi[1] : lo[1]), float((c & 4) ? hi[2] : lo[2])};
     const Vec3 centre = {float(0.5 * (lo[0] + hi[0])), float(0.5 * (lo[1] + hi[1])), float(0.5 * (lo[2] + hi[2]))};
     FrustumMap m;
-    m.nx = nx; m.ny = ny; m.nz = nz;
+    m.nx = nx;
+    m.ny = ny;
+    m.nz = nz;
     const float aspect = float(ny - 1) / float(nx - 1);  // near-plane height / width
     if (distant) {
         Vec3 d = render::normalize(v3(direction));
@@ -65,9 +66,12 @@ FrustumMap fit_frustum(bool distant, const double position[3], const double dire
         float x0 = 1e30f, x1 = -1e30f, y0 = 1e30f, y1 = -1e30f, z0 = 1e30f, z1 = -1e30f;
         for (const Vec3& c : corners) {
             const Vec3 r = c - centre;
-            x0 = std::min(x0, dot(r, m.ax)); x1 = std::max(x1, dot(r, m.ax));
-            y0 = std::min(y0, dot(r, m.ay)); y1 = std::max(y1, dot(r, m.ay));
-            z0 = std::min(z0, dot(r, m.az)); z1 = std::max(z1, dot(r, m.az));
+            x0 = std::min(x0, dot(r, m.ax));
+            x1 = std::max(x1, dot(r, m.ax));
+            y0 = std::min(y0, dot(r, m.ay));
+            y1 = std::max(y1, dot(r, m.ay));
+            z0 = std::min(z0, dot(r, m.az));
+            z1 = std::max(z1, dot(r, m.az));
         }
         // One DSM voxel of margin on each side so trilinear lookups at the
         // box's edge stay inside the grid.
@@ -85,8 +89,7 @@ FrustumMap fit_frustum(bool distant, const double position[3], const double dire
     if (render::length(d) == 0.f) d = render::normalize(centre - P);
     bool inside = true;
     for (int a = 0; a < 3; ++a) inside = inside && position[a] > lo[a] && position[a] < hi[a];
-    if (inside)
-        throw InputError("a frustum light cannot sit inside the cloud's bounds; use shadow=\"box\"");
+    if (inside) throw InputError("a frustum light cannot sit inside the cloud's bounds; use shadow=\"box\"");
     m.az = d;
     basis(d, m.ax, m.ay);
     float tx = 0.f, ty = 0.f, n = 1e30f, f = 0.f;

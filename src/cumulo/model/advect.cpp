@@ -23,10 +23,8 @@ CurlNoiseVelocity make_velocity(const Advection& adv)
     validate(adv.field_b, "advection field b");
     if (!std::isfinite(adv.strength) || adv.strength < 0.f)
         throw InputError("advection: strength must be a finite number >= 0");
-    if (!std::isfinite(adv.time) || adv.time < 0.f)
-        throw InputError("advection: time must be a finite number >= 0");
-    if (adv.substeps < 0 || adv.substeps > 1000)
-        throw InputError("advection: substeps must be in [0, 1000]");
+    if (!std::isfinite(adv.time) || adv.time < 0.f) throw InputError("advection: time must be a finite number >= 0");
+    if (adv.substeps < 0 || adv.substeps > 1000) throw InputError("advection: substeps must be in [0, 1000]");
     CurlNoiseVelocity v;
     v.a = make_noise(adv.field_a);
     v.b = make_noise(adv.field_b);
@@ -63,8 +61,7 @@ float max_speed(const std::vector<openvdb::Vec3s>& points, const CurlNoiseVeloci
         [](float a, float b) { return std::max(a, b); });
 }
 
-openvdb::FloatGrid::Ptr advect(const openvdb::FloatGrid& surface, const Advection& adv,
-                               double half_width)
+openvdb::FloatGrid::Ptr advect(const openvdb::FloatGrid& surface, const Advection& adv, double half_width)
 {
     const CurlNoiseVelocity vel = make_velocity(adv);
     if (adv.strength == 0.f || adv.time == 0.f) return surface.deepCopy();
@@ -92,18 +89,18 @@ openvdb::FloatGrid::Ptr advect(const openvdb::FloatGrid& surface, const Advectio
     const float dt = adv.time / float(steps);
     tbb::parallel_for(tbb::blocked_range<size_t>(0, mesh.points.size(), 1024),
                       [&](const tbb::blocked_range<size_t>& r) {
-        for (size_t i = r.begin(); i != r.end(); ++i) {
-            float x[3] = {mesh.points[i].x(), mesh.points[i].y(), mesh.points[i].z()};
-            for (int s = 0; s < steps; ++s) {
-                float v1[3], mid[3], v2[3];
-                vel.eval(x, v1);
-                for (int a = 0; a < 3; ++a) mid[a] = x[a] + 0.5f * dt * v1[a];
-                vel.eval(mid, v2);
-                for (int a = 0; a < 3; ++a) x[a] += dt * v2[a];
-            }
-            mesh.points[i] = openvdb::Vec3s(x[0], x[1], x[2]);
-        }
-    });
+                          for (size_t i = r.begin(); i != r.end(); ++i) {
+                              float x[3] = {mesh.points[i].x(), mesh.points[i].y(), mesh.points[i].z()};
+                              for (int s = 0; s < steps; ++s) {
+                                  float v1[3], mid[3], v2[3];
+                                  vel.eval(x, v1);
+                                  for (int a = 0; a < 3; ++a) mid[a] = x[a] + 0.5f * dt * v1[a];
+                                  vel.eval(mid, v2);
+                                  for (int a = 0; a < 3; ++a) x[a] += dt * v2[a];
+                              }
+                              mesh.points[i] = openvdb::Vec3s(x[0], x[1], x[2]);
+                          }
+                      });
     return as_level_set_of(openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(
                                surface.transform(), mesh.points, mesh.triangles, mesh.quads, float(half_width)),
                            surface);

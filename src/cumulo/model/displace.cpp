@@ -23,9 +23,8 @@ void validate(const NoiseLayer& L, const std::string& where)
         throw InputError(os.str());
     };
     const auto& F = L.fractal;
-    const double all[] = {F.octaves, F.fjump, F.roughness, F.frequency, F.translate[0],
-                          F.translate[1], F.translate[2], L.amplitude, L.gamma, L.billow,
-                          L.scale, L.offset};
+    const double all[] = {F.octaves,      F.fjump,     F.roughness, F.frequency, F.translate[0], F.translate[1],
+                          F.translate[2], L.amplitude, L.gamma,     L.billow,    L.scale,        L.offset};
     for (double v : all)
         if (!std::isfinite(v)) bad("a value", v, "is not a finite number");
     if (F.octaves < 0.f || F.octaves > noise::FractalNoise::kMaxOctaves)
@@ -76,8 +75,7 @@ float LayerDisplacement::max_push() const
     // |f| <= 1 (FractalNoise clamps), so n <= amplitude, and eq. 4.2's
     // modulation m <= min(1, previous amplitude / Q).
     float m = 1.f;
-    if (has_previous && layer.billow > 0.f)
-        m = std::pow(std::min(1.f, previous.amplitude / layer.scale), layer.billow);
+    if (has_previous && layer.billow > 0.f) m = std::pow(std::min(1.f, previous.amplitude / layer.scale), layer.billow);
     return layer.offset + layer.amplitude * m;
 }
 
@@ -139,8 +137,8 @@ float sampled_max_push(const openvdb::FloatGrid& g, const LayerDisplacement& D)
 
 } // namespace
 
-openvdb::FloatGrid::Ptr displace(const openvdb::FloatGrid& surface, const NoiseLayer& layer,
-                                 const NoiseLayer* previous, double half_width, const NoiseLayer* next)
+openvdb::FloatGrid::Ptr displace(const openvdb::FloatGrid& surface, const NoiseLayer& layer, const NoiseLayer* previous,
+                                 double half_width, const NoiseLayer* next)
 {
     validate(layer, "noise layer");
     if (next) validate(*next, "next noise layer");

@@ -2,6 +2,7 @@
 /// @brief Mesh → level set (direct or by morphological closing), rebuilds, fog.
 #include "cumulo/model/level_set.h"
 #include "cumulo/error.h"
+#include "cumulo/memory.h"
 #include "stencil.h"
 
 #include <openvdb/tools/FastSweeping.h>
@@ -52,30 +53,6 @@ double estimate_band_bytes(double area, double voxel_size, double band_voxels)
     return voxels * 4.0 * 2.0 * 3.5;
 }
 
-double available_memory_bytes()
-{
-    std::ifstream in("/proc/meminfo");
-    std::string key;
-    double kb = 0.0;
-    std::string unit;
-    while (in >> key >> kb >> unit)
-        if (key == "MemAvailable:") return kb * 1024.0;
-    return 0.0;
-}
-
-void check_memory(double bytes, const std::string& what, const std::string& advice)
-{
-    const double avail = available_memory_bytes();
-    if (avail > 0.0 && bytes > 0.75 * avail) {
-        std::ostringstream os;
-        os.setf(std::ios::fixed);
-        os.precision(1);
-        os << what << " would need about " << bytes / double(1 << 30) << " GiB, more than the "
-           << avail / double(1 << 30) << " GiB available; " << advice;
-        throw InputError(os.str());
-    }
-}
-
 namespace {
 
 openvdb::math::Transform::Ptr linear_transform(double voxel_size)
@@ -97,7 +74,6 @@ openvdb::FloatTree::LeafNodeType* sign_leaf(const openvdb::Coord& origin, const 
     }
     return leaf;
 }
-
 
 /// Union-find over polygon vertices: connected components of a mesh.
 struct Components {
@@ -121,16 +97,22 @@ struct Components {
 Mesh outer_sheets(const Mesh& shell)
 {
     Components cc(shell.points.size());
-    for (const auto& t : shell.triangles) { cc.unite(t[0], t[1]); cc.unite(t[1], t[2]); }
-    for (const auto& q : shell.quads) { cc.unite(q[0], q[1]); cc.unite(q[1], q[2]); cc.unite(q[2], q[3]); }
+    for (const auto& t : shell.triangles) {
+        cc.unite(t[0], t[1]);
+        cc.unite(t[1], t[2]);
+    }
+    for (const auto& q : shell.quads) {
+        cc.unite(q[0], q[1]);
+        cc.unite(q[1], q[2]);
+        cc.unite(q[2], q[3]);
+    }
     std::vector<double> volume(shell.points.size(), 0.0);
     auto tet = [&](openvdb::Index32 a, openvdb::Index32 b, openvdb::Index32 c) {
         const openvdb::Vec3d p0(shell.points[a]), p1(shell.points[b]), p2(shell.points[c]);
         return p0.dot(p1.cross(p2)) / 6.0;
     };
     for (const auto& t : shell.triangles) volume[cc.find(t[0])] += tet(t[0], t[1], t[2]);
-    for (const auto& q : shell.quads)
-        volume[cc.find(q[0])] += tet(q[0], q[1], q[2]) + tet(q[0], q[2], q[3]);
+    for (const auto& q : shell.quads) volume[cc.find(q[0])] += tet(q[0], q[1], q[2]) + tet(q[0], q[2], q[3]);
     Mesh out;
     out.points = shell.points;
     for (const auto& t : shell.triangles)
@@ -153,8 +135,17 @@ Mesh cap_holes(const Mesh& mesh, size_t* caps)
         const std::uint64_t key = (std::uint64_t(std::min(a, b)) << 32) | std::max(a, b);
         edges.push_back({key, (std::uint64_t(a) << 32) | b});
     };
-    for (const auto& t : mesh.triangles) { add(t[0], t[1]); add(t[1], t[2]); add(t[2], t[0]); }
-    for (const auto& q : mesh.quads) { add(q[0], q[1]); add(q[1], q[2]); add(q[2], q[3]); add(q[3], q[0]); }
+    for (const auto& t : mesh.triangles) {
+        add(t[0], t[1]);
+        add(t[1], t[2]);
+        add(t[2], t[0]);
+    }
+    for (const auto& q : mesh.quads) {
+        add(q[0], q[1]);
+        add(q[1], q[2]);
+        add(q[2], q[3]);
+        add(q[3], q[0]);
+    }
     std::sort(edges.begin(), edges.end());
     std::vector<std::uint64_t> boundary;  // directed edges used once
     for (size_t i = 0; i < edges.size();) {
@@ -208,11 +199,10 @@ void sanity_check(const openvdb::FloatGrid& grid, const Mesh& mesh, const std::s
     lo -= pad;
     hi += pad;
     const openvdb::FloatGrid::ConstAccessor acc = grid.getConstAccessor();
-    openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler>
-        sampler(acc, grid.transform());
+    openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> sampler(
+        acc, grid.transform());
     for (int c = 0; c < 8; ++c) {
-        const openvdb::Vec3d p((c & 1) ? hi.x() : lo.x(), (c & 2) ? hi.y() : lo.y(),
-                               (c & 4) ? hi.z() : lo.z());
+        const openvdb::Vec3d p((c & 1) ? hi.x() : lo.x(), (c & 2) ? hi.y() : lo.y(), (c & 4) ? hi.z() : lo.z());
         if (!(sampler.wsSample(p) > 0.f))
             throw InputError("mesh → level set (" + method +
                              ") gave an inverted or leaking result; the mesh is not a usable solid");
@@ -224,9 +214,8 @@ void sanity_check(const openvdb::FloatGrid& grid, const Mesh& mesh, const std::s
 
 } // namespace
 
-openvdb::FloatGrid::Ptr mesh_to_level_set(const Mesh& mesh, double voxel_size,
-                                          double half_width_voxels, double closing_radius,
-                                          MeshConversion* report)
+openvdb::FloatGrid::Ptr mesh_to_level_set(const Mesh& mesh, double voxel_size, double half_width_voxels,
+                                          double closing_radius, MeshConversion* report)
 {
     check_voxel_size(voxel_size, "voxel_size");
     if (mesh.points.empty() || mesh.polygon_count() == 0) throw InputError("mesh is empty");
@@ -250,19 +239,18 @@ openvdb::FloatGrid::Ptr mesh_to_level_set(const Mesh& mesh, double voxel_size,
 
     const bool force_closing = closing_radius > 0.0;
     if (!force_closing) {
-        check_memory(estimate_band_bytes(mesh.surface_area(), voxel_size, 2.0 * hw),
-                     "converting the mesh");
+        check_memory(estimate_band_bytes(mesh.surface_area(), voxel_size, 2.0 * hw), "converting the mesh");
         if (rep.closed) {
             rep.method = "meshToLevelSet";
-            grid = openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(*xform, mesh.points,
-                                                                      mesh.triangles, mesh.quads, hw);
+            grid =
+                openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(*xform, mesh.points, mesh.triangles, mesh.quads, hw);
         } else {
             // Open mesh: cap each hole with a fan from its centroid, then the
             // direct conversion. Exact away from the holes.
             rep.method = "capped";
             const Mesh capped = cap_holes(mesh, nullptr);
-            grid = openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(*xform, capped.points,
-                                                                      capped.triangles, capped.quads, hw);
+            grid = openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(*xform, capped.points, capped.triangles,
+                                                                      capped.quads, hw);
             try {
                 sanity_check(*grid, mesh, rep.method);
             } catch (const InputError&) {
@@ -274,8 +262,8 @@ openvdb::FloatGrid::Ptr mesh_to_level_set(const Mesh& mesh, double voxel_size,
         double r = closing_radius > 0.0 ? closing_radius : 0.5 * rep.widest_hole + 2.0 * voxel_size;
         if (rep.widest_hole > 0.5 * longest && closing_radius <= 0.0) {
             std::ostringstream os;
-            os << "mesh has a hole " << rep.widest_hole << " wide, more than half its size ("
-               << longest << "): too wide to close; cap it in the modelling package";
+            os << "mesh has a hole " << rep.widest_hole << " wide, more than half its size (" << longest
+               << "): too wide to close; cap it in the modelling package";
             throw InputError(os.str());
         }
         rep.method = "closing";
@@ -284,8 +272,8 @@ openvdb::FloatGrid::Ptr mesh_to_level_set(const Mesh& mesh, double voxel_size,
         check_memory(estimate_band_bytes(mesh.surface_area(), voxel_size, 2.0 * (rv + hw + 2.0)),
                      "closing the open mesh");
         // 1. Unsigned distance, wide enough to hold the shell at distance r.
-        auto udf = openvdb::tools::meshToUnsignedDistanceField<openvdb::FloatGrid>(
-            *xform, mesh.points, mesh.triangles, mesh.quads, rv + hw + 2.f);
+        auto udf = openvdb::tools::meshToUnsignedDistanceField<openvdb::FloatGrid>(*xform, mesh.points, mesh.triangles,
+                                                                                   mesh.quads, rv + hw + 2.f);
         // 2. The shell's surface: watertight by construction (marching on a field).
         Mesh shell;
         openvdb::tools::volumeToMesh(*udf, shell.points, shell.triangles, shell.quads, r, 0.0);
@@ -315,8 +303,8 @@ openvdb::FloatGrid::Ptr as_level_set_of(openvdb::FloatGrid::Ptr out, const openv
     return out;
 }
 
-openvdb::FloatGrid::Ptr rebuild(const openvdb::FloatGrid& surface, double exterior_voxels,
-                                double interior_voxels, double isovalue, double voxel_size)
+openvdb::FloatGrid::Ptr rebuild(const openvdb::FloatGrid& surface, double exterior_voxels, double interior_voxels,
+                                double isovalue, double voxel_size)
 {
     openvdb::math::Transform::Ptr xform;
     if (voxel_size > 0.0) {
@@ -328,8 +316,7 @@ openvdb::FloatGrid::Ptr rebuild(const openvdb::FloatGrid& surface, double exteri
                            surface);
 }
 
-openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& field, double exterior_voxels,
-                                   double interior_voxels)
+openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& field, double exterior_voxels, double interior_voxels)
 {
     using openvdb::Coord;
     using openvdb::Index;
@@ -394,8 +381,8 @@ openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& field, double exter
     openvdb::BoolGrid::Ptr solve = openvdb::BoolGrid::create(false);
     solve->setTransform(field.transform().copy());
     solve->tree().topologyUnion(seed->tree());
-    openvdb::tools::dilateActiveValues(solve->tree(), std::min(r_ex, r_in),
-                                       openvdb::tools::NN_FACE_EDGE_VERTEX, openvdb::tools::IGNORE_TILES);
+    openvdb::tools::dilateActiveValues(solve->tree(), std::min(r_ex, r_in), openvdb::tools::NN_FACE_EDGE_VERTEX,
+                                       openvdb::tools::IGNORE_TILES);
     if (r_ex != r_in) {
         // Dilated in steps of a few voxels, each cut back to the wider side,
         // so the dilation does not also fill the other side's (often solid)
@@ -437,8 +424,8 @@ openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& field, double exter
         tbb::parallel_for(tbb::blocked_range<size_t>(0, origins.size(), 64), [&](const tbb::blocked_range<size_t>& r) {
             auto acc = field.getConstAccessor();
             for (size_t i = r.begin(); i != r.end(); ++i)
-                extra[i] = sign_leaf(origins[i], field.tree().probeConstLeaf(origins[i]),
-                                     acc.getValue(origins[i]), far);
+                extra[i] =
+                    sign_leaf(origins[i], field.tree().probeConstLeaf(origins[i]), acc.getValue(origins[i]), far);
         });
         for (FloatLeaf* leaf : extra) seed->tree().addLeaf(leaf);
     }
@@ -466,15 +453,13 @@ openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& field, double exter
     return as_level_set_of(out, field);
 }
 
-openvdb::FloatGrid::Ptr widen_band(const openvdb::FloatGrid& level_set, double exterior_voxels,
-                                   double interior_voxels)
+openvdb::FloatGrid::Ptr widen_band(const openvdb::FloatGrid& level_set, double exterior_voxels, double interior_voxels)
 {
     using openvdb::Coord;
     using openvdb::Index;
     using FloatLeaf = openvdb::FloatTree::LeafNodeType;
     const double vs = level_set.voxelSize().x();
-    if (!level_set.transform().isLinear())
-        return redistance(level_set, exterior_voxels, interior_voxels);
+    if (!level_set.transform().isLinear()) return redistance(level_set, exterior_voxels, interior_voxels);
     const float bg = level_set.background();
     // 1. The coarse level set: the fine values at even voxels (coarse voxel
     //    I sits on fine voxel 2I), so its surface is the fine one, sampled.
@@ -508,8 +493,8 @@ openvdb::FloatGrid::Ptr widen_band(const openvdb::FloatGrid& level_set, double e
     for (FloatLeaf* leaf : cleaves) coarse->tree().addLeaf(leaf);
     openvdb::tools::signedFloodFill(coarse->tree());  // inside tiles negative
     // 2. The wide band on the coarse grid (an eighth of the voxels).
-    openvdb::FloatGrid::Ptr cwide = redistance(*coarse, std::ceil(exterior_voxels / 2.0) + 1.0,
-                                               std::ceil(interior_voxels / 2.0) + 1.0);
+    openvdb::FloatGrid::Ptr cwide =
+        redistance(*coarse, std::ceil(exterior_voxels / 2.0) + 1.0, std::ceil(interior_voxels / 2.0) + 1.0);
     // 3. Back on the fine grid: the fine values where the input has them
     //    (near the surface), trilinear from the coarse band elsewhere.
     openvdb::FloatGrid::Ptr out = level_set.deepCopy();
@@ -520,7 +505,7 @@ openvdb::FloatGrid::Ptr widen_band(const openvdb::FloatGrid& level_set, double e
             for (int b = 0; b < 2; ++b)
                 for (int c = 0; c < 2; ++c)
                     forigins.emplace_back(2 * it->origin().x() + 8 * a, 2 * it->origin().y() + 8 * b,
-                                         2 * it->origin().z() + 8 * c);
+                                          2 * it->origin().z() + 8 * c);
     std::vector<FloatLeaf*> fleaves(forigins.size(), nullptr);
     tbb::parallel_for(tbb::blocked_range<size_t>(0, forigins.size(), 16), [&](const tbb::blocked_range<size_t>& r) {
         auto facc = level_set.getConstAccessor();
@@ -555,8 +540,7 @@ openvdb::FloatGrid::Ptr widen_band(const openvdb::FloatGrid& level_set, double e
 openvdb::FloatGrid::Ptr fog_from_level_set(const openvdb::FloatGrid& surface, double falloff)
 {
     const double vs = surface.voxelSize().x();
-    if (!(falloff > 0.0) || !std::isfinite(falloff))
-        throw InputError("density falloff must be > 0 (world units)");
+    if (!(falloff > 0.0) || !std::isfinite(falloff)) throw InputError("density falloff must be > 0 (world units)");
     // sdfToFogVolume ramps over min(cutoff, interior band): make the band
     // at least as deep as the falloff.
     const int in_voxels = int(std::max(1.0, std::ceil(falloff / vs) + 1.0));
@@ -588,64 +572,6 @@ openvdb::FloatGrid::Ptr fog_from_level_set(const openvdb::FloatGrid& surface, do
     fog->setName("density");
     fog->setGridClass(openvdb::GRID_FOG_VOLUME);
     return fog;
-}
-
-std::uint64_t content_hash(const openvdb::FloatGrid& grid)
-{
-    // FNV-1a over the header words; each leaf hashed on its own (origin,
-    // value mask, 512 values, a 64-bit multiply-rotate mix per word), in
-    // parallel, and the leaf hashes folded in leaf order, so the result
-    // does not depend on the thread count.
-    std::uint64_t h = 1469598103934665603ull;
-    auto mix = [&h](std::uint64_t v) {
-        for (int i = 0; i < 8; ++i) { h ^= (v >> (8 * i)) & 0xffu; h *= 1099511628211ull; }
-    };
-    auto mixf = [&mix](float f) { std::uint32_t u; std::memcpy(&u, &f, 4); mix(u); };
-    const openvdb::math::Mat4d m = grid.transform().baseMap()->getAffineMap()->getMat4();
-    for (int i = 0; i < 4; ++i)
-        for (int j = 0; j < 4; ++j) {
-            double d = m(i, j);
-            std::uint64_t u;
-            std::memcpy(&u, &d, 8);
-            mix(u);
-        }
-    mixf(grid.background());
-    mix(std::uint64_t(grid.getGridClass()));
-    // Tiles (every level above the leaves), active or not: a level set's
-    // interior tiles carry its sign.
-    auto tile = grid.cbeginValueAll();
-    tile.setMaxDepth(openvdb::FloatTree::ValueAllCIter::LEAF_DEPTH - 1);
-    for (; tile; ++tile) {
-        const openvdb::Coord c = tile.getCoord();
-        mix((std::uint64_t(std::uint32_t(c.x())) << 32) | std::uint32_t(c.y()));
-        mix((std::uint64_t(std::uint32_t(c.z())) << 16) | (std::uint64_t(tile.getDepth()) << 1) |
-            std::uint64_t(tile.isValueOn()));
-        mixf(*tile);
-    }
-    using Leaf = openvdb::FloatTree::LeafNodeType;
-    openvdb::tree::LeafManager<const openvdb::FloatTree> leaves(grid.tree());
-    std::vector<std::uint64_t> lh(leaves.leafCount());
-    leaves.foreach([&lh](const Leaf& leaf, size_t i) {
-        std::uint64_t x = 0x9e3779b97f4a7c15ull;
-        auto step = [&x](std::uint64_t w) {
-            x ^= w * 0xbf58476d1ce4e5b9ull;
-            x = ((x << 27) | (x >> 37)) * 0x94d049bb133111ebull;
-        };
-        const openvdb::Coord o = leaf.origin();
-        step((std::uint64_t(std::uint32_t(o.x())) << 32) | std::uint32_t(o.y()));
-        step(std::uint32_t(o.z()));
-        const auto& mask = leaf.getValueMask();
-        for (openvdb::Index w = 0; w < Leaf::NodeMaskType::WORD_COUNT; ++w) step(mask.template getWord<openvdb::Index64>(w));
-        const float* v = leaf.buffer().data();
-        for (int k = 0; k < 512; k += 2) {
-            std::uint64_t w;
-            std::memcpy(&w, v + k, 8);
-            step(w);
-        }
-        lh[i] = x ^ (x >> 31);
-    });
-    for (std::uint64_t x : lh) mix(x);
-    return h;
 }
 
 } // namespace cumulo::model

@@ -199,8 +199,7 @@ void add_polygon(Mesh& mesh, const std::vector<uint32_t>& v)
 }
 
 /// `where` is a message prefix ("line 7: ") or empty.
-void check_finite(const std::string& path, const std::string& where, size_t index,
-                  const openvdb::Vec3s& p)
+void check_finite(const std::string& path, const std::string& where, size_t index, const openvdb::Vec3s& p)
 {
     if (std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2])) return;
     char coords[96];
@@ -239,8 +238,9 @@ uint32_t obj_vertex_ref(const std::string& path, size_t line, std::string_view t
     const long long count = static_cast<long long>(nverts);
     const long long index = n > 0 ? n - 1 : count + n;
     if (index < 0 || index >= count) {
-        input_error(path, line_prefix(line) + "face vertex index " + std::to_string(n) +
-                              " out of range (" + std::to_string(nverts) + " vertices so far)");
+        input_error(path,
+                    line_prefix(line) + "face vertex index " + std::to_string(n) + " out of range (" +
+                        std::to_string(nverts) + " vertices so far)");
     }
     return static_cast<uint32_t>(index);
 }
@@ -273,8 +273,9 @@ Mesh read_obj(const std::string& path, const std::string& data)
             face.clear();
             while (tokens.next(tok)) face.push_back(obj_vertex_ref(path, ln, tok, mesh.points.size()));
             if (face.size() < 3) {
-                parse_error(path, line_prefix(ln) + "face with " + std::to_string(face.size()) +
-                                      " vertices (at least 3 needed)");
+                parse_error(path,
+                            line_prefix(ln) + "face with " + std::to_string(face.size()) +
+                                " vertices (at least 3 needed)");
             }
             add_polygon(mesh, face);
         } else {
@@ -297,13 +298,16 @@ enum class PlyType { Int8, UInt8, Int16, UInt16, Int32, UInt32, Float32, Float64
 
 bool ply_type(std::string_view name, PlyType& t)
 {
-    struct Entry { std::string_view name; PlyType type; };
+    struct Entry {
+        std::string_view name;
+        PlyType type;
+    };
     static constexpr Entry table[] = {
-        {"char", PlyType::Int8},     {"int8", PlyType::Int8},       {"uchar", PlyType::UInt8},
-        {"uint8", PlyType::UInt8},   {"short", PlyType::Int16},     {"int16", PlyType::Int16},
-        {"ushort", PlyType::UInt16}, {"uint16", PlyType::UInt16},   {"int", PlyType::Int32},
-        {"int32", PlyType::Int32},   {"uint", PlyType::UInt32},     {"uint32", PlyType::UInt32},
-        {"float", PlyType::Float32}, {"float32", PlyType::Float32}, {"double", PlyType::Float64},
+        {"char", PlyType::Int8},       {"int8", PlyType::Int8},       {"uchar", PlyType::UInt8},
+        {"uint8", PlyType::UInt8},     {"short", PlyType::Int16},     {"int16", PlyType::Int16},
+        {"ushort", PlyType::UInt16},   {"uint16", PlyType::UInt16},   {"int", PlyType::Int32},
+        {"int32", PlyType::Int32},     {"uint", PlyType::UInt32},     {"uint32", PlyType::UInt32},
+        {"float", PlyType::Float32},   {"float32", PlyType::Float32}, {"double", PlyType::Float64},
         {"float64", PlyType::Float64},
     };
     for (const Entry& e : table) {
@@ -433,8 +437,7 @@ PlyHeader read_ply_header(const std::string& path, const std::string& data)
             if (e.is_vertex() && (p.name == "x" || p.name == "y" || p.name == "z")) {
                 if (p.is_list) parse_error(path, at + "vertex property '" + p.name + "' must not be a list");
                 p.role = p.name == "x" ? PlyRole::X : p.name == "y" ? PlyRole::Y : PlyRole::Z;
-            } else if (e.is_face() && p.is_list &&
-                       (p.name == "vertex_indices" || p.name == "vertex_index")) {
+            } else if (e.is_face() && p.is_list && (p.name == "vertex_indices" || p.name == "vertex_index")) {
                 p.role = PlyRole::FaceIndices;
             }
             for (const PlyProperty& q : e.properties) {
@@ -466,7 +469,7 @@ PlyHeader read_ply_header(const std::string& path, const std::string& data)
             if (seen_face) parse_error(path, line_prefix(e.line) + "PLY header has two 'face' elements");
             seen_face = true;
             const bool has_list = std::any_of(e.properties.begin(), e.properties.end(),
-                [](const PlyProperty& p) { return p.role == PlyRole::FaceIndices; });
+                                              [](const PlyProperty& p) { return p.role == PlyRole::FaceIndices; });
             if (!has_list && e.count > 0) {
                 parse_error(path, line_prefix(e.line) + "PLY face element has no list property 'vertex_indices'");
             }
@@ -508,8 +511,9 @@ public:
             parse_error(path_, where + "vertex index " + std::to_string(value) + " is not an integer");
         }
         if (value < 0.0 || value >= static_cast<double>(nverts_)) {
-            input_error(path_, where + "vertex index " + std::to_string(static_cast<long long>(value)) +
-                                   " out of range (" + std::to_string(nverts_) + " vertices)");
+            input_error(path_,
+                        where + "vertex index " + std::to_string(static_cast<long long>(value)) + " out of range (" +
+                            std::to_string(nverts_) + " vertices)");
         }
         face_.push_back(static_cast<uint32_t>(value));
     }
@@ -546,9 +550,9 @@ Mesh read_ply_ascii(const std::string& path, const std::string& data, const PlyH
         for (size_t i = 0; i < e.count; ++i) {
             do {
                 if (!lines.next(line)) {
-                    parse_error(path, line_prefix(h.data_line - 1 + lines.number()) +
-                                          "unexpected end of file in " + item_name(e, i) + " of " +
-                                          std::to_string(e.count));
+                    parse_error(path,
+                                line_prefix(h.data_line - 1 + lines.number()) + "unexpected end of file in " +
+                                    item_name(e, i) + " of " + std::to_string(e.count));
                 }
             } while (Tokens(line).empty());
             const std::string at = line_prefix(h.data_line - 1 + lines.number());
@@ -593,7 +597,8 @@ Mesh read_ply_ascii(const std::string& path, const std::string& data, const PlyH
 class BinaryReader {
 public:
     BinaryReader(const std::string& path, const char* p, const char* end, bool swap)
-        : path_(path), p_(p), end_(end), swap_(swap) {}
+        : path_(path), p_(p), end_(end), swap_(swap)
+    {}
 
     /// Fails with the element item being read when fewer than `n` bytes remain.
     void need(size_t n, const PlyElement& e, size_t i) const
@@ -788,8 +793,9 @@ Mesh read_off(const std::string& path, const std::string& data)
     mesh.points.reserve(static_cast<size_t>(std::min<long long>(nv, 1 << 24)));
     for (long long i = 0; i < nv; ++i) {
         if (!next_content_line(lines, line)) {
-            parse_error(path, line_prefix(lines.number()) + "unexpected end of file after " +
-                                  std::to_string(i) + " of " + std::to_string(nv) + " vertices");
+            parse_error(path,
+                        line_prefix(lines.number()) + "unexpected end of file after " + std::to_string(i) + " of " +
+                            std::to_string(nv) + " vertices");
         }
         const std::string at = line_prefix(lines.number());
         Tokens tokens(line);
@@ -805,8 +811,9 @@ Mesh read_off(const std::string& path, const std::string& data)
     std::vector<uint32_t> face;
     for (long long i = 0; i < nf; ++i) {
         if (!next_content_line(lines, line)) {
-            parse_error(path, line_prefix(lines.number()) + "unexpected end of file after " +
-                                  std::to_string(i) + " of " + std::to_string(nf) + " faces");
+            parse_error(path,
+                        line_prefix(lines.number()) + "unexpected end of file after " + std::to_string(i) + " of " +
+                            std::to_string(nf) + " faces");
         }
         const std::string at = line_prefix(lines.number());
         Tokens tokens(line);
@@ -820,8 +827,9 @@ Mesh read_off(const std::string& path, const std::string& data)
             if (!tokens.next(tok)) parse_error(path, at + "face has fewer indices than its count says");
             if (!parse_int(tok, idx)) parse_error(path, at + "bad vertex index " + quote(tok));
             if (idx < 0 || idx >= nv) {
-                input_error(path, at + "vertex index " + std::to_string(idx) + " out of range (" +
-                                      std::to_string(nv) + " vertices)");
+                input_error(path,
+                            at + "vertex index " + std::to_string(idx) + " out of range (" + std::to_string(nv) +
+                                " vertices)");
             }
             face.push_back(static_cast<uint32_t>(idx));
         }
@@ -850,8 +858,9 @@ Mesh read_mesh(const std::string& path)
     else if (ext == ".ply") reader = read_ply;
     else if (ext == ".off") reader = read_off;
     else {
-        throw IoError(file_message(path, "unknown mesh format " + quote(ext.empty() ? "(no extension)" : ext) +
-                                             " (expected .obj, .ply or .off)"));
+        throw IoError(file_message(path,
+                                   "unknown mesh format " + quote(ext.empty() ? "(no extension)" : ext) +
+                                       " (expected .obj, .ply or .off)"));
     }
 
     const std::string data = read_file(path);

@@ -30,9 +30,8 @@ SphereCluster default_cloud()
     // A central tower with shoulders, smaller puffs at the ends; centres
     // above the base so the cut leaves a broad flat bottom.
     c.spheres = {
-        {{0.0, 2.1, 0.0}, 2.5},   {{-2.2, 1.4, 0.5}, 1.8}, {{2.3, 1.2, -0.3}, 1.7},
-        {{0.4, 1.3, 1.9}, 1.6},   {{-0.6, 1.1, -1.8}, 1.5}, {{1.0, 3.4, 0.2}, 1.5},
-        {{-3.6, 0.8, -0.4}, 1.1}, {{3.8, 0.7, 0.6}, 1.0},
+        {{0.0, 2.1, 0.0}, 2.5},   {{-2.2, 1.4, 0.5}, 1.8}, {{2.3, 1.2, -0.3}, 1.7},  {{0.4, 1.3, 1.9}, 1.6},
+        {{-0.6, 1.1, -1.8}, 1.5}, {{1.0, 3.4, 0.2}, 1.5},  {{-3.6, 0.8, -0.4}, 1.1}, {{3.8, 0.7, 0.6}, 1.0},
     };
     c.base_height = 0.0;
     return c;
@@ -46,8 +45,7 @@ openvdb::FloatGrid::Ptr sphere_cluster_level_set(const SphereCluster& cluster, d
     for (size_t i = 0; i < cluster.spheres.size(); ++i) {
         const Sphere& s = cluster.spheres[i];
         if (!(s.radius > 0.0) || !std::isfinite(s.radius) || !s.center.isFinite())
-            throw InputError("sphere cluster: sphere " + std::to_string(i) +
-                             " needs a finite centre and a radius > 0");
+            throw InputError("sphere cluster: sphere " + std::to_string(i) + " needs a finite centre and a radius > 0");
     }
     const float hw = float(half_width_voxels);
     openvdb::FloatGrid::Ptr grid;
@@ -60,9 +58,8 @@ openvdb::FloatGrid::Ptr sphere_cluster_level_set(const SphereCluster& cluster, d
     if (cluster.flatten_base) {
         auto [lo, hi] = cluster.bounds();
         const double pad = 4.0 * voxel_size * (1.0 + half_width_voxels);
-        openvdb::math::BBox<openvdb::Vec3d> keep(
-            openvdb::Vec3d(lo.x() - pad, cluster.base_height, lo.z() - pad),
-            openvdb::Vec3d(hi.x() + pad, hi.y() + pad, hi.z() + pad));
+        openvdb::math::BBox<openvdb::Vec3d> keep(openvdb::Vec3d(lo.x() - pad, cluster.base_height, lo.z() - pad),
+                                                 openvdb::Vec3d(hi.x() + pad, hi.y() + pad, hi.z() + pad));
         auto box = openvdb::tools::createLevelSetBox<openvdb::FloatGrid>(keep, grid->transform(), hw);
         openvdb::tools::csgIntersection(*grid, *box);
     }
@@ -72,8 +69,7 @@ openvdb::FloatGrid::Ptr sphere_cluster_level_set(const SphereCluster& cluster, d
     // grids of equal voxel size should share a transform.
     grid->setTransform(openvdb::math::Transform::createLinearTransform(voxel_size));
     openvdb::FloatGrid::Ptr out = redistance(*grid, hw, hw);
-    if (out->activeVoxelCount() == 0)
-        throw InputError("sphere cluster: the base plane removes every sphere");
+    if (out->activeVoxelCount() == 0) throw InputError("sphere cluster: the base plane removes every sphere");
     out->setGridClass(openvdb::GRID_LEVEL_SET);
     out->setName("surface");
     return out;

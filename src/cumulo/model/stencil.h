@@ -13,8 +13,7 @@ namespace cumulo::model {
 /// leaf's buffer inside it (strides 64, 8, 1), through @a acc across its
 /// faces.
 template <typename Accessor>
-inline void face_neighbours(const float* data, openvdb::Index n, const openvdb::Coord& ijk, Accessor& acc,
-                            float nb[6])
+inline void face_neighbours(const float* data, openvdb::Index n, const openvdb::Coord& ijk, Accessor& acc, float nb[6])
 {
     const int x = int(n >> 6), y = int((n >> 3) & 7), z = int(n & 7);
     nb[0] = x > 0 ? data[n - 64] : acc.getValue(ijk.offsetBy(-1, 0, 0));

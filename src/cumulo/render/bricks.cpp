@@ -2,7 +2,7 @@
 /// @brief Apron bricks from an OpenVDB float tree: cells from its leaves and
 ///        tiles, values copied straight out of the leaf buffers.
 #include "cumulo/render/bricks.h"
-#include "cumulo/model/level_set.h"
+#include "cumulo/memory.h"
 
 #include <tbb/parallel_for.h>
 
@@ -56,7 +56,7 @@ std::shared_ptr<const BrickMap> make_bricks(const openvdb::FloatGrid& grid, cons
         n[a] = cell_of(box.max()[a]) - lo[a] + 1;
     }
     const std::size_t ncell = std::size_t(n[0]) * n[1] * n[2];
-    model::check_memory(double(ncell) * 6.0, "the brick index of " + what);
+    check_memory(double(ncell) * 6.0, "the brick index of " + what);
     auto at = [&](int x, int y, int z) { return (std::size_t(z) * n[1] + y) * n[0] + x; };
 
     // What each cell holds: 0 background, 1 a leaf, 2 a tile of value tv.
@@ -97,7 +97,10 @@ std::shared_ptr<const BrickMap> make_bricks(const openvdb::FloatGrid& grid, cons
                     const int xx = x + (o & 1), yy = y + ((o >> 1) & 1), zz = z + (o >> 2);
                     std::uint8_t k = 0;
                     float v = bg;
-                    if (xx < n[0] && yy < n[1] && zz < n[2]) { k = kind[at(xx, yy, zz)]; v = tv[at(xx, yy, zz)]; }
+                    if (xx < n[0] && yy < n[1] && zz < n[2]) {
+                        k = kind[at(xx, yy, zz)];
+                        v = tv[at(xx, yy, zz)];
+                    }
                     any |= k != 0;
                     leaf |= k == 1;
                     if (o == 0) v0 = v;
@@ -126,43 +129,47 @@ std::shared_ptr<const BrickMap> make_bricks(const openvdb::FloatGrid& grid, cons
     const std::int32_t first_own = next;
     for (std::size_t k = 0; k < fill.size(); ++k) map->index[fill[k]] = first_own + std::int32_t(k);
     map->bricks = std::size_t(first_own) + fill.size();
-    model::check_memory(double(map->bricks) * BrickView::kSize * sizeof(float),
-                        "the render bricks of " + what + " (" + std::to_string(map->bricks) + " bricks)");
+    check_memory(double(map->bricks) * BrickView::kSize * sizeof(float),
+                 "the render bricks of " + what + " (" + std::to_string(map->bricks) + " bricks)");
     map->data.resize(map->bricks * BrickView::kSize);
     for (std::int32_t c = 0; c < first_own; ++c)
         std::fill_n(map->data.begin() + std::size_t(c) * BrickView::kSize, BrickView::kSize, constant_values[c]);
 
     std::vector<std::uint8_t> background_only(fill.size(), 0);
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, fill.size(), 64), [&](const tbb::blocked_range<std::size_t>& r) {
-        openvdb::tree::ValueAccessor<const openvdb::FloatTree> acc(tree);
-        for (std::size_t k = r.begin(); k != r.end(); ++k) {
-            const std::size_t i = fill[k];
-            const int cx = int(i % n[0]), cy = int((i / n[0]) % n[1]), cz = int(i / (std::size_t(n[0]) * n[1]));
-            const openvdb::Coord o((cx + lo[0]) * 8, (cy + lo[1]) * 8, (cz + lo[2]) * 8);
-            float* b = &map->data[std::size_t(first_own + std::int32_t(k)) * BrickView::kSize];
+    tbb::parallel_for(
+        tbb::blocked_range<std::size_t>(0, fill.size(), 64), [&](const tbb::blocked_range<std::size_t>& r) {
+            openvdb::tree::ValueAccessor<const openvdb::FloatTree> acc(tree);
+            for (std::size_t k = r.begin(); k != r.end(); ++k) {
+                const std::size_t i = fill[k];
+                const int cx = int(i % n[0]), cy = int((i / n[0]) % n[1]), cz = int(i / (std::size_t(n[0]) * n[1]));
+                const openvdb::Coord o((cx + lo[0]) * 8, (cy + lo[1]) * 8, (cz + lo[2]) * 8);
+                float* b = &map->data[std::size_t(first_own + std::int32_t(k)) * BrickView::kSize];
             // The 8 cells of the stencil: the cell itself fills 8 voxels per
             // axis, a +1 neighbour only its first slice (the apron).
-            for (int s = 0; s < 8; ++s) {
-                const int a = s & 1, bb = (s >> 1) & 1, c = s >> 2;
-                const openvdb::Coord so = o + openvdb::Coord(8 * a, 8 * bb, 8 * c);
-                const Leaf* L = acc.probeConstLeaf(so);
-                const float t = L ? 0.f : acc.getValue(so);
-                const int x0 = 8 * a, x1 = a ? 9 : 8, y0 = 8 * bb, y1 = bb ? 9 : 8, z0 = 8 * c, z1 = c ? 9 : 8;
-                for (int x = x0; x < x1; ++x)
-                    for (int y = y0; y < y1; ++y) {
-                        float* row = b + (x * S + y) * S;
-                        if (!L) { for (int z = z0; z < z1; ++z) row[z] = t; continue; }
-                        const float* src = L->buffer().data() + ((x - x0) << 6) + ((y - y0) << 3);
-                        for (int z = z0; z < z1; ++z) row[z] = src[z - z0];
-                    }
+                for (int s = 0; s < 8; ++s) {
+                    const int a = s & 1, bb = (s >> 1) & 1, c = s >> 2;
+                    const openvdb::Coord so = o + openvdb::Coord(8 * a, 8 * bb, 8 * c);
+                    const Leaf* L = acc.probeConstLeaf(so);
+                    const float t = L ? 0.f : acc.getValue(so);
+                    const int x0 = 8 * a, x1 = a ? 9 : 8, y0 = 8 * bb, y1 = bb ? 9 : 8, z0 = 8 * c, z1 = c ? 9 : 8;
+                    for (int x = x0; x < x1; ++x)
+                        for (int y = y0; y < y1; ++y) {
+                            float* row = b + (x * S + y) * S;
+                            if (!L) {
+                                for (int z = z0; z < z1; ++z) row[z] = t;
+                                continue;
+                            }
+                            const float* src = L->buffer().data() + ((x - x0) << 6) + ((y - y0) << 3);
+                            for (int z = z0; z < z1; ++z) row[z] = src[z - z0];
+                        }
+                }
+                if (drop_background) {
+                    bool all = true;
+                    for (int v = 0; v < BrickView::kSize; ++v) all &= b[v] == bg;
+                    background_only[k] = all;
+                }
             }
-            if (drop_background) {
-                bool all = true;
-                for (int v = 0; v < BrickView::kSize; ++v) all &= b[v] == bg;
-                background_only[k] = all;
-            }
-        }
-    });
+        });
     if (drop_background) {
         // A brick of nothing but the background (a fog volume's leaves hold
         // the zeros outside its surface; a cell beside them reads their
@@ -176,7 +183,10 @@ std::shared_ptr<const BrickMap> make_bricks(const openvdb::FloatGrid& grid, cons
                 --map->cells;
             }
     }
-    for (int a = 0; a < 3; ++a) { V.c0[a] = lo[a]; V.n[a] = n[a]; }
+    for (int a = 0; a < 3; ++a) {
+        V.c0[a] = lo[a];
+        V.n[a] = n[a];
+    }
     V.index = map->index.data();
     V.data = map->data.data();
     map->bits.assign((ncell + 63) / 64, 0);

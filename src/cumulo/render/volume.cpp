@@ -2,7 +2,7 @@
 /// @brief Density grids prepared for the kernels (bricks, maps, bounds).
 #include "cumulo/render/volume.h"
 #include "cumulo/error.h"
-#include "cumulo/model/level_set.h"
+#include "cumulo/grid_hash.h"
 
 #include <openvdb/tree/LeafManager.h>
 #include <tbb/parallel_reduce.h>
@@ -32,7 +32,10 @@ Volume make_volume(openvdb::FloatGrid::ConstPtr density)
     if (box.empty()) throw InputError(name + " has no active voxels");
     // Values must be finite and >= 0 (a density).
     openvdb::tree::LeafManager<const openvdb::FloatTree> leaves(density->tree());
-    struct MinMax { float lo = 0.f, hi = 0.f; bool nan = false; };
+    struct MinMax {
+        float lo = 0.f, hi = 0.f;
+        bool nan = false;
+    };
     auto mm = tbb::parallel_reduce(
         leaves.leafRange(), MinMax{},
         [](const openvdb::tree::LeafManager<const openvdb::FloatTree>::LeafRange& r, MinMax m) {
@@ -40,12 +43,17 @@ Volume make_volume(openvdb::FloatGrid::ConstPtr density)
                 for (auto it = leaf->cbeginValueOn(); it; ++it) {
                     const float v = *it;
                     if (!std::isfinite(v)) m.nan = true;
-                    else { m.lo = std::min(m.lo, v); m.hi = std::max(m.hi, v); }
+                    else {
+                        m.lo = std::min(m.lo, v);
+                        m.hi = std::max(m.hi, v);
+                    }
                 }
             return m;
         },
         [](MinMax a, const MinMax& b) {
-            a.lo = std::min(a.lo, b.lo); a.hi = std::max(a.hi, b.hi); a.nan = a.nan || b.nan;
+            a.lo = std::min(a.lo, b.lo);
+            a.hi = std::max(a.hi, b.hi);
+            a.nan = a.nan || b.nan;
             return a;
         });
     auto tile = density->cbeginValueOn();  // active tiles: stop above the leaves
@@ -53,10 +61,14 @@ Volume make_volume(openvdb::FloatGrid::ConstPtr density)
     for (auto it = tile; it; ++it) {
         const float v = *it;
         if (!std::isfinite(v)) mm.nan = true;
-        else { mm.lo = std::min(mm.lo, v); mm.hi = std::max(mm.hi, v); }
+        else {
+            mm.lo = std::min(mm.lo, v);
+            mm.hi = std::max(mm.hi, v);
+        }
     }
     if (mm.nan) throw InputError(name + " has NaN or infinite values");
-    if (mm.lo < 0.f) throw InputError(name + " has negative values (min " + std::to_string(mm.lo) + "); a density must be >= 0");
+    if (mm.lo < 0.f)
+        throw InputError(name + " has negative values (min " + std::to_string(mm.lo) + "); a density must be >= 0");
     if (!std::isfinite(density->background()) || density->background() != 0.f)
         throw InputError(name + ": the background must be 0 for a density (got " +
                          std::to_string(density->background()) + ")");
@@ -75,10 +87,16 @@ Volume make_volume(openvdb::FloatGrid::ConstPtr density)
                                  (c & 2) ? box.max().y() + 1.0 : box.min().y() - 1.0,
                                  (c & 4) ? box.max().z() + 1.0 : box.min().z() - 1.0);
         const openvdb::Vec3d w = xf.indexToWorld(ijk);
-        for (int a = 0; a < 3; ++a) { lo[a] = std::min(lo[a], w[a]); hi[a] = std::max(hi[a], w[a]); }
+        for (int a = 0; a < 3; ++a) {
+            lo[a] = std::min(lo[a], w[a]);
+            hi[a] = std::max(hi[a], w[a]);
+        }
     }
-    for (int a = 0; a < 3; ++a) { v.lo[a] = lo[a]; v.hi[a] = hi[a]; }
-    v.hash = model::content_hash(*density);
+    for (int a = 0; a < 3; ++a) {
+        v.lo[a] = lo[a];
+        v.hi[a] = hi[a];
+    }
+    v.hash = content_hash(*density);
     v.bricks = make_bricks(*density, name, /*drop_background=*/true);
     return v;
 }

@@ -39,9 +39,12 @@ struct BrickView {
     /// Brick id of cell (cx, cy, cz), 0 (background) outside or empty.
     CUMULO_HOSTDEV CUMULO_INLINE std::int32_t cell(int cx, int cy, int cz) const
     {
-        cx -= c0[0]; cy -= c0[1]; cz -= c0[2];
+        cx -= c0[0];
+        cy -= c0[1];
+        cz -= c0[2];
         // One unsigned compare per axis rejects both sides.
-        const bool inside = (unsigned(cx) < unsigned(n[0])) & (unsigned(cy) < unsigned(n[1])) & (unsigned(cz) < unsigned(n[2]));
+        const bool inside =
+            (unsigned(cx) < unsigned(n[0])) & (unsigned(cy) < unsigned(n[1])) & (unsigned(cz) < unsigned(n[2]));
         return inside ? index[(std::int64_t(cz) * n[1] + cy) * n[0] + cx] : 0;
     }
 
@@ -65,8 +68,8 @@ struct BrickView {
     {
         const int ix = floor_int(p.x), iy = floor_int(p.y), iz = floor_int(p.z);
         const std::int32_t id = cell(ix >> 3, iy >> 3, iz >> 3);
-        return {std::int64_t(id) * kSize + ((ix & 7) * kSide + (iy & 7)) * kSide + (iz & 7),
-                p.x - float(ix), p.y - float(iy), p.z - float(iz)};
+        return {std::int64_t(id) * kSize + ((ix & 7) * kSide + (iy & 7)) * kSide + (iz & 7), p.x - float(ix),
+                p.y - float(iy), p.z - float(iz)};
     }
 
     /// The trilinear blend at c of values laid out as bricks, Stride values
@@ -105,8 +108,8 @@ struct BrickView {
         std::int32_t any = 0;
         for (int k = 0; k < count; ++k) {
             const float tk = t[k];
-            any |= b.cell(floor_int(o.x + d.x * tk) >> 3, floor_int(o.y + d.y * tk) >> 3,
-                          floor_int(o.z + d.z * tk) >> 3);
+            any |=
+                b.cell(floor_int(o.x + d.x * tk) >> 3, floor_int(o.y + d.y * tk) >> 3, floor_int(o.z + d.z * tk) >> 3);
         }
         return any != 0;
     }

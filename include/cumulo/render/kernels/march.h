@@ -94,7 +94,6 @@ struct DeepParams {
     int max_gap = 2;
 };
 
-
 /// Per-pixel result.
 struct PixelResult {
     static constexpr int kMaxLights = 32;
@@ -107,7 +106,11 @@ struct PixelResult {
 CUMULO_HOSTDEV inline float hash01(std::uint32_t x, std::uint32_t y, std::uint32_t seed)
 {
     std::uint32_t h = x * 0x8da6b343u ^ y * 0xd8163841u ^ seed * 0xcb1ab31fu;
-    h ^= h >> 16; h *= 0x7feb352du; h ^= h >> 15; h *= 0x846ca68bu; h ^= h >> 16;
+    h ^= h >> 16;
+    h *= 0x7feb352du;
+    h ^= h >> 15;
+    h *= 0x846ca68bu;
+    h ^= h >> 16;
     return float(h >> 8) * (1.f / 16777216.f);
 }
 
@@ -178,20 +181,27 @@ CUMULO_HOSTDEV CUMULO_INLINE int shadow_depths(const LightView& L, const float* 
                                                float* __restrict fz, float* __restrict tau, int m)
 {
     if (L.shadow == LightView::NoShadow) {
-        for (int j = 0; j < m; ++j) { tau[j] = 0.f; fx[j] = fy[j] = fz[j] = 0.f; }
+        for (int j = 0; j < m; ++j) {
+            tau[j] = 0.f;
+            fx[j] = fy[j] = fz[j] = 0.f;
+        }
         return 0;
     }
     if (L.shadow == LightView::Frustum) {
         const light::FrustumLookup F = L.frustum_lookup;
         for (int j = 0; j < m; ++j) {
             const Vec3 i = F.to_index(Vec3{x[j], y[j], z[j]});
-            fx[j] = i.x; fy[j] = i.y; fz[j] = i.z;
+            fx[j] = i.x;
+            fy[j] = i.y;
+            fz[j] = i.z;
         }
     } else {
         const Affine A = L.box;
         for (int j = 0; j < m; ++j) {
             const Vec3 i = A.point(Vec3{x[j], y[j], z[j]});
-            fx[j] = i.x; fy[j] = i.y; fz[j] = i.z;
+            fx[j] = i.x;
+            fy[j] = i.y;
+            fz[j] = i.z;
         }
     }
     L.dsm.points(fx, fy, fz, tau, m);
@@ -210,14 +220,17 @@ CUMULO_HOSTDEV CUMULO_INLINE int shadow_depths(const LightView& L, const float* 
 /// as shadow_depths on each light's own bricks, one index computation for
 /// all of them.
 template <int Batch>
-CUMULO_HOSTDEV CUMULO_INLINE void packed_depths(const LightView& L, const float* __restrict x, const float* __restrict y,
-                                                const float* __restrict z, float* __restrict fx, float* __restrict fy,
-                                                float* __restrict fz, float (*__restrict tau)[Batch], int m)
+CUMULO_HOSTDEV CUMULO_INLINE void packed_depths(const LightView& L, const float* __restrict x,
+                                                const float* __restrict y, const float* __restrict z,
+                                                float* __restrict fx, float* __restrict fy, float* __restrict fz,
+                                                float (*__restrict tau)[Batch], int m)
 {
     const Affine A = L.box;
     for (int j = 0; j < m; ++j) {
         const Vec3 p = A.point(Vec3{x[j], y[j], z[j]});
-        fx[j] = p.x; fy[j] = p.y; fz[j] = p.z;
+        fx[j] = p.x;
+        fy[j] = p.y;
+        fz[j] = p.z;
         const BrickView::Corner c = L.dsm.locate(p);
         for (int g = 0; g < kPack; ++g) tau[g][j] = BrickView::blend<kPack>(L.packed, c, g);
     }
@@ -232,7 +245,10 @@ CUMULO_HOSTDEV CUMULO_INLINE void packed_sums(const LightView& L, const float* _
 {
     const Affine A = L.box;
     float k[kPack], acc[kPack];
-    for (int g = 0; g < kPack; ++g) { k[g] = -L.pack_k[g]; acc[g] = 0.f; }
+    for (int g = 0; g < kPack; ++g) {
+        k[g] = -L.pack_k[g];
+        acc[g] = 0.f;
+    }
     for (int j = 0; j < m; ++j) {
         const BrickView::Corner c = L.dsm.locate(A.point(Vec3{x[j], y[j], z[j]}));
         const float wj = wgt[j];
@@ -274,10 +290,18 @@ inline void emit_sample(const DeepParams& D, DeepSink& sink, OpenSample& s, int 
 {
     if (!s.open) return;
     std::vector<float>& o = *sink.out;
-    o.push_back(s.c[0].x); o.push_back(s.c[0].y); o.push_back(s.c[0].z);
-    o.push_back(1.f - s.T); o.push_back(s.z0); o.push_back(s.z1);
+    o.push_back(s.c[0].x);
+    o.push_back(s.c[0].y);
+    o.push_back(s.c[0].z);
+    o.push_back(1.f - s.T);
+    o.push_back(s.z0);
+    o.push_back(s.z1);
     if (D.per_light)
-        for (int l = 0; l < nlights; ++l) { o.push_back(s.c[1 + l].x); o.push_back(s.c[1 + l].y); o.push_back(s.c[1 + l].z); }
+        for (int l = 0; l < nlights; ++l) {
+            o.push_back(s.c[1 + l].x);
+            o.push_back(s.c[1 + l].y);
+            o.push_back(s.c[1 + l].z);
+        }
     ++sink.count;
     s.prev_z1 = s.z1;
     s.open = false;
@@ -286,8 +310,8 @@ inline void emit_sample(const DeepParams& D, DeepSink& sink, OpenSample& s, int 
 /// Adds one march step (its transmittance dT, light l's radiance
 /// L[3l..3l+2] constant over the step, camera depths [z0, z1)) to the deep
 /// samples.
-inline void deep_step(const DeepParams& D, DeepSink& sink, OpenSample& s, int nlights, long long index,
-                      float dT, const float* L, float z0, float z1)
+inline void deep_step(const DeepParams& D, DeepSink& sink, OpenSample& s, int nlights, long long index, float dT,
+                      const float* L, float z0, float z1)
 {
     const float a = 1.f - dT;
     if (!(a > 0.f)) return;  // rounds to transparent: no sample
@@ -299,7 +323,8 @@ inline void deep_step(const DeepParams& D, DeepSink& sink, OpenSample& s, int nl
         const float za = z0 + (z1 - z0) * float(p) / float(pieces), zb = z0 + (z1 - z0) * float(p + 1) / float(pieces);
         const bool contiguous = s.open && index - s.last <= 1 + D.max_gap && (p == 0 || pieces == 1);
         const float after = 1.f - s.T * dTp;
-        if (s.open && (!contiguous || s.steps >= D.max_steps || after > D.hard_alpha || (1.f - s.T) >= D.max_alpha || pieces > 1))
+        if (s.open &&
+            (!contiguous || s.steps >= D.max_steps || after > D.hard_alpha || (1.f - s.T) >= D.max_alpha || pieces > 1))
             emit_sample(D, sink, s, nlights);
         if (!s.open) {
             s.open = true;
@@ -326,12 +351,13 @@ inline void deep_step(const DeepParams& D, DeepSink& sink, OpenSample& s, int nl
 
 /// Marches one camera ray through the density and every light.
 inline void march_ray(const Camera& cam, const DensityView& vol, const LightView* lights, int nlights,
-                      const MarchParams& P, int px, int py,
-                      PixelResult& out, const DeepParams* deep = nullptr, DeepSink* sink = nullptr)
+                      const MarchParams& P, int px, int py, PixelResult& out, const DeepParams* deep = nullptr,
+                      DeepSink* sink = nullptr)
 {
     constexpr int kBatch = 64;
     // Per-light radiance (3 floats per light) of each lit sample of a batch,
-    // for the deep samples; left uninitialised (it is 6 KiB).
+    // for the deep samples; left uninitialised (64 × 3 × kMaxLights floats:
+    // 24 KiB; only the entries of lit samples are written, then read).
     float Lbatch[kBatch][3 * PixelResult::kMaxLights];
     const bool want_deep = deep && deep->enabled && sink;
     OpenSample* open_sample = want_deep ? &sink->state : nullptr;
@@ -357,7 +383,11 @@ inline void march_ray(const Camera& cam, const DensityView& vol, const LightView
             continue;
         }
         float ta = (vol.lo[a] - ov[a]) / dv[a], tb = (vol.hi[a] - ov[a]) / dv[a];
-        if (ta > tb) { const float s = ta; ta = tb; tb = s; }
+        if (ta > tb) {
+            const float s = ta;
+            ta = tb;
+            tb = s;
+        }
         t0 = ta > t0 ? ta : t0;
         t1 = tb < t1 ? tb : t1;
     }
@@ -421,11 +451,16 @@ inline void march_ray(const Camera& cam, const DensityView& vol, const LightView
             lw[m] = Tk * (1.f - bdT[k]);
             ++m;
             Tk *= bdT[k];
-            if (Tk < P.cutoff) { done = true; break; }
+            if (Tk < P.cutoff) {
+                done = true;
+                break;
+            }
         }
         for (int j = 0; j < m; ++j) {
             const float tk = bt[lit[j]];
-            lx[j] = o.x + d.x * tk; ly[j] = o.y + d.y * tk; lz[j] = o.z + d.z * tk;
+            lx[j] = o.x + d.x * tk;
+            ly[j] = o.y + d.y * tk;
+            lz[j] = o.z + d.z * tk;
         }
         for (int l = 0; l < nlights; ++l) {
             const LightView& L = lights[l];
@@ -440,7 +475,9 @@ inline void march_ray(const Camera& cam, const DensityView& vol, const LightView
                 if (L.pack_slot == 0) packed_depths<kBatch>(L, lx, ly, lz, px_, py_, pz_, ptau, m);
                 for (int j = 0; j < m; ++j) {
                     ltau[j] = ptau[L.pack_slot][j];
-                    fx[j] = px_[j]; fy[j] = py_[j]; fz[j] = pz_[j];
+                    fx[j] = px_[j];
+                    fy[j] = py_[j];
+                    fz[j] = pz_[j];
                 }
                 out.lookups += std::uint64_t(m);
             } else {
@@ -469,8 +506,8 @@ inline void march_ray(const Camera& cam, const DensityView& vol, const LightView
         for (int j = 0; j < m; ++j) {
             const int k = lit[j];
             if (want_deep)
-                deep_step(*deep, *sink, *open_sample, nlights, bn[k], bdT[k], Lbatch[j],
-                          (bt[k] - 0.5f * ds) * cos_fwd, (bt[k] + 0.5f * ds) * cos_fwd);
+                deep_step(*deep, *sink, *open_sample, nlights, bn[k], bdT[k], Lbatch[j], (bt[k] - 0.5f * ds) * cos_fwd,
+                          (bt[k] + 0.5f * ds) * cos_fwd);
             wsum += lw[j];
             zsum += lw[j] * bt[k] * cos_fwd;
             T *= bdT[k];
@@ -495,7 +532,7 @@ inline void march_ray(const Camera& cam, const DensityView& vol, const LightView
         const int axis = tm01 < tmax[2] ? (x_first ? 0 : 1) : 2;
         const float tnext = tmax[axis] < t1 ? tmax[axis] : t1;
         const bool inside = (unsigned(rc[0]) < unsigned(B.n[0])) & (unsigned(rc[1]) < unsigned(B.n[1])) &
-                            (unsigned(rc[2]) < unsigned(B.n[2]));
+            (unsigned(rc[2]) < unsigned(B.n[2]));
         if (inside && B.occupied_bit(li)) {
             const float first = std::ceil((t - t0) / ds - xi);
             if (float(n) < first) n = (long long)first;
