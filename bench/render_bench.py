@@ -314,6 +314,9 @@ def main() -> int:
     ap.add_argument("--mitsuba-spp", type=int, default=1024)
     ap.add_argument("--skip-mitsuba", action="store_true", help="only when mitsuba is not installed")
     ap.add_argument("--skip-equal-error", action="store_true")
+    ap.add_argument("--hd-equal-error", action="store_true",
+                    help="also vdb_render at a ¼-voxel shadow step at --res (the setting that reaches cumulo's "
+                         "default error; ~11 minutes at HD on 2 cores)")
     ap.add_argument("--skip-production", action="store_true")
     ap.add_argument("--accuracy", action="store_true", help="also cumulo's DSM resolution / step table")
     ap.add_argument("--vdb-sweep", action="store_true",
@@ -399,7 +402,8 @@ def main() -> int:
         print(f"(cumulo's converged reference at {w}x{h}: {t_ref:.2f} s. vdb_render's finer settings would take "
               f"~{t_vconv * (w * h) / (sw * sh) / 60:.0f} min here (converged at {sw}x{sh}: {t_vconv:.0f} s): "
               f"they are compared at {sw}x{sh} above.)\n")
-        hd = equal_error_table(b, w, h, ref, VDB_HD, CUMULO_ROWS[:1] + CUMULO_ROWS[2:])
+        vdb_hd = [dict(), dict(step=1.0, shadowstep=0.25, cutoff=1e-8)] if a.hd_equal_error else VDB_HD
+        hd = equal_error_table(b, w, h, ref, vdb_hd, CUMULO_ROWS[:1] + CUMULO_ROWS[2:])
         cu_e = hd["cumulo_default"][3]
         targets.append((f"{w}x{h} defaults vs defaults ≥ 15×", hd["default_speedup"] >= 15,
                         f"{hd['default_speedup']:.1f}×"))

@@ -2,13 +2,11 @@
 /// @brief Lights as a user describes them (thesis ch. 3–4): distant, spot,
 ///        point; each with its shadow grid (frustum, box, none) and gobo.
 #pragma once
+#include "cumulo/light/kinds.h"
+
 #include <string>
 
 namespace cumulo::light {
-
-enum class LightType { Distant, Spot, Point };
-enum class ShadowGrid { None, Frustum, Box };
-enum class Decay { None, Linear, Quadratic };
 
 struct LightDesc {
     std::string name = "key";

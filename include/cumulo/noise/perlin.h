@@ -8,6 +8,7 @@
 /// seeds give independent fields.
 #pragma once
 #include "cumulo/hostdev.h"
+#include "cumulo/math.h"
 #include <cstdint>
 
 namespace cumulo::noise {
@@ -61,10 +62,10 @@ struct PerlinNoise {
         }
         const float u = fade(f[0]), v = fade(f[1]), w = fade(f[2]);
         // Trilinear blend with weights u, v, w.
-        const float x00 = lerp(u, d[0], d[1]), x10 = lerp(u, d[2], d[3]);
-        const float x01 = lerp(u, d[4], d[5]), x11 = lerp(u, d[6], d[7]);
-        const float y0 = lerp(v, x00, x10), y1 = lerp(v, x01, x11);
-        const float value = lerp(w, y0, y1);
+        const float x00 = lerp(d[0], d[1], u), x10 = lerp(d[2], d[3], u);
+        const float x01 = lerp(d[4], d[5], u), x11 = lerp(d[6], d[7], u);
+        const float y0 = lerp(x00, x10, v), y1 = lerp(x01, x11, v);
+        const float value = lerp(y0, y1, w);
         if (gradient) {
             // d/dp of sum_c weight_c(u,v,w) * d_c = sum_c dweight_c * d_c
             // + sum_c weight_c * g_c  (the corner offsets move with p).
@@ -87,7 +88,6 @@ struct PerlinNoise {
     }
 
 private:
-    CUMULO_HOSTDEV static float lerp(float t, float a, float b) { return a + t * (b - a); }
     CUMULO_HOSTDEV static float floorf_(float x)
     {
         const float t = float(int(x));

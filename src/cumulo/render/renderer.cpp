@@ -109,9 +109,7 @@ LightView light_view(const RenderLight& light, const RenderSettings& S)
 {
     const light::LightDesc& D = light.desc;
     LightView L;
-    L.type = D.type == light::LightType::Distant ? LightView::Distant
-        : D.type == light::LightType::Spot       ? LightView::Spot
-                                                 : LightView::Point;
+    L.type = D.type;
     const float I = float(D.intensity);
     L.radiance = {I * float(D.color[0] * S.material[0]), I * float(D.color[1] * S.material[1]),
                   I * float(D.color[2] * S.material[2])};
@@ -122,18 +120,18 @@ LightView light_view(const RenderLight& light, const RenderSettings& S)
         L.cos_inner = float(std::cos((0.5 * D.cone_degrees - D.penumbra_degrees) * M_PI / 180.0));
         if (L.cos_inner <= L.cos_outer) L.cos_inner = L.cos_outer + 1e-6f;
     }
-    L.decay = int(D.decay);
-    L.k_dsm = float(D.dsm_k);
+    L.decay = D.decay;
+    L.dsm_k = float(D.dsm_k);
     const light::DeepShadowMap* dsm = light.dsm;
     if (D.shadow != light::ShadowGrid::None) {
         if (!dsm || !dsm->bricks) throw InputError("light '" + D.name + "': its shadow map was not built");
         L.dsm = dsm->bricks->view;
         if (dsm->kind == light::ShadowGrid::Frustum) {
-            L.shadow = LightView::Frustum;
+            L.shadow = light::ShadowGrid::Frustum;
             L.frustum = dsm->frustum;
             L.frustum_lookup = light::FrustumLookup(dsm->frustum);
         } else {
-            L.shadow = LightView::Box;
+            L.shadow = light::ShadowGrid::Box;
             L.box = dsm->world_to_index;
         }
     }
@@ -141,10 +139,10 @@ LightView light_view(const RenderLight& light, const RenderSettings& S)
         L.gobo = g->data.data();
         L.gobo_w = g->width;
         L.gobo_h = g->height;
-        if (L.shadow == LightView::Frustum) {
-            L.gobo_mode = LightView::NearPlane;
+        if (L.shadow == light::ShadowGrid::Frustum) {
+            L.gobo_mode = LightView::GoboMode::NearPlane;
         } else {
-            L.gobo_mode = LightView::WorldPlane;
+            L.gobo_mode = LightView::GoboMode::WorldPlane;
             const Vec3 n = normalize(v3(D.gobo_normal));
             Vec3 up = v3(D.gobo_up);
             up = normalize(up - n * dot(up, n));
@@ -182,10 +180,11 @@ void pack_box_lights(const std::vector<RenderLight>& lights, std::vector<LightVi
     };
     std::vector<bool> taken(views.size(), false);
     for (size_t i = 0; i < views.size(); ++i) {
-        if (views[i].shadow != LightView::Box || taken[i]) continue;
+        if (views[i].shadow != light::ShadowGrid::Box || taken[i]) continue;
         std::vector<size_t> members = {i};
         for (size_t j = i + 1; j < views.size() && members.size() < size_t(kPack); ++j)
-            if (views[j].shadow == LightView::Box && !taken[j] && same_layout(views[i], views[j])) members.push_back(j);
+            if (views[j].shadow == light::ShadowGrid::Box && !taken[j] && same_layout(views[i], views[j]))
+                members.push_back(j);
         if (members.size() < 2) continue;
         const size_t nvals = lights[i].dsm->bricks->data.size();
         if (double(nvals) * kPack * 4.0 > 256.0 * 1024 * 1024) continue;  // keep packs small
@@ -206,8 +205,9 @@ void pack_box_lights(const std::vector<RenderLight>& lights, std::vector<LightVi
         std::vector<float> ks(kPack, 0.f);
         for (size_t g = 0; g < members.size(); ++g) {
             const LightView& V = views[members[g]];
-            plain = plain && V.type != LightView::Spot && V.decay == 0 && V.gobo_mode == LightView::NoGobo;
-            ks[g] = V.k_dsm;
+            plain = plain && V.type != light::LightType::Spot && V.decay == light::Decay::None &&
+                V.gobo_mode == LightView::GoboMode::None;
+            ks[g] = V.dsm_k;
         }
         packs.ks.push_back(std::move(ks));
         for (size_t g = 0; g < members.size(); ++g) {

@@ -15,6 +15,7 @@
 /// exactly OpenVDB's BoxSampler / NanoVDB's SampleFromVoxels<1> values.
 #pragma once
 #include "cumulo/hostdev.h"
+#include "cumulo/math.h"
 #include "cumulo/render/camera.h"
 #include "cumulo/render/kernels/fastmath.h"
 
@@ -52,8 +53,6 @@ struct BrickView {
 
     /// Whether the cell at linear position li (of index) has a brick.
     CUMULO_HOSTDEV CUMULO_INLINE bool occupied_bit(std::int64_t li) const { return (bits[li >> 6] >> (li & 63)) & 1u; }
-
-    CUMULO_HOSTDEV static float lerp(float a, float b, float t) { return a + t * (b - a); }
 
     /// Where a trilinear lookup at index point p reads: q, the value index
     /// of its first corner (one offset from data, not a pointer per lookup:

@@ -15,6 +15,7 @@
 /// DDA over the brick map.
 #pragma once
 #include "cumulo/light/frustum.h"
+#include "cumulo/light/kinds.h"
 #include "cumulo/render/kernels/bricks.h"
 #include "cumulo/render/kernels/fastmath.h"
 #include "cumulo/render/kernels/sampling.h"
@@ -26,17 +27,17 @@
 namespace cumulo::render {
 
 struct LightView {
-    enum Type { Distant = 0, Spot = 1, Point = 2 };
-    enum Shadow { NoShadow = 0, Frustum = 1, Box = 2 };
-    enum GoboMode { NoGobo = 0, NearPlane = 1, WorldPlane = 2 };
-    int type = Distant;
+    /// Where the gobo is projected from: the frustum's near plane or a
+    /// plane in the world (box lights; thesis Fig. 4.5).
+    enum class GoboMode { None, NearPlane, WorldPlane };
+    light::LightType type = light::LightType::Distant;
     Vec3 radiance;        ///< I · C_light · C^S
     Vec3 dir{0, -1, 0};   ///< travel direction (distant, spot)
     Vec3 pos;
     float cos_outer = -1.f, cos_inner = -1.f;
-    int decay = 0;        ///< 0 none, 1 linear, 2 quadratic
-    float k_dsm = 1.f;
-    int shadow = NoShadow;
+    light::Decay decay = light::Decay::None;
+    float dsm_k = 1.f;    ///< K of exp(−K·DSM)
+    light::ShadowGrid shadow = light::ShadowGrid::None;
     BrickView dsm;        ///< optical depth, in the frustum's or the box's index space
     light::FrustumMap frustum;
     light::FrustumLookup frustum_lookup;  ///< the same map, constants folded
@@ -53,7 +54,7 @@ struct LightView {
     /// gobo): the pack's K_dsm per slot, and the shadowed sums
     /// Σ exp(−K τ)·w are formed in the same pass. nullptr otherwise.
     const float* pack_k = nullptr;
-    int gobo_mode = NoGobo;
+    GoboMode gobo_mode = GoboMode::None;
     const float* gobo = nullptr;
     int gobo_w = 0, gobo_h = 0;
     Vec3 plane_point, plane_u, plane_v, plane_n;  ///< u, v scaled by 1/size
@@ -135,15 +136,15 @@ CUMULO_HOSTDEV inline float bilinear(const float* img, int w, int h, float u, fl
 CUMULO_HOSTDEV CUMULO_INLINE float light_factor(const LightView& L, Vec3 X, Vec3 fi, Vec3& wi)
 {
     float f = 1.f;
-    if (L.type == LightView::Distant) {
+    if (L.type == light::LightType::Distant) {
         wi = L.dir;
     } else {
         const Vec3 d = X - L.pos;
         const float dist = length(d);
         wi = dist > 0.f ? d * (1.f / dist) : L.dir;
-        if (L.decay == 1) f /= (dist > 1e-6f ? dist : 1e-6f);
-        else if (L.decay == 2) f /= (dist > 1e-6f ? dist * dist : 1e-12f);
-        if (L.type == LightView::Spot) {
+        if (L.decay == light::Decay::Linear) f /= (dist > 1e-6f ? dist : 1e-6f);
+        else if (L.decay == light::Decay::Quadratic) f /= (dist > 1e-6f ? dist * dist : 1e-12f);
+        if (L.type == light::LightType::Spot) {
             const float c = dot(wi, L.dir);
             if (c <= L.cos_outer) return 0.f;
             if (c < L.cos_inner) {
@@ -152,16 +153,16 @@ CUMULO_HOSTDEV CUMULO_INLINE float light_factor(const LightView& L, Vec3 X, Vec3
             }
         }
     }
-    if (L.gobo_mode == LightView::NearPlane && L.shadow == LightView::Frustum) {
+    if (L.gobo_mode == LightView::GoboMode::NearPlane && L.shadow == light::ShadowGrid::Frustum) {
         const float u = fi.x / float(L.frustum.nx - 1), v = 1.f - fi.y / float(L.frustum.ny - 1);
         f *= bilinear(L.gobo, L.gobo_w, L.gobo_h, u, v);
-    } else if (L.gobo_mode == LightView::WorldPlane) {
+    } else if (L.gobo_mode == LightView::GoboMode::WorldPlane) {
         // Where the path from X toward the light crosses the gobo plane.
-        const Vec3 toward = L.type == LightView::Distant ? wi * -1.f : L.pos - X;
+        const Vec3 toward = L.type == light::LightType::Distant ? wi * -1.f : L.pos - X;
         const float den = dot(toward, L.plane_n);
         if (std::fabs(den) > 1e-12f) {
             const float s = dot(L.plane_point - X, L.plane_n) / den;
-            if (s > 0.f && (L.type == LightView::Distant || s < 1.f)) {
+            if (s > 0.f && (L.type == light::LightType::Distant || s < 1.f)) {
                 const Vec3 H = X + toward * s - L.plane_point;
                 const float u = dot(H, L.plane_u) + 0.5f, v = 0.5f - dot(H, L.plane_v);
                 if (u >= 0.f && u <= 1.f && v >= 0.f && v <= 1.f) f *= bilinear(L.gobo, L.gobo_w, L.gobo_h, u, v);
@@ -180,14 +181,14 @@ CUMULO_HOSTDEV CUMULO_INLINE int shadow_depths(const LightView& L, const float* 
                                                const float* __restrict z, float* __restrict fx, float* __restrict fy,
                                                float* __restrict fz, float* __restrict tau, int m)
 {
-    if (L.shadow == LightView::NoShadow) {
+    if (L.shadow == light::ShadowGrid::None) {
         for (int j = 0; j < m; ++j) {
             tau[j] = 0.f;
             fx[j] = fy[j] = fz[j] = 0.f;
         }
         return 0;
     }
-    if (L.shadow == LightView::Frustum) {
+    if (L.shadow == light::ShadowGrid::Frustum) {
         const light::FrustumLookup F = L.frustum_lookup;
         for (int j = 0; j < m; ++j) {
             const Vec3 i = F.to_index(Vec3{x[j], y[j], z[j]});
@@ -205,7 +206,7 @@ CUMULO_HOSTDEV CUMULO_INLINE int shadow_depths(const LightView& L, const float* 
         }
     }
     L.dsm.points(fx, fy, fz, tau, m);
-    if (L.shadow == LightView::Box) return m;
+    if (L.shadow == light::ShadowGrid::Box) return m;
     int lookups = 0;
     for (int j = 0; j < m; ++j) {
         const bool front = fz[j] > 0.f;
@@ -483,11 +484,12 @@ inline void march_ray(const Camera& cam, const DensityView& vol, const LightView
             } else {
                 out.lookups += std::uint64_t(shadow_depths(L, lx, ly, lz, fx, fy, fz, ltau, m));
             }
-            const float kd = L.k_dsm;
+            const float kd = L.dsm_k;
             for (int j = 0; j < m; ++j) lf[j] = exp_fast(-kd * ltau[j]);
             // Without a spot cone, decay or gobo, seen through an isotropic
             // phase function, the light has nothing more to add.
-            if (L.type == LightView::Spot || L.decay != 0 || L.gobo_mode != LightView::NoGobo || P.phase_g != 0.f)
+            if (L.type == light::LightType::Spot || L.decay != light::Decay::None ||
+                L.gobo_mode != LightView::GoboMode::None || P.phase_g != 0.f)
                 for (int j = 0; j < m; ++j) {
                     Vec3 wi;
                     const float f = light_factor(L, Vec3{lx[j], ly[j], lz[j]}, Vec3{fx[j], fy[j], fz[j]}, wi);
