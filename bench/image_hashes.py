@@ -16,8 +16,6 @@ import os
 import subprocess
 import sys
 
-import numpy as np
-
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 import render_bench as rb  # noqa: E402
@@ -37,18 +35,7 @@ def main() -> int:
     from cumulo import io
     vdb = os.path.join(rb.RESULTS, "cloud_310.vdb")
     info = io.info(vdb, grid="density")[0]
-    lo, hi = info["world_bbox"]
-    c = [0.5 * (a + b) for a, b in zip(lo, hi)]
-    ext = [b - a for a, b in zip(lo, hi)]
-    lights = [rb.key_light(),
-              '  <light name="fill" type="distant" direction="0.6 -0.2 -0.5" color="0.55 0.65 1" intensity="0.25"/>',
-              '  <light name="rim" type="distant" direction="0.2 -0.3 1" color="1 0.82 0.68" intensity="0.45"/>']
-    rng = np.random.default_rng(3)
-    for i in range(6):
-        p = [c[k] + (rng.random() - 0.5) * 0.5 * ext[k] for k in range(3)]
-        p[1] = lo[1] + 0.35 * ext[1]
-        lights.append(f'  <light name="int{i + 1}" type="point" position="{p[0]:.3f} {p[1]:.3f} {p[2]:.3f}" '
-                      f'color="1 0.9 0.8" intensity="0.15" decay="none" dsm_k="24" shadow="box" box_voxel_size="0.3"/>')
+    lights = rb.production_lights(info)
     xml = os.path.join(out, "prod.xml")
     rb.scene_xml(xml, vdb, os.path.join(out, "prod.exr"), 1920, 1080, lights)
     rb.run(rb.CUMULO + ["render", xml, "--quiet", "--deep", os.path.join(out, "prod_deep.exr")])

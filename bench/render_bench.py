@@ -399,9 +399,13 @@ def main() -> int:
         # --- 3. HD ----------------------------------------------------------------------------
         t_ref, ref = b.reference(w, h)
         print(f"## Settings → time → error, {w}x{h}\n")
-        print(f"(cumulo's converged reference at {w}x{h}: {t_ref:.2f} s. vdb_render's finer settings would take "
-              f"~{t_vconv * (w * h) / (sw * sh) / 60:.0f} min here (converged at {sw}x{sh}: {t_vconv:.0f} s): "
-              f"they are compared at {sw}x{sh} above.)\n")
+        if a.hd_equal_error:
+            print(f"(cumulo's converged reference at {w}x{h}: {t_ref:.2f} s; vdb_render at a ¼-voxel shadow step, "
+                  "the setting that reaches cumulo's default error at 480x270, is run here too.)\n")
+        else:
+            print(f"(cumulo's converged reference at {w}x{h}: {t_ref:.2f} s. vdb_render's finer settings would take "
+                  f"~{t_vconv * (w * h) / (sw * sh) / 60:.0f} min here (converged at {sw}x{sh}: {t_vconv:.0f} s): "
+                  f"they are compared at {sw}x{sh} (or here with --hd-equal-error).)\n")
         vdb_hd = [dict(), dict(step=1.0, shadowstep=0.25, cutoff=1e-8)] if a.hd_equal_error else VDB_HD
         hd = equal_error_table(b, w, h, ref, vdb_hd, CUMULO_ROWS[:1] + CUMULO_ROWS[2:])
         cu_e = hd["cumulo_default"][3]
@@ -472,8 +476,10 @@ def vdb_sweep(b, w=160, h=90):
     print()
 
 
-def production(b, info, w, h):
-    """The 9-light production frame; returns its targets."""
+def production_lights(info):
+    """The production frame's lights (XML): key, fill and rim as frustum-DSM
+    distant lights, six interior point lights with box DSMs, placed by a
+    seeded generator inside the cloud's box (``info``: cumulo.io.info)."""
     lo, hi = info["world_bbox"]
     c = [0.5 * (l + u) for l, u in zip(lo, hi)]
     ext = [u - l for l, u in zip(lo, hi)]
@@ -486,6 +492,12 @@ def production(b, info, w, h):
         p[1] = lo[1] + 0.35 * ext[1]
         lights.append(f'  <light name="int{i + 1}" type="point" position="{p[0]:.3f} {p[1]:.3f} {p[2]:.3f}" '
                       f'color="1 0.9 0.8" intensity="0.15" decay="none" dsm_k="24" shadow="box" box_voxel_size="0.3"/>')
+    return lights
+
+
+def production(b, info, w, h):
+    """The 9-light production frame; returns its targets."""
+    lights = production_lights(info)
     prod = os.path.join(b.tmp, "prod.xml")
     cache = os.path.join(b.tmp, "cache")
     scene_xml(prod, b.vdb, os.path.join(b.tmp, "prod.exr"), w, h, lights, settings=f'dsm_cache="{cache}"')

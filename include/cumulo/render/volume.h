@@ -32,6 +32,10 @@ struct Volume {
 ///        negative value (names the grid)
 Volume make_volume(openvdb::FloatGrid::ConstPtr density);
 
+/// The density as the kernels read it: its bricks, world → index, and the
+/// index box one voxel around the active voxels that rays are clipped to.
+DensityView density_view(const Volume& volume);
+
 /// world → index of a linear transform, as the kernels' Affine (OpenVDB
 /// stores index → world for row vectors; this is its inverse, transposed).
 Affine world_to_index(const openvdb::math::Transform& xform);

@@ -88,21 +88,6 @@ std::vector<std::string> image_channels(const std::vector<RenderLight>& lights)
     return channels;
 }
 
-/// The density as the kernel reads it: bricks and a box one voxel around
-/// the active voxels.
-DensityView density_view(const Volume& volume)
-{
-    DensityView dv;
-    dv.bricks = volume.view();
-    dv.world_to_index = volume.world_to_index;
-    const openvdb::CoordBBox ib = volume.grid->evalActiveVoxelBoundingBox();
-    for (int a = 0; a < 3; ++a) {
-        dv.lo[a] = float(ib.min()[a]) - 1.f;
-        dv.hi[a] = float(ib.max()[a]) + 1.f;
-    }
-    return dv;
-}
-
 /// One light as the kernel reads it: radiance (colour × intensity ×
 /// material), geometry, its shadow map's view and its gobo.
 LightView light_view(const RenderLight& light, const RenderSettings& S)

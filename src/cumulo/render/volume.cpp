@@ -22,6 +22,19 @@ Affine world_to_index(const openvdb::math::Transform& xform)
     return a;
 }
 
+DensityView density_view(const Volume& volume)
+{
+    DensityView dv;
+    dv.bricks = volume.view();
+    dv.world_to_index = volume.world_to_index;
+    const openvdb::CoordBBox ib = volume.grid->evalActiveVoxelBoundingBox();
+    for (int a = 0; a < 3; ++a) {
+        dv.lo[a] = float(ib.min()[a]) - 1.f;
+        dv.hi[a] = float(ib.max()[a]) + 1.f;
+    }
+    return dv;
+}
+
 Volume make_volume(openvdb::FloatGrid::ConstPtr density)
 {
     if (!density) throw InputError("no density grid");

@@ -1,0 +1,139 @@
+/// @file test_march.cpp
+/// @brief march_ray itself (render/kernels/march.h) on a box of constant
+///        density: alpha against the analytic transmittance, the radiance
+///        of an unshadowed isotropic light equal to alpha (eqs. 3.5–3.8
+///        telescope), and the deep samples composited front to back equal
+///        to the flat pixel.
+
+#include "cumulo/render/camera.h"
+#include "cumulo/render/kernels/march.h"
+#include "cumulo/render/volume.h"
+
+#include <gtest/gtest.h>
+
+#include <openvdb/openvdb.h>
+
+#include <cmath>
+#include <vector>
+
+using namespace cumulo;
+using namespace cumulo::render;
+
+namespace {
+
+constexpr int kN = 24;         // voxels per side of the box
+constexpr double kVs = 0.1;    // voxel size
+constexpr float kK = 1.5f;     // extinction per unit density per world unit
+
+/// Density 1 on voxels [0, kN)³ (a fog box), 0 outside.
+Volume box_volume()
+{
+    openvdb::initialize();
+    auto g = openvdb::FloatGrid::create(0.f);
+    g->setTransform(openvdb::math::Transform::createLinearTransform(kVs));
+    g->setGridClass(openvdb::GRID_FOG_VOLUME);
+    g->denseFill(openvdb::CoordBBox(openvdb::Coord(0), openvdb::Coord(kN - 1)), 1.f, true);
+    return make_volume(g);
+}
+
+/// A camera on the box's axis looking down −z through its middle.
+Camera axis_camera()
+{
+    CameraDesc d;
+    const double c = 0.5 * (kN - 1) * kVs;
+    d.position[0] = c, d.position[1] = c, d.position[2] = 10.0;
+    d.aim[0] = c, d.aim[1] = c, d.aim[2] = c;
+    d.hfov_degrees = 1.0;  // every pixel's ray crosses the box along ~z
+    d.width = d.height = 3;
+    return make_camera(d);
+}
+
+LightView sun()
+{
+    LightView L;
+    L.type = light::LightType::Distant;
+    L.radiance = {1.f, 0.5f, 0.25f};
+    L.dir = {0.f, -1.f, 0.f};
+    L.shadow = light::ShadowGrid::None;
+    return L;
+}
+
+MarchParams params(float step_voxels)
+{
+    MarchParams P;
+    P.step = float(step_voxels * kVs);
+    P.K = kK;
+    P.cutoff = 0.f;  // march the whole box
+    return P;
+}
+
+} // namespace
+
+TEST(March, ConstantBoxAlphaIsAnalytic)
+{
+    const Volume vol = box_volume();
+    const DensityView dv = density_view(vol);
+    const Camera cam = axis_camera();
+    const LightView L = sun();
+    // Along the axis the trilinear density is 1 between the first and last
+    // voxel centres and falls linearly to 0 over one voxel beyond each: the
+    // optical depth is K·kN·vs.
+    const double want = 1.0 - std::exp(-double(kK) * kN * kVs);
+    for (float step : {1.f, 0.5f, 0.25f}) {
+        PixelResult px;
+        march_ray(cam, dv, &L, 1, params(step), 1, 1, px);
+        EXPECT_NEAR(px.alpha, want, 2e-3) << "step " << step;
+        // No shadow, isotropic phase: Σ T (1 − ΔT) = 1 − T_end = alpha.
+        EXPECT_NEAR(px.light[0].x, px.alpha * 1.f, 1e-5f);
+        EXPECT_NEAR(px.light[0].y, px.alpha * 0.5f, 1e-5f);
+        EXPECT_NEAR(px.light[0].z, px.alpha * 0.25f, 1e-5f);
+        EXPECT_GT(px.samples, 0u);
+    }
+    // A ray that misses the box: nothing.
+    CameraDesc d;
+    d.position[0] = 50, d.position[1] = 50, d.position[2] = 10;
+    d.aim[0] = 50, d.aim[1] = 50, d.aim[2] = 0;
+    d.width = d.height = 1;
+    PixelResult miss;
+    march_ray(make_camera(d), dv, &L, 1, params(1.f), 0, 0, miss);
+    EXPECT_EQ(miss.alpha, 0.f);
+    EXPECT_EQ(miss.light[0].x, 0.f);
+}
+
+TEST(March, DeepSamplesCompositeToTheFlatPixel)
+{
+    const Volume vol = box_volume();
+    const DensityView dv = density_view(vol);
+    const Camera cam = axis_camera();
+    const LightView L = sun();
+    for (float max_alpha : {0.2f, 0.6f}) {
+        DeepParams DP;
+        DP.enabled = true;
+        DP.max_alpha = max_alpha;
+        std::vector<float> out;
+        DeepSink sink;
+        sink.out = &out;
+        PixelResult flat, px;
+        march_ray(cam, dv, &L, 1, params(0.5f), 1, 1, flat);
+        march_ray(cam, dv, &L, 1, params(0.5f), 1, 1, px, &DP, &sink);
+        EXPECT_NEAR(px.alpha, flat.alpha, 1e-6f);  // deep output does not change the flat pixel
+        ASSERT_GT(sink.count, 2);
+        ASSERT_EQ(out.size(), size_t(sink.count) * 6);  // R G B A Z ZBack
+        // Front to back, non-overlapping, each sample's alpha below 1.
+        double C[3] = {0, 0, 0}, A = 0;
+        float prev_back = 0.f;
+        for (int s = 0; s < sink.count; ++s) {
+            const float* v = &out[size_t(s) * 6];
+            EXPECT_GE(v[4], prev_back - 1e-5f);
+            EXPECT_GT(v[5], v[4]);
+            EXPECT_LT(v[3], 1.f);
+            prev_back = v[5];
+            for (int c = 0; c < 3; ++c) C[c] += (1.0 - A) * v[c];  // "over", premultiplied
+            A += (1.0 - A) * v[3];
+        }
+        EXPECT_NEAR(A, px.alpha, 1e-5);
+        EXPECT_NEAR(C[0], px.light[0].x, 1e-5);
+        EXPECT_NEAR(C[1], px.light[0].y, 1e-5);
+        EXPECT_NEAR(C[2], px.light[0].z, 1e-5);
+    }
+}
