@@ -1,0 +1,163 @@
+/// @file test_advect.cpp
+/// @brief advection: a divergence-free velocity, the ramp mask, volume kept, zero strength or time.
+
+#include "model_fixtures.h"
+
+TEST_F(Model, VelocityIsDivergenceFree)
+{
+    const CurlNoiseVelocity v = make_velocity(advection(1.f));
+    EXPECT_NEAR(v.norm, 1.0 / (1.0 * 0.8), 1e-6);
+    std::mt19937 rng(5);
+    std::uniform_real_distribution<float> u(-2.f, 2.f);
+    const float h = 2e-3f;
+    double sum_div = 0.0, sum_grad = 0.0, sum_lap = 0.0, sum_ggrad = 0.0, sum_speed = 0.0;
+    const int N = 2000;
+    for (int i = 0; i < N; ++i) {
+        const float x[3] = {u(rng), u(rng), u(rng)};
+        double J[3][3], H[3][3];
+        for (int a = 0; a < 3; ++a) {
+            float xp[3] = {x[0], x[1], x[2]}, xm[3] = {x[0], x[1], x[2]};
+            xp[a] += h;
+            xm[a] -= h;
+            const double step = double(xp[a]) - double(xm[a]);
+            float vp[3], vm[3], gp[3], gm[3];
+            v.eval(xp, vp);
+            v.eval(xm, vm);
+            v.a.eval(xp, gp);  // control: ∇a is not solenoidal
+            v.a.eval(xm, gm);
+            for (int c = 0; c < 3; ++c) {
+                J[c][a] = (double(vp[c]) - double(vm[c])) / step;
+                H[c][a] = (double(gp[c]) - double(gm[c])) / step;
+            }
+        }
+        double fro = 0.0, hfro = 0.0;
+        for (int c = 0; c < 3; ++c)
+            for (int a = 0; a < 3; ++a) {
+                fro += J[c][a] * J[c][a];
+                hfro += H[c][a] * H[c][a];
+            }
+        sum_div += std::fabs(J[0][0] + J[1][1] + J[2][2]);
+        sum_grad += std::sqrt(fro);
+        sum_lap += std::fabs(H[0][0] + H[1][1] + H[2][2]);
+        sum_ggrad += std::sqrt(hfro);
+        float w[3];
+        v.eval(x, w);
+        sum_speed += std::sqrt(double(w[0]) * w[0] + double(w[1]) * w[1] + double(w[2]) * w[2]);
+    }
+    EXPECT_GT(sum_grad / N, 0.1) << "the velocity field barely varies";
+    EXPECT_LT(sum_div / sum_grad, 0.02) << "mean |div v| " << sum_div / N << ", mean |∇v| " << sum_grad / N;
+    // The same estimator sees the divergence of a gradient field.
+    EXPECT_GT(sum_lap / sum_ggrad, 0.1);
+    // |v| ~ strength, whatever the frequencies.
+    EXPECT_GT(sum_speed / N, 0.1);
+    EXPECT_LT(sum_speed / N, 5.0);
+}
+
+TEST_F(Model, RampMaskGoesFromZeroToUnmasked)
+{
+    Advection adv = advection(1.f);
+    const CurlNoiseVelocity plain = make_velocity(adv);
+    adv.masked = true;
+    adv.mask_from = Vec3d(0.0, -1.0, 0.0);
+    adv.mask_to = Vec3d(0.0, 1.0, 0.0);
+    const CurlNoiseVelocity masked = make_velocity(adv);
+    EXPECT_TRUE(masked.masked);
+    std::mt19937 rng(6);
+    std::uniform_real_distribution<float> u(-2.f, 2.f);
+    double nonzero = 0.0;
+    for (int i = 0; i < 500; ++i) {
+        const float px = u(rng), pz = u(rng);
+        for (float y : {-1.f, -1.5f, 1.f, 1.5f, 0.f}) {
+            const float x[3] = {px, y, pz};
+            float vm[3], vp[3];
+            masked.eval(x, vm);
+            plain.eval(x, vp);
+            const float expect_scale = y <= -1.f ? 0.f : (y >= 1.f ? 1.f : 0.5f);
+            EXPECT_FLOAT_EQ(masked.mask(x), expect_scale);
+            for (int c = 0; c < 3; ++c) ASSERT_NEAR(vm[c], expect_scale * vp[c], 1e-6f * (1.f + std::fabs(vp[c])));
+            if (y == 1.f) nonzero += std::fabs(vp[0]) + std::fabs(vp[1]) + std::fabs(vp[2]);
+        }
+    }
+    EXPECT_GT(nonzero, 1.0);
+    // Exactly at mask_from: zero; exactly at mask_to: the unmasked velocity.
+    const float A[3] = {0.f, -1.f, 0.f}, B[3] = {0.f, 1.f, 0.f};
+    float va[3], vb[3], pb[3];
+    masked.eval(A, va);
+    masked.eval(B, vb);
+    plain.eval(B, pb);
+    for (int c = 0; c < 3; ++c) {
+        EXPECT_EQ(va[c], 0.f);
+        EXPECT_FLOAT_EQ(vb[c], pb[c]);
+    }
+    // Coincident ends are refused.
+    adv.mask_to = adv.mask_from;
+    EXPECT_THROW(make_velocity(adv), cumulo::InputError);
+}
+
+TEST_F(Model, MaskedAdvectionMovesTheMaskedInEndMore)
+{
+    auto s = sphere(6.0);
+    Advection adv = advection(0.15f);
+    adv.masked = true;
+    adv.mask_from = kCenter + Vec3d(0.0, -1.0, 0.0);
+    adv.mask_to = kCenter + Vec3d(0.0, 1.0, 0.0);
+    auto a = advect(*s, adv, 6.0);
+    ASSERT_TRUE(a);
+    EXPECT_EQ(a->getName(), s->getName());
+    EXPECT_EQ(a->getGridClass(), openvdb::GRID_LEVEL_SET);
+    double change_a = 0.0, change_b = 0.0;
+    size_t na = 0, nb = 0;
+    for (auto it = s->cbeginValueOn(); it; ++it) {
+        if (std::fabs(*it) > 1.5 * kVs) continue;
+        const Vec3d w = s->transform().indexToWorld(it.getCoord());
+        const double dy = w.y() - kCenter.y();
+        const double diff = std::fabs(double(sample(*a, w)) - double(*it));
+        if (dy < -0.75) {
+            change_a += diff;
+            ++na;
+        }
+        if (dy > 0.75) {
+            change_b += diff;
+            ++nb;
+        }
+    }
+    ASSERT_GT(na, 200u);
+    ASSERT_GT(nb, 200u);
+    change_a /= na;
+    change_b /= nb;
+    EXPECT_GT(change_b, 0.25 * kVs) << "the masked-in end barely moved";
+    EXPECT_GT(change_b, 3.0 * change_a) << "A end " << change_a << ", B end " << change_b;
+}
+
+TEST_F(Model, AdvectionPreservesVolumeAndMovesTheSurface)
+{
+    auto s = sphere(6.0);
+    auto a = advect(*s, advection(0.2f), 6.0);
+    const double v0 = interior_voxels(*s), v1 = interior_voxels(*a);
+    EXPECT_NEAR(v1 / v0, 1.0, 0.03) << v0 << " → " << v1;
+    double change = 0.0;
+    size_t n = 0;
+    for (auto it = s->cbeginValueOn(); it; ++it) {
+        if (std::fabs(*it) > 1.5 * kVs) continue;
+        change += std::fabs(double(sample(*a, s->transform().indexToWorld(it.getCoord()))) - double(*it));
+        ++n;
+    }
+    EXPECT_GT(change / n, 0.5 * kVs);
+    // Still a clean signed distance field.
+    const auto norms = gradient_norms(*a, 1.5);
+    EXPECT_NEAR(mean(norms), 1.0, 0.05);
+}
+
+TEST_F(Model, ZeroStrengthOrTimeReturnsTheSameContent)
+{
+    auto s = sphere();
+    const auto h = content_hash(*s);
+    auto a = advect(*s, advection(0.f));
+    EXPECT_EQ(content_hash(*a), h);
+    EXPECT_NE(a.get(), s.get());
+    Advection adv = advection(0.5f);
+    adv.time = 0.f;
+    EXPECT_EQ(content_hash(*advect(*s, adv)), h);
+    // ... and a real advection does change it.
+    EXPECT_NE(content_hash(*advect(*s, advection(0.1f))), h);
+}
