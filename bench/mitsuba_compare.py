@@ -146,6 +146,12 @@ def camera_pose(n: int, vs: float) -> Tuple[np.ndarray, np.ndarray]:
     return c + np.array(CAM_OFFSET), c
 
 
+def scene_camera(camera, rho: np.ndarray, vs: float):
+    """(position, aim, hfov): ``camera`` when given, else this script's own
+    camera on the analytic density."""
+    return camera if camera is not None else (*camera_pose(rho.shape[0], vs), HFOV)
+
+
 def light_dir() -> np.ndarray:
     d = np.array(LIGHT_DIR, dtype=np.float64)
     return d / np.linalg.norm(d)
@@ -235,7 +241,7 @@ def mitsuba_scene(mi, rho: np.ndarray, vs: float, res: Tuple[int, int], K: float
     grid_to_world = T().translate(mi.ScalarPoint3f(*lo)).scale(mi.ScalarPoint3f(*size))
     cube_to_world = T().translate(mi.ScalarPoint3f(*(lo + 0.5 * size))).scale(mi.ScalarPoint3f(*(0.5 * size)))
     data = np.ascontiguousarray(rho.transpose(2, 1, 0)[..., None], dtype=np.float32)   # [z, y, x, 1]
-    pos, aim, hfov = camera if camera is not None else (*camera_pose(rho.shape[0], vs), HFOV)
+    pos, aim, hfov = scene_camera(camera, rho, vs)
     ldir = light_dir() if light is None else np.asarray(light, dtype=np.float64) / np.linalg.norm(light)
     medium = {
         "type": "heterogeneous",
@@ -273,7 +279,7 @@ def camera_ray_mismatch(mi, scene, rho: np.ndarray, vs: float, res: Tuple[int, i
     mitsuba_scene."""
     from cumulo import _core
     w, h = res
-    pos, aim, hfov = camera if camera is not None else (*camera_pose(rho.shape[0], vs), HFOV)
+    pos, aim, hfov = scene_camera(camera, rho, vs)
     cam = cumulo_camera(pos, aim, w, h, hfov)
     sensor = scene.sensors()[0]
     pix = [(0, 0), (w - 1, 0), (0, h - 1), (w - 1, h - 1), (w // 2, h // 2), (w // 5, (2 * h) // 3)]

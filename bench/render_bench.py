@@ -209,6 +209,14 @@ def mitsuba_single_scattering(vdb, w, h, spp, passes=8):
     return mc.FOUR_PI * r["passes"], secs, ray_err, variant, field.array.shape
 
 
+def march_stats(log):
+    """(march seconds, threads, density + DSM lookups) from a render's log line."""
+    m = re.search(r"rendered \S+ in ([0-9.]+) s on (\d+) threads: ([0-9,]+) density \+ ([0-9,]+) DSM", log)
+    if not m:
+        raise SystemExit(f"render_bench: no 'rendered ...' line in the render's log:\n{log}")
+    return float(m.group(1)), int(m.group(2)), int(m.group(3).replace(",", "")) + int(m.group(4).replace(",", ""))
+
+
 def box_down(x, f):
     h, w = x.shape[0] // f, x.shape[1] // f
     return x.reshape(h, f, w, f, *x.shape[2:]).mean(axis=(1, 3))
@@ -419,9 +427,7 @@ def main() -> int:
                         f"{cu_e['ratio']:.4f}"))
         # one-light phases and lookups, from the default render's own log
         t_cu, _, log = b.cumulo(w, h)
-        m = re.search(r"rendered \S+ in ([0-9.]+) s on (\d+) threads: ([0-9,]+) density \+ ([0-9,]+) DSM", log)
-        march_s, threads = float(m.group(1)), int(m.group(2))
-        lookups = int(m.group(3).replace(",", "")) + int(m.group(4).replace(",", ""))
+        march_s, threads, lookups = march_stats(log)
         dsm_s = sum(float(x) for x in re.findall(r"DSM built in ([0-9.]+) s", log))
         t_tiny, _, _ = b.cumulo(16, 9, repeat=2)
         rate = lookups / march_s / threads / 1e6
@@ -509,9 +515,7 @@ def production(b, info, w, h):
     shutil.rmtree(cache)
     t_cold2, _ = run(CUMULO + ["--threads", "2", "render", prod, "--quiet"])
     assert p_warm.stderr.count("read from cache") == 9, p_warm.stderr
-    m = re.search(r"rendered \S+ in ([0-9.]+) s on (\d+) threads: ([0-9,]+) density \+ ([0-9,]+) DSM", p_warm.stderr)
-    march_s, threads = float(m.group(1)), int(m.group(2))
-    lookups = int(m.group(3).replace(",", "")) + int(m.group(4).replace(",", ""))
+    march_s, threads, lookups = march_stats(p_warm.stderr)
     print(f"## Production frame: 3 frustum-DSM lights + 6 interior box-DSM lights, {w}x{h}, per-light passes\n")
     print("| run | threads | wall (whole command) |")
     print("|---|---|---|")
