@@ -2,7 +2,7 @@
 PY      := .venv/bin/python
 BUILD   := build/cmake
 
-.PHONY: deps build demo test test-cpp test-python lint format clean
+.PHONY: deps build demo test test-cpp test-python lint format check-kernels clean
 
 deps:
 	@bash scripts/install-deps.sh
@@ -38,6 +38,11 @@ lint: deps
 	@$(CLANG_FORMAT) --dry-run --Werror $$(git ls-files '*.cpp' '*.h')
 	@if git grep -nI '[[:space:]]$$' -- ':!*.md'; then echo "make lint: trailing whitespace (above)"; exit 1; fi
 	@echo "make lint: clean"
+
+# The kernels (include/cumulo/render/kernels/) compiled as CUDA device code
+# to build/kernels.ptx with clang-19 (no CUDA toolkit, no GPU needed).
+check-kernels: deps
+	@bash scripts/check-kernels.sh
 
 format:
 	@$(CLANG_FORMAT) -i $$(git ls-files '*.cpp' '*.h')

@@ -92,7 +92,7 @@ void bind_render(nb::module_& m)
         "camera_ray",
         [](const render::CameraDesc& d, float px, float py) {
             const render::Camera c = render::make_camera(d);
-            const render::Vec3 v = c.direction(px, py);
+            const cumulo::Vec3 v = c.direction(px, py);
             return std::array<float, 3>{v.x, v.y, v.z};
         },
         arg("camera"), arg("px"), arg("py"), "World direction through film position (px, py) in pixels.");
@@ -200,8 +200,8 @@ void bind_render(nb::module_& m)
                 const light::FrustumLookup frustum(d.frustum);
                 std::vector<float> out(pts.shape(0));
                 for (size_t i = 0; i < out.size(); ++i) {
-                    const render::Vec3 X{pts(i, 0), pts(i, 1), pts(i, 2)};
-                    const render::Vec3 ijk =
+                    const cumulo::Vec3 X{pts(i, 0), pts(i, 1), pts(i, 2)};
+                    const cumulo::Vec3 ijk =
                         d.kind == light::ShadowGrid::Frustum ? frustum.to_index(X) : d.world_to_index.point(X);
                     out[i] = tri(ijk);
                 }

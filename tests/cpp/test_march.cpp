@@ -110,15 +110,17 @@ TEST(March, DeepSamplesCompositeToTheFlatPixel)
         DeepParams DP;
         DP.enabled = true;
         DP.max_alpha = max_alpha;
-        std::vector<float> out;
+        std::vector<float> out(size_t(256) * deep_stride(DP, 1));
         DeepSink sink;
-        sink.out = &out;
+        sink.data = out.data();
+        sink.capacity = 256;
         PixelResult flat, px;
         march_ray(cam, dv, &L, 1, params(0.5f), 1, 1, flat);
         march_ray(cam, dv, &L, 1, params(0.5f), 1, 1, px, &DP, &sink);
         EXPECT_NEAR(px.alpha, flat.alpha, 1e-6f);  // deep output does not change the flat pixel
         ASSERT_GT(sink.count, 2);
-        ASSERT_EQ(out.size(), size_t(sink.count) * 6);  // R G B A Z ZBack
+        ASSERT_LE(sink.count, sink.capacity);
+        ASSERT_EQ(deep_stride(DP, 1), 6);  // R G B A Z ZBack
         // Front to back, non-overlapping, each sample's alpha below 1.
         double C[3] = {0, 0, 0}, A = 0;
         float prev_back = 0.f;
@@ -136,4 +138,59 @@ TEST(March, DeepSamplesCompositeToTheFlatPixel)
         EXPECT_NEAR(C[1], px.light[0].y, 1e-5);
         EXPECT_NEAR(C[2], px.light[0].z, 1e-5);
     }
+}
+
+TEST(March, AFullDeepSinkCountsEverySampleAndWritesWhatFits)
+{
+    // The CPU driver relies on this to re-march a pixel into a larger buffer.
+    const Volume vol = box_volume();
+    const DensityView dv = density_view(vol);
+    const Camera cam = axis_camera();
+    const LightView L = sun();
+    DeepParams DP;
+    DP.enabled = true;
+    DP.max_alpha = 0.2f;
+    const int stride = deep_stride(DP, 1);
+    std::vector<float> big(size_t(256) * stride, -1.f), small(size_t(2) * stride + 1, -7.f);
+    PixelResult px;
+    DeepSink all;
+    all.data = big.data();
+    all.capacity = 256;
+    march_ray(cam, dv, &L, 1, params(0.5f), 1, 1, px, &DP, &all);
+    ASSERT_GT(all.count, 2);
+    DeepSink two;
+    two.data = small.data();
+    two.capacity = 2;
+    march_ray(cam, dv, &L, 1, params(0.5f), 1, 1, px, &DP, &two);
+    EXPECT_EQ(two.count, all.count);  // counted, not written
+    for (int k = 0; k < 2 * stride; ++k) EXPECT_EQ(small[k], big[k]);
+    EXPECT_EQ(small[2 * stride], -7.f);  // nothing past the capacity
+}
+
+TEST(March, AnOpaqueStepIsSplitIntoPiecesBelowHardAlpha)
+{
+    // exp_fast gives exactly 0 past e^-87: such a step's alpha is 1.
+    const Volume vol = box_volume();
+    DensityView dv = density_view(vol);
+    const Camera cam = axis_camera();
+    const LightView L = sun();
+    MarchParams P = params(0.5f);
+    P.density_scale = 1e4f;  // K rho ds = 1.5e4 * 0.05 per step
+    P.cutoff = 1e-3f;        // the march stops at the first step
+    DeepParams DP;
+    DP.enabled = true;
+    std::vector<float> out(size_t(4096) * deep_stride(DP, 1));
+    DeepSink sink;
+    sink.data = out.data();
+    sink.capacity = 4096;
+    PixelResult px;
+    march_ray(cam, dv, &L, 1, P, 1, 1, px, &DP, &sink);
+    EXPECT_EQ(px.alpha, 1.f);
+    ASSERT_GE(sink.count, 2);
+    ASSERT_LE(sink.count, sink.capacity);
+    // The first pieces carry all of it: composited they are opaque.
+    double A = 0;
+    for (int s = 0; s < sink.count; ++s) A += (1.0 - A) * out[size_t(s) * 6 + 3];
+    EXPECT_NEAR(A, 1.0, 1e-6);
+    EXPECT_GT(out[5], out[4]);
 }

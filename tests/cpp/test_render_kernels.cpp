@@ -1,7 +1,8 @@
 /// @file test_render_kernels.cpp
 /// @brief The marcher's building blocks against their references: apron
-///        bricks vs OpenVDB's BoxSampler, exp_fast vs std::exp, the frustum
-///        lookup as the inverse of FrustumMap::to_world.
+///        bricks vs OpenVDB's BoxSampler, exp_fast and log_fast vs std::exp
+///        and std::log, the ray/box clip, the frustum lookup as the inverse
+///        of FrustumMap::to_world.
 
 #include "cumulo/light/frustum.h"
 #include "cumulo/render/bricks.h"
@@ -16,7 +17,7 @@
 #include <random>
 
 using namespace cumulo;
-using render::Vec3;
+using cumulo::Vec3;
 
 namespace {
 
@@ -158,6 +159,45 @@ TEST(FastMath, ExpMatchesStdExp)
     EXPECT_EQ(render::exp_fast(0.f), 1.f);
     EXPECT_GE(render::exp_fast(-1000.f), 0.f);
     EXPECT_LT(render::exp_fast(-1000.f), 1e-37f);
+}
+
+TEST(LogFast, MatchesStdLogOverTheNormalFloats)
+{
+    // The device's ln (deep_sink.h splits a dense step with it there).
+    double worst = 0.0;
+    for (int i = 0; i <= 2000000; ++i) {
+        const float x = std::ldexp(1.f + float(i % 1000) / 1000.f, i / 1000 % 250 - 125);  // [2^-125, 2^125)
+        const double want = std::log(double(x));
+        const double err = std::fabs(double(render::log_fast(x)) - want);
+        worst = std::max(worst, want != 0.0 ? err / std::max(std::fabs(want), 1e-3) : err);
+    }
+    EXPECT_LT(worst, 3e-7);
+    EXPECT_EQ(render::log_fast(1.f), 0.f);
+    EXPECT_NEAR(render::log_fast(0.1f), std::log(0.1f), 1e-7f);
+}
+
+TEST(ClipBox, OneSlabTestForRaysAndSegments)
+{
+    const float lo[3] = {0, 0, 0}, hi[3] = {2, 1, 4};
+    const float o[3] = {-1, 0.5f, 1}, d[3] = {1, 0, 0};
+    float t0 = 0.f, t1 = 1e30f;
+    ASSERT_TRUE(clip_box(o, d, lo, hi, t0, t1));
+    EXPECT_FLOAT_EQ(t0, 1.f);
+    EXPECT_FLOAT_EQ(t1, 3.f);
+    t0 = 0.f, t1 = 2.f;  // a segment ending inside
+    ASSERT_TRUE(clip_box(o, d, lo, hi, t0, t1));
+    EXPECT_FLOAT_EQ(t1, 2.f);
+    const float above[3] = {-1, 1.5f, 1};  // parallel to y's slab, outside it
+    t0 = 0.f, t1 = 1e30f;
+    EXPECT_FALSE(clip_box(above, d, lo, hi, t0, t1));
+    const float back[3] = {-1, -1, -1};  // leaves every slab behind it
+    t0 = 0.f, t1 = 1e30f;
+    EXPECT_FALSE(clip_box(o, back, lo, hi, t0, t1));
+    const double od[3] = {1, 0.5, 2}, dd[3] = {0, 0, -1}, lod[3] = {0, 0, 0}, hid[3] = {2, 1, 4};
+    double a = -1e300, b = 1e300;  // from inside, both ways
+    ASSERT_TRUE(clip_box(od, dd, lod, hid, a, b));
+    EXPECT_DOUBLE_EQ(a, -2.0);
+    EXPECT_DOUBLE_EQ(b, 2.0);
 }
 
 TEST(FrustumLookup, InvertsFrustumMapToWorld)

@@ -6,28 +6,9 @@
 /// horizontal film aperture a (inches, Maya's unit; 1.417 in = 36 mm):
 /// hfov = 2·atan(a·25.4 / (2 f)).
 #pragma once
-#include "cumulo/hostdev.h"
-#include <cmath>
+#include "cumulo/math.h"
 
 namespace cumulo::render {
-
-struct Vec3 {
-    float x = 0, y = 0, z = 0;
-};
-CUMULO_HOSTDEV inline Vec3 operator+(Vec3 a, Vec3 b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
-CUMULO_HOSTDEV inline Vec3 operator-(Vec3 a, Vec3 b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
-CUMULO_HOSTDEV inline Vec3 operator*(Vec3 a, float s) { return {a.x * s, a.y * s, a.z * s}; }
-CUMULO_HOSTDEV inline float dot(Vec3 a, Vec3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
-CUMULO_HOSTDEV inline Vec3 cross(Vec3 a, Vec3 b)
-{
-    return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
-}
-CUMULO_HOSTDEV inline float length(Vec3 a) { return std::sqrt(dot(a, a)); }
-CUMULO_HOSTDEV inline Vec3 normalize(Vec3 a)
-{
-    const float l = length(a);
-    return l > 0.f ? a * (1.f / l) : a;
-}
 
 /// The camera as the kernels use it: an orthonormal frame and the film.
 struct Camera {

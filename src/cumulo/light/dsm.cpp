@@ -3,6 +3,7 @@
 #include "cumulo/light/dsm.h"
 #include "cumulo/error.h"
 #include "cumulo/io/vdb_file.h"
+#include "cumulo/render/kernels/dsm_sweep.h"
 
 #include <openvdb/tools/GridTransformer.h>
 #include <openvdb/tools/Morphology.h>
@@ -23,8 +24,8 @@ namespace fs = std::filesystem;
 
 namespace cumulo::light {
 
+using cumulo::Vec3;
 using render::BrickView;
-using render::Vec3;
 
 const char* to_string(LightType t)
 {
@@ -68,80 +69,6 @@ double box_voxel(const render::Volume& volume, const LightDesc& light)
     return light.box_voxel_size > 0.0 ? light.box_voxel_size : 2.0 * volume.voxel_size;
 }
 
-/// Entry and exit of the segment p + t·u, t in [0, tmax], with the volume's
-/// world box (slab test). False when it misses.
-bool clip_to_box(const render::Volume& v, Vec3 p, Vec3 u, float tmax, float& t0, float& t1)
-{
-    t0 = 0.f;
-    t1 = tmax;
-    const float o[3] = {p.x, p.y, p.z}, d[3] = {u.x, u.y, u.z};
-    for (int a = 0; a < 3; ++a) {
-        if (std::fabs(d[a]) < 1e-12f) {
-            if (o[a] < v.lo[a] || o[a] > v.hi[a]) return false;
-            continue;
-        }
-        float ta = float((v.lo[a] - o[a]) / d[a]), tb = float((v.hi[a] - o[a]) / d[a]);
-        if (ta > tb) std::swap(ta, tb);
-        t0 = std::max(t0, ta);
-        t1 = std::min(t1, tb);
-    }
-    return t1 > t0;
-}
-
-/// Σ ρ over samples at index points a + dv·t, t = (q + 0.5)·h for q in
-/// [q0, q1): batches of lookups along the line (vectorised; empty cells read
-/// the background brick, 0, and batches entirely in them are skipped).
-float sum_along(const BrickView& density, Vec3 a, Vec3 dv, float h, long q0, long q1,
-                float limit = std::numeric_limits<float>::infinity())
-{
-    constexpr int kBatch = 64;
-    // A march that may stop early starts with batches of 32 samples (a box
-    // DSM's cap is often passed within a few dozen) and doubles them up to
-    // 64; one that may not takes 64 at a time.
-    long batch = limit < std::numeric_limits<float>::infinity() ? 32 : kBatch;
-    float t[kBatch], rho[kBatch];
-    float sum = 0.f;
-    for (long q = q0; q < q1 && sum < limit; q += batch, batch = std::min<long>(2 * batch, kBatch)) {
-        const int n = int(std::min<long>(batch, q1 - q));
-        for (int k = 0; k < n; ++k) t[k] = (float(q + k) + 0.5f) * h;
-        if (!density.any_occupied_along(a, dv, t, n)) continue;  // would add 0
-        density.along(a, dv, t, rho, n);
-        for (int k = 0; k < n; ++k) sum += rho[k];
-    }
-    return sum;
-}
-
-/// Narrows [qa, qb) to the samples q of the line a + dv·(q + 0.5)/m that
-/// can fall in the brick map's cells (an index box; a lookup outside it is
-/// the background), with a margin of two samples on each side for rounding.
-void clip_to_cells(const BrickView& b, Vec3 a, Vec3 dv, float m, long& qa, long& qb)
-{
-    const float av[3] = {a.x, a.y, a.z}, dvv[3] = {dv.x, dv.y, dv.z};
-    double tin = -1e300, tout = 1e300;
-    for (int ax = 0; ax < 3; ++ax) {
-        const double lo = double(b.c0[ax]) * 8.0, hi = double(b.c0[ax] + b.n[ax]) * 8.0;
-        if (dvv[ax] == 0.f) {
-            if (av[ax] < lo || av[ax] >= hi) {
-                qb = qa;
-                return;
-            }
-            continue;
-        }
-        double t0 = (lo - av[ax]) / dvv[ax], t1 = (hi - av[ax]) / dvv[ax];
-        if (t0 > t1) std::swap(t0, t1);
-        tin = std::max(tin, t0);
-        tout = std::min(tout, t1);
-    }
-    if (!(tout >= tin)) {
-        qb = qa;
-        return;
-    }
-    // t = (q + 0.5)/m  <=>  q = t·m − 0.5
-    const double q0 = std::floor(tin * m - 0.5) - 2.0, q1 = std::ceil(tout * m - 0.5) + 3.0;
-    if (q0 > double(qa)) qa = std::min(qb, long(q0));
-    if (q1 < double(qb)) qb = std::max(qa, long(q1));
-}
-
 /// ∫ρ ds from X toward the light (midpoint rule, fixed step); the march may
 /// stop once the depth passes @a cap (the result is then ≥ cap).
 float optical_depth(const render::Volume& v, const BrickView& density, const LightDesc& light, Vec3 X, float step,
@@ -150,20 +77,14 @@ float optical_depth(const render::Volume& v, const BrickView& density, const Lig
     Vec3 u;
     float tmax;
     if (light.type == LightType::Distant) {
-        u = render::normalize(Vec3{float(-light.direction[0]), float(-light.direction[1]), float(-light.direction[2])});
+        u = cumulo::normalize(Vec3{float(-light.direction[0]), float(-light.direction[1]), float(-light.direction[2])});
         tmax = 1e30f;
     } else {
         const Vec3 P{float(light.position[0]), float(light.position[1]), float(light.position[2])};
-        tmax = render::length(P - X);
-        u = render::normalize(P - X);
+        tmax = cumulo::length(P - X);
+        u = cumulo::normalize(P - X);
     }
-    float t0, t1;
-    if (!clip_to_box(v, X, u, tmax, t0, t1)) return 0.f;
-    const int n = std::max(1, int(std::ceil((t1 - t0) / step)));
-    const float ds = (t1 - t0) / float(n);
-    // Index-space line through the clipped segment, parameter in steps.
-    const Vec3 a = v.world_to_index.point(X + u * t0), dv = v.world_to_index.vector(u * ds);
-    return sum_along(density, a, dv, 1.f, 0, n, cap / ds) * ds;
+    return optical_depth_toward(density, v.world_to_index, v.lo, v.hi, X, u, tmax, step, cap);
 }
 
 /// The optical depth past which a box DSM stops marching: where the light's
@@ -215,60 +136,9 @@ DeepShadowMap build_frustum(const render::Volume& v, const LightDesc& light, con
                             std::fill(col, col + nz, 0.f);
                             continue;
                         }
-                        // A frustum ray is a straight line and the map is
-                        // affine in k along it: X(k) = X(0) + k·V. Every
-                        // segment [k−1, k] has the same length and the same
-                        // m midpoint samples.
-                        const Vec3 X0 = F.to_world(float(i), float(j), 0.f);
-                        const Vec3 V = F.to_world(float(i), float(j), float(nz - 1)) - X0;
-                        const Vec3 Vk = V * (1.f / float(nz - 1));
-                        const float len = render::length(Vk);
-                        const int m = std::max(1, int(std::ceil(len / step)));
-                        const Vec3 a = v.world_to_index.point(X0), dv = v.world_to_index.vector(Vk);
-                        // Index-space samples along the column: a + dv·(q + 0.5)/m.
-                        const long nq = long(nz - 1) * m;
-                        // Only samples that can see density are taken: those
-                        // inside the brick map's cells (outside, a lookup is
-                        // the background 0; a sample's margin on each side),
-                        // and of those, batches with a brick in them. Skipped
-                        // samples would add exactly 0, so the map is the same.
-                        long qa = 0, qb = nq;
-                        clip_to_cells(density, a, dv, float(m), qa, qb);
-                        // Sample q adds to segment q/m + 1: only [ka, kb) can be non-zero.
-                        const int ka = qb > qa ? int(qa / m) + 1 : 1, kb = qb > qa ? int((qb - 1) / m) + 2 : 1;
-                        std::fill(seg.begin() + ka, seg.begin() + kb, 0.f);
-                        constexpr int kBatch = 64;
-                        float t[kBatch], rho[kBatch];
-                        for (long q = qa; q < qb; q += kBatch) {
-                            const int n = int(std::min<long>(kBatch, qb - q));
-                            for (int k = 0; k < n; ++k) t[k] = (float(q + k) + 0.5f) / float(m);
-                            if (!density.any_occupied_along(a, dv, t, n)) continue;
-                            density.along(a, dv, t, rho, n);
-                            // seg[(q + k)/m + 1] += rho[k], without a division per sample.
-                            long kk = q / m + 1;
-                            int rem = int(q % m);
-                            for (int k = 0; k < n; ++k) {
-                                seg[size_t(kk)] += rho[k];
-                                if (++rem == m) {
-                                    rem = 0;
-                                    ++kk;
-                                }
-                            }
-                        }
-                        // τ(k) = Σ_{k' ≤ k} seg·w: 0 before ka, constant from kb
-                        // (the running sum is a serial chain: keep it short).
-                        float acc_tau = 0.f;
-                        const float w = len / float(m);
-                        std::fill(col, col + ka, 0.f);
-                        for (int k = ka; k < kb; ++k) {
-                            if (seg[k] > 0.f) {
-                                first[c] = std::min(first[c], k - 1);
-                                last[c] = k;
-                            }
-                            acc_tau += seg[k] * w;
-                            col[k] = acc_tau;
-                        }
-                        std::fill(col + kb, col + nz, acc_tau);
+                        const ColumnSpan span = sweep_column(F, density, v.world_to_index, step, i, j, col, seg.data());
+                        first[c] = span.first;
+                        last[c] = span.last;
                     }
                 for (int cj = 1; cj <= kB; ++cj)
                     for (int ci = 1; ci <= kB; ++ci) {

@@ -37,8 +37,8 @@ void basis(Vec3 forward, Vec3& ax, Vec3& ay)
 {
     // Any up that is not parallel to the light.
     const Vec3 up = std::fabs(forward.y) < 0.99f ? Vec3{0, 1, 0} : Vec3{1, 0, 0};
-    ax = render::normalize(render::cross(forward, up));
-    ay = render::cross(ax, forward);
+    ax = cumulo::normalize(cumulo::cross(forward, up));
+    ay = cumulo::cross(ax, forward);
 }
 } // namespace
 
@@ -59,8 +59,8 @@ FrustumMap fit_frustum(bool distant, const double position[3], const double dire
     m.nz = nz;
     const float aspect = float(ny - 1) / float(nx - 1);  // near-plane height / width
     if (distant) {
-        Vec3 d = render::normalize(v3(direction));
-        if (render::length(d) == 0.f) throw InputError("distant light: direction is zero");
+        Vec3 d = cumulo::normalize(v3(direction));
+        if (cumulo::length(d) == 0.f) throw InputError("distant light: direction is zero");
         m.az = d;
         basis(d, m.ax, m.ay);
         float x0 = 1e30f, x1 = -1e30f, y0 = 1e30f, y1 = -1e30f, z0 = 1e30f, z1 = -1e30f;
@@ -85,8 +85,8 @@ FrustumMap fit_frustum(bool distant, const double position[3], const double dire
         return m;
     }
     const Vec3 P = v3(position);
-    Vec3 d = render::normalize(v3(direction));
-    if (render::length(d) == 0.f) d = render::normalize(centre - P);
+    Vec3 d = cumulo::normalize(v3(direction));
+    if (cumulo::length(d) == 0.f) d = cumulo::normalize(centre - P);
     bool inside = true;
     for (int a = 0; a < 3; ++a) inside = inside && position[a] > lo[a] && position[a] < hi[a];
     if (inside) throw InputError("a frustum light cannot sit inside the cloud's bounds; use shadow=\"box\"");

@@ -3,7 +3,7 @@
 #include "cumulo/render/renderer.h"
 #include "cumulo/error.h"
 #include "cumulo/memory.h"
-#include "cumulo/render/kernels/march.h"
+#include "cumulo/render/kernels/shade.h"
 #include "cumulo/threads.h"
 
 #include <tbb/blocked_range2d.h>
@@ -245,56 +245,50 @@ struct Counters {
     std::uint64_t samples = 0, lookups = 0;
 };
 
-/// The per-pixel function every driver calls: march pixel (x, y) and write
-/// its beauty, light passes, alpha and depth at @a o (nc channels).
-inline void shade_pixel(const Camera& camera, const DensityView& dv, const LightView* views, int nl,
-                        const MarchParams& P, int x, int y, const DeepParams* DP, DeepSink* sink, PixelResult& px,
-                        float* o, int nc, Counters& cnt)
-{
-    px.samples = px.lookups = 0;
-    march_ray(camera, dv, views, nl, P, x, y, px, DP, sink);
-    float R = 0.f, G = 0.f, B = 0.f;
-    for (int l = 0; l < nl; ++l) {
-        o[4 + 3 * l] = px.light[l].x;
-        o[5 + 3 * l] = px.light[l].y;
-        o[6 + 3 * l] = px.light[l].z;
-        R += px.light[l].x;
-        G += px.light[l].y;
-        B += px.light[l].z;
-    }
-    o[0] = R;
-    o[1] = G;
-    o[2] = B;
-    o[3] = px.alpha;
-    o[nc - 1] = px.depth;
-    cnt.samples += px.samples;
-    cnt.lookups += px.lookups;
-}
-
-/// The CPU driver: TBB over tiles, each pixel through shade_pixel.
-void march_tiles(const Camera& camera, const DensityView& dv, const std::vector<LightView>& views, const MarchParams& P,
-                 const DeepParams& DP, const Tiles& T, io::Image& img, std::vector<TileDeep>& tile_deep,
+/// The CPU driver: TBB over tiles, each pixel through shade_pixel. A
+/// pixel's deep samples are marched into a per-thread buffer (grown and the
+/// pixel marched again when they do not fit) and appended to its tile's.
+void march_tiles(const FrameView& F, const Tiles& T, io::Image& img, std::vector<TileDeep>& tile_deep,
                  tbb::enumerable_thread_specific<Counters>& counters, RenderControl* control)
 {
-    const int nl = int(views.size());
+    const Camera& camera = F.camera;
     const int nc = img.channel_count();
+    const int stride = deep_stride(F.deep, F.nlights);
     tbb::parallel_for(tbb::blocked_range2d<int>(0, T.ny, 1, 0, T.nx, 1), [&](const tbb::blocked_range2d<int>& r) {
         PixelResult px;
         Counters& cnt = counters.local();
+        std::vector<float> buffer;
+        DeepSink sink;
         for (int by = r.rows().begin(); by != r.rows().end(); ++by)
             for (int bx = r.cols().begin(); bx != r.cols().end(); ++bx) {
                 if (control && control->cancel.load(std::memory_order_relaxed)) return;
                 const int x1 = std::min(camera.width, (bx + 1) * T.size);
                 const int y1 = std::min(camera.height, (by + 1) * T.size);
-                TileDeep* td = DP.enabled ? &tile_deep[size_t(by) * T.nx + bx] : nullptr;
-                DeepSink sink;
-                if (td) sink.out = &td->data;
+                TileDeep* td = F.deep.enabled ? &tile_deep[size_t(by) * T.nx + bx] : nullptr;
                 for (int y = by * T.size; y < y1; ++y)
                     for (int x = bx * T.size; x < x1; ++x) {
-                        sink.count = 0;
-                        shade_pixel(camera, dv, views.data(), nl, P, x, y, td ? &DP : nullptr, td ? &sink : nullptr, px,
-                                    &img.data[(size_t(y) * camera.width + x) * nc], nc, cnt);
-                        if (td) td->counts.push_back(std::uint32_t(sink.count));
+                        float* o = &img.data[(size_t(y) * camera.width + x) * nc];
+                        if (!td) {
+                            shade_pixel(F, x, y, px, o);
+                        } else {
+                            if (buffer.empty()) buffer.resize(size_t(256) * stride);
+                            sink.data = buffer.data();
+                            sink.capacity = int(buffer.size() / size_t(stride));
+                            shade_pixel(F, x, y, px, o, &sink);
+                            if (sink.count > sink.capacity) {
+                                buffer.resize(size_t(sink.count) * stride);
+                                sink.data = buffer.data();
+                                sink.capacity = sink.count;
+                                cnt.samples += px.samples;  // the first march counts too
+                                cnt.lookups += px.lookups;
+                                shade_pixel(F, x, y, px, o, &sink);
+                            }
+                            td->data.insert(td->data.end(), buffer.begin(),
+                                            buffer.begin() + std::ptrdiff_t(sink.count) * stride);
+                            td->counts.push_back(std::uint32_t(sink.count));
+                        }
+                        cnt.samples += px.samples;
+                        cnt.lookups += px.lookups;
                     }
                 if (control) control->tiles_done.fetch_add(1, std::memory_order_relaxed);
             }
@@ -356,14 +350,19 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
                  "an image of " + std::to_string(camera.width) + "x" + std::to_string(camera.height),
                  "lower the image resolution");
 
-    const DensityView dv = density_view(volume);
     std::vector<LightView> views;
     views.reserve(lights.size());
     for (const RenderLight& l : lights) views.push_back(light_view(l, S));
     Packs packs;
     pack_box_lights(lights, views, S, packs);
-    const MarchParams P = march_params(S, step);
-    const DeepParams DP = deep_params(S, deep != nullptr);
+    FrameView F;
+    F.camera = camera;
+    F.density = density_view(volume);
+    F.lights = views.data();
+    F.nlights = int(views.size());
+    F.params = march_params(S, step);
+    F.deep = deep_params(S, deep != nullptr);
+    const DeepParams& DP = F.deep;
 
     // Every value of every pixel is written by the march (in parallel,
     // where its pages are first touched).
@@ -375,7 +374,7 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
     }
     tbb::enumerable_thread_specific<Counters> counters;
     std::vector<TileDeep> tile_deep(DP.enabled ? size_t(T.nx) * T.ny : 0);
-    march_tiles(camera, dv, views, P, DP, T, img, tile_deep, counters, control);
+    march_tiles(F, T, img, tile_deep, counters, control);
     if (control && control->cancel.load()) throw Error("cancelled");
     if (deep) stitch_deep(tile_deep, T, camera, lights, DP, *deep);
     if (stats) {

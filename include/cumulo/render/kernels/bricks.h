@@ -16,10 +16,8 @@
 #pragma once
 #include "cumulo/hostdev.h"
 #include "cumulo/math.h"
-#include "cumulo/render/camera.h"
 #include "cumulo/render/kernels/fastmath.h"
 
-#include <cmath>
 #include <cstdint>
 
 namespace cumulo::render {

@@ -3,9 +3,7 @@
 ///        ray marcher (CPU now, CUDA later); lookups are in bricks.h.
 #pragma once
 #include "cumulo/hostdev.h"
-#include "cumulo/render/camera.h"
-
-#include <cmath>
+#include "cumulo/math.h"
 
 namespace cumulo::render {
 

@@ -1,0 +1,74 @@
+// CUDA entry points over the renderer's kernels, compiled to PTX by
+// `make check-kernels` (scripts/check-kernels.sh) with clang's CUDA mode and
+// no CUDA toolkit: the proof that everything a march and a DSM sweep run
+// is device code (no OpenVDB, no STL container, no libm). Each entry is a
+// driver as the CPU's TBB loops are: one thread per pixel, per frustum
+// column, per box voxel, calling the same functions.
+#include "cumulo/hostdev.h"
+#include "cumulo/render/kernels/dsm_sweep.h"
+#include "cumulo/render/kernels/shade.h"
+
+using namespace cumulo;
+using namespace cumulo::render;
+
+namespace {
+
+// blockIdx.x · blockDim.x + threadIdx.x, without the CUDA headers.
+__device__ inline int thread_index()
+{
+    return int(__nvvm_read_ptx_sreg_ctaid_x() * __nvvm_read_ptx_sreg_ntid_x() + __nvvm_read_ptx_sreg_tid_x());
+}
+
+} // namespace
+
+/// One thread per pixel: the flat image, pixel_channels() floats a pixel.
+extern "C" __global__ void cumulo_shade_frame(const FrameView* frame, float* image)
+{
+    const FrameView& F = *frame;
+    const int p = thread_index();
+    if (p >= F.camera.width * F.camera.height) return;
+    PixelResult px;
+    const int x = p % F.camera.width, y = p / F.camera.width;
+    shade_pixel(F, x, y, px, image + static_cast<long long>(p) * pixel_channels(F.nlights));
+}
+
+/// One thread per pixel with deep output: each pixel's samples in its own
+/// slice of @a deep (capacity samples), their number in @a counts (above
+/// capacity: the host re-runs those pixels with more room, as the CPU
+/// driver does).
+extern "C" __global__ void cumulo_shade_frame_deep(const FrameView* frame, float* image, float* deep, int capacity,
+                                                   int* counts, OpenSample* states)
+{
+    const FrameView& F = *frame;
+    const int p = thread_index();
+    if (p >= F.camera.width * F.camera.height) return;
+    PixelResult px;
+    DeepSink sink;
+    sink.data = deep + static_cast<long long>(p) * capacity * deep_stride(F.deep, F.nlights);
+    sink.capacity = capacity;
+    const int x = p % F.camera.width, y = p / F.camera.width;
+    shade_pixel(F, x, y, px, image + static_cast<long long>(p) * pixel_channels(F.nlights), &sink);
+    counts[p] = sink.count;
+    states[p] = sink.state;  // the last open sample, for inspection
+}
+
+/// One thread per frustum column (i, j): its optical depths τ(k), nz
+/// floats, and where they change (light/dsm.cpp's sweep, column by column).
+extern "C" __global__ void cumulo_sweep_frustum(light::FrustumMap F, BrickView density, Affine world_to_index,
+                                                float step, float* tau, float* scratch, light::ColumnSpan* spans)
+{
+    const int c = thread_index();
+    if (c >= F.nx * F.ny) return;
+    const long long off = static_cast<long long>(c) * F.nz;
+    spans[c] = light::sweep_column(F, density, world_to_index, step, c % F.nx, c / F.nx, tau + off, scratch + off);
+}
+
+/// One thread per box-grid voxel: the optical depth from its world
+/// position toward the light (a box DSM's march), capped.
+extern "C" __global__ void cumulo_box_depths(BrickView density, Affine world_to_index, const double* box, const Vec3* X,
+                                             Vec3 toward_light, float tmax, float step, float cap, float* tau, int n)
+{
+    const int v = thread_index();
+    if (v >= n) return;
+    tau[v] = light::optical_depth_toward(density, world_to_index, box, box + 3, X[v], toward_light, tmax, step, cap);
+}
