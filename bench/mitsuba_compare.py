@@ -167,7 +167,7 @@ def cumulo_camera(pos, aim, w: int, h: int, hfov: float = HFOV):
     cam.position = tuple(float(v) for v in pos)
     cam.aim = tuple(float(v) for v in aim)
     cam.up = (0.0, 1.0, 0.0)
-    cam.hfov_degrees = float(hfov)
+    cam.fov = float(hfov)
     cam.width, cam.height = int(w), int(h)
     return cam
 
@@ -190,10 +190,10 @@ def render_cumulo(rho: np.ndarray, vs: float, res: Tuple[int, int], K: float, st
     L.color = (1.0, 1.0, 1.0)
     L.intensity = 1.0
     L.shadow = "frustum"
-    L.frustum_resolution = (frustum_res, frustum_res, frustum_res)
+    L.resolution = (frustum_res, frustum_res, frustum_res)
     L.dsm_k = float(K)
     opt = _core.DsmOptions()
-    opt.step_voxels = float(dsm_step)
+    opt.dsm_step = float(dsm_step)
     t0 = time.perf_counter()
     dsm = _core.build_dsm(vol, L, opt)
     t_dsm = time.perf_counter() - t0
@@ -203,7 +203,7 @@ def render_cumulo(rho: np.ndarray, vs: float, res: Tuple[int, int], K: float, st
     for step in steps:
         s = _core.RenderSettings()
         s.K = float(K)
-        s.step_voxels = float(step)
+        s.step = float(step)
         s.phase_g = float(g)
         t0 = time.perf_counter()
         img, stats, _ = _core.render(vol, cam, [_core.RenderLight(L, dsm, None)], s)

@@ -8,6 +8,7 @@
 #include "cumulo/render/renderer.h"
 
 #include <nanobind/stl/array.h>
+#include <nanobind/stl/optional.h>
 #include <nanobind/stl/pair.h>
 #include <nanobind/stl/shared_ptr.h>
 #include <nanobind/stl/string.h>
@@ -17,6 +18,7 @@
 #include <condition_variable>
 #include <cstring>
 #include <mutex>
+#include <optional>
 #include <thread>
 
 namespace cumulo::python {
@@ -59,9 +61,11 @@ light::Decay decay(const std::string& s)
     if (s == "quadratic") return light::Decay::Quadratic;
     throw InputError("decay '" + s + "' (use none, linear or quadratic)");
 }
-const char* decay_name(light::Decay d)
+light::GoboChannel gobo_channel(const std::string& s)
 {
-    return d == light::Decay::None ? "none" : d == light::Decay::Linear ? "linear" : "quadratic";
+    if (s == "alpha") return light::GoboChannel::Alpha;
+    if (s == "luminance") return light::GoboChannel::Luminance;
+    throw InputError("gobo_channel '" + s + "' (use alpha or luminance)");
 }
 
 using ImageArray = nb::ndarray<nb::numpy, float, nb::ndim<3>>;
@@ -79,13 +83,17 @@ void bind_render(nb::module_& m)
         .V3PROP(render::CameraDesc, position)
         .V3PROP(render::CameraDesc, aim)
         .V3PROP(render::CameraDesc, up)
-        .def_rw("hfov_degrees", &render::CameraDesc::hfov_degrees)
-        .def_rw("focal_mm", &render::CameraDesc::focal_mm)
-        .def_rw("aperture_inches", &render::CameraDesc::aperture_inches)
+        .def_rw("fov", &render::CameraDesc::fov)
+        .def_prop_rw(
+            "focal",
+            [](const render::CameraDesc& c) { return c.focal > 0.0 ? std::optional<double>(c.focal) : std::nullopt; },
+            [](render::CameraDesc& c, std::optional<double> f) { c.focal = f ? *f : 0.0; },
+            "Maya focal length, mm; None (0) uses fov")
+        .def_rw("aperture", &render::CameraDesc::aperture)
         .def_rw("width", &render::CameraDesc::width)
         .def_rw("height", &render::CameraDesc::height)
-        .def_rw("near_clip", &render::CameraDesc::near_clip)
-        .def_rw("far_clip", &render::CameraDesc::far_clip);
+        .def_rw("near", &render::CameraDesc::near)
+        .def_rw("far", &render::CameraDesc::far);
     m.def("validate_camera", [](const render::CameraDesc& d) { render::make_camera(d); }, arg("camera"));
     m.def("hfov_from_focal", &render::hfov_from_focal, arg("focal_mm"), arg("aperture_inches"));
     m.def(
@@ -107,26 +115,34 @@ void bind_render(nb::module_& m)
             "shadow", [](const light::LightDesc& l) { return std::string(light::to_string(l.shadow)); },
             [](light::LightDesc& l, const std::string& s) { l.shadow = shadow_grid(s); })
         .def_prop_rw(
-            "decay", [](const light::LightDesc& l) { return std::string(decay_name(l.decay)); },
+            "decay", [](const light::LightDesc& l) { return std::string(light::to_string(l.decay)); },
             [](light::LightDesc& l, const std::string& s) { l.decay = decay(s); })
         .V3PROP(light::LightDesc, color)
         .def_rw("intensity", &light::LightDesc::intensity)
         .V3PROP(light::LightDesc, direction)
         .V3PROP(light::LightDesc, position)
-        .def_rw("cone_degrees", &light::LightDesc::cone_degrees)
-        .def_rw("penumbra_degrees", &light::LightDesc::penumbra_degrees)
+        .def_rw("cone", &light::LightDesc::cone)
+        .def_rw("penumbra", &light::LightDesc::penumbra)
         .def_rw("dsm_k", &light::LightDesc::dsm_k)
         .def_prop_rw(
-            "frustum_resolution",
+            "resolution",
             [](const light::LightDesc& l) {
-                return std::array<int, 3>{l.frustum_resolution[0], l.frustum_resolution[1], l.frustum_resolution[2]};
+                return std::array<int, 3>{l.resolution[0], l.resolution[1], l.resolution[2]};
             },
             [](light::LightDesc& l, std::array<int, 3> r) {
-                for (int i = 0; i < 3; ++i) l.frustum_resolution[i] = r[i];
+                for (int i = 0; i < 3; ++i) l.resolution[i] = r[i];
             })
         .def_rw("box_voxel_size", &light::LightDesc::box_voxel_size)
-        .def_rw("gobo", &light::LightDesc::gobo)
-        .def_rw("gobo_alpha", &light::LightDesc::gobo_alpha)
+        .def_prop_rw(
+            "gobo",
+            [](const light::LightDesc& l) {
+                return l.gobo.empty() ? std::nullopt : std::optional<std::string>(l.gobo);
+            },
+            [](light::LightDesc& l, std::optional<std::string> g) { l.gobo = g ? *g : std::string(); },
+            "the gobo image's path; None: no gobo")
+        .def_prop_rw(
+            "gobo_channel", [](const light::LightDesc& l) { return std::string(light::to_string(l.gobo_channel)); },
+            [](light::LightDesc& l, const std::string& s) { l.gobo_channel = gobo_channel(s); })
         .V3PROP(light::LightDesc, gobo_point)
         .V3PROP(light::LightDesc, gobo_normal)
         .V3PROP(light::LightDesc, gobo_up)
@@ -154,12 +170,12 @@ void bind_render(nb::module_& m)
 
     nb::class_<render::RenderSettings>(m, "RenderSettings")
         .def(nb::init<>())
-        .def_rw("step_voxels", &render::RenderSettings::step_voxels)
+        .def_rw("step", &render::RenderSettings::step)
         .def_rw("step_world", &render::RenderSettings::step_world)
         .def_rw("K", &render::RenderSettings::K)
         .def_rw("density_scale", &render::RenderSettings::density_scale)
         .def_rw("cutoff", &render::RenderSettings::cutoff)
-        .V3PROP(render::RenderSettings, material)
+        .V3PROP(render::RenderSettings, color)
         .def_rw("phase_g", &render::RenderSettings::phase_g)
         .def_rw("deep_per_light", &render::RenderSettings::deep_per_light)
         .def_rw("deep_max_alpha", &render::RenderSettings::deep_max_alpha)
@@ -184,8 +200,8 @@ void bind_render(nb::module_& m)
 
     nb::class_<light::DsmOptions>(m, "DsmOptions")
         .def(nb::init<>())
-        .def_rw("step_voxels", &light::DsmOptions::step_voxels)
-        .def_rw("cache_dir", &light::DsmOptions::cache_dir);
+        .def_rw("dsm_step", &light::DsmOptions::dsm_step)
+        .def_rw("dsm_cache", &light::DsmOptions::dsm_cache);
     nb::class_<light::DeepShadowMap>(m, "DeepShadowMap")
         .def_prop_ro("kind", [](const light::DeepShadowMap& d) { return std::string(light::to_string(d.kind)); })
         .def_ro("from_cache", &light::DeepShadowMap::from_cache)

@@ -37,7 +37,8 @@ from ._core import Grid, InputError, IoError, ParseError
 from .frames import frame_file
 
 __all__ = ["Camera", "Light", "RenderSettings", "Scene", "RenderResult", "render", "write_outputs",
-           "load_scene", "apply_overrides", "lights_from_points", "frame_path", "light_pass", "rgb_pack"]
+           "load_scene", "apply_overrides", "lights_from_points", "frame_path", "light_pass", "rgb_pack",
+           "to_core"]
 
 Vec3 = Tuple[float, float, float]
 
@@ -54,16 +55,6 @@ class Camera:
     height: int = 360
     near: float = 1e-3
     far: float = 1e30
-
-    def to_core(self) -> "_core.CameraDesc":
-        c = _core.CameraDesc()
-        c.position, c.aim, c.up = tuple(self.position), tuple(self.aim), tuple(self.up)
-        c.hfov_degrees = float(self.fov)
-        c.focal_mm = float(self.focal) if self.focal else 0.0
-        c.aperture_inches = float(self.aperture)
-        c.width, c.height = int(self.width), int(self.height)
-        c.near_clip, c.far_clip = float(self.near), float(self.far)
-        return c
 
 
 @dataclasses.dataclass
@@ -88,20 +79,6 @@ class Light:
     gobo_up: Vec3 = (0.0, 0.0, -1.0)
     gobo_size: Tuple[float, float] = (10.0, 10.0)
 
-    def to_core(self, K: float) -> "_core.LightDesc":
-        L = _core.LightDesc()
-        L.name, L.type, L.shadow, L.decay = self.name, self.type, self.shadow, self.decay
-        L.direction, L.position, L.color = tuple(self.direction), tuple(self.position), tuple(self.color)
-        L.intensity = float(self.intensity)
-        L.cone_degrees, L.penumbra_degrees = float(self.cone), float(self.penumbra)
-        L.dsm_k = float(K if self.dsm_k is None else self.dsm_k)
-        L.frustum_resolution = tuple(int(r) for r in self.resolution)
-        L.box_voxel_size = float(self.box_voxel_size)
-        L.gobo_alpha = self.gobo_channel == "alpha"
-        L.gobo_point, L.gobo_normal, L.gobo_up = tuple(self.gobo_point), tuple(self.gobo_normal), tuple(self.gobo_up)
-        L.gobo_size = tuple(self.gobo_size)
-        return L
-
 
 @dataclasses.dataclass
 class RenderSettings:
@@ -124,6 +101,38 @@ class RenderSettings:
     deep_half: bool = False           # deep colour as half (Z, ZBack always float)
     deep_max_alpha: float = 0.6       # merge steps into a sample up to this alpha
     deep_max_steps: int = 24          # ... or this many steps
+
+
+#: The C++ struct of each settings class: the same fields under the same
+#: names (bindings/python/bind_render.cpp binds the structs' fields).
+_CORE_STRUCT = {Camera: "CameraDesc", Light: "LightDesc", RenderSettings: "RenderSettings"}
+
+#: RenderSettings fields that are not the renderer's, and where they go.
+_NOT_IN_CORE = {RenderSettings: {
+    "dsm_step": "DsmOptions", "dsm_cache": "DsmOptions", "frame": "gobo and output file names",
+    "half": "the EXR", "deep_half": "the deep EXR", "background": "the PNG", "rgb_pack": "the PNG"}}
+
+
+def to_core(obj, K: Optional[float] = None, **values):
+    """The C++ struct of a :class:`Camera`, :class:`Light` or
+    :class:`RenderSettings` (``_core.CameraDesc``, ``LightDesc``,
+    ``RenderSettings``): every field copied by name, ``values`` (by name)
+    in place of the object's. A field the struct lacks is an error, so the
+    two languages cannot drift apart. ``K``: the render's extinction, which
+    a light whose ``dsm_k`` is None shadows with."""
+    if isinstance(obj, Light) and obj.dsm_k is None and "dsm_k" not in values:
+        if K is None:
+            raise InputError(f"light '{obj.name}': dsm_k is None (the render's K) and no K was given")
+        values["dsm_k"] = float(K)
+    cls = getattr(_core, _CORE_STRUCT[type(obj)])
+    c = cls()
+    skip = _NOT_IN_CORE.get(type(obj), {})
+    for f in dataclasses.fields(obj):
+        if f.name not in skip:
+            values.setdefault(f.name, getattr(obj, f.name))
+    for name, v in values.items():
+        setattr(c, name, os.fspath(v) if isinstance(v, os.PathLike) else v)
+    return c
 
 
 @dataclasses.dataclass
@@ -295,15 +304,15 @@ def render(scene: Scene, progress: Optional[Callable[[int, int], None]] = None,
         vol = _core.make_volume(density)
     except InputError as e:
         raise InputError(f"{where}: {e}") from None
-    cam = scene.camera.to_core()
+    cam = to_core(scene.camera)
     _core.validate_camera(cam)
     opts = _core.DsmOptions()
-    opts.step_voxels = float(s.dsm_step)
-    opts.cache_dir = os.fspath(s.dsm_cache) if s.dsm_cache else ""
+    opts.dsm_step = float(s.dsm_step)
+    opts.dsm_cache = os.fspath(s.dsm_cache) if s.dsm_cache else ""
     # Everything that can be refused is checked before any map is built.
     descs, gobos = [], []
     for L in scene.lights:
-        desc = L.to_core(s.K)
+        desc = to_core(L, K=s.K)
         _core.validate_light(desc)
         _core.check_light_placement(vol, desc)
         gobo = None
@@ -326,14 +335,7 @@ def render(scene: Scene, progress: Optional[Callable[[int, int], None]] = None,
             note(f"light '{L.name}': {L.shadow} DSM {how} in {dsm.seconds:.2f} s "
                  f"({dsm.grid.active_voxel_count:,} voxels{', ' + dsm.cache_path if dsm.cache_path else ''})")
         core_lights.append(_core.RenderLight(desc, dsm, gobo))
-    rs = _core.RenderSettings()
-    rs.step_voxels, rs.step_world = float(s.step), float(s.step_world)
-    rs.K, rs.density_scale, rs.cutoff = float(s.K), float(s.density_scale), float(s.cutoff)
-    rs.material = tuple(s.color)
-    rs.phase_g, rs.seed, rs.jitter = float(s.phase_g), int(s.seed), bool(s.jitter)
-    rs.deep_per_light = bool(s.deep_per_light)
-    rs.deep_max_alpha = float(s.deep_max_alpha)
-    rs.deep_max_steps = int(s.deep_max_steps)
+    rs = to_core(s)
     image, stats, deep = _core.render(vol, cam, core_lights, rs, progress, bool(want_deep or scene.deep))
     note(f"rendered {cam.width}x{cam.height} in {stats.seconds:.2f} s on {stats.threads} threads: "
          f"{stats.density_lookups:,} density + {stats.dsm_lookups:,} DSM lookups "

@@ -43,7 +43,7 @@ Camera axis_camera()
     const double c = 0.5 * (kN - 1) * kVs;
     d.position[0] = c, d.position[1] = c, d.position[2] = 10.0;
     d.aim[0] = c, d.aim[1] = c, d.aim[2] = c;
-    d.hfov_degrees = 1.0;  // every pixel's ray crosses the box along ~z
+    d.fov = 1.0;  // every pixel's ray crosses the box along ~z
     d.width = d.height = 3;
     return make_camera(d);
 }

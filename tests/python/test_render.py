@@ -45,7 +45,7 @@ LUMA = np.array([0.2126, 0.7152, 0.0722], dtype=np.float64)
 
 def rays(camera: rn.Camera) -> np.ndarray:
     """Unit world directions of every pixel centre, shape (H, W, 3), float64."""
-    cd = camera.to_core()
+    cd = rn.to_core(camera)
     out = np.empty((camera.height, camera.width, 3))
     for py in range(camera.height):
         for px in range(camera.width):
@@ -235,7 +235,7 @@ def dsm_points(blob):
 def test_dsm_matches_brute_force(blob_volume, dsm_points, lt, kind):
     K = 1.0
     L = rn.Light(**lt)
-    desc = L.to_core(K)
+    desc = rn.to_core(L, K=K)
     dsm = _core.build_dsm(blob_volume, desc, _core.DsmOptions())
     assert dsm.kind == kind
     pts = dsm_points
@@ -279,9 +279,9 @@ def test_box_dsm_stops_where_the_light_is_gone(box):
     k = -np.log(1e-7) / cap
     P = np.full(3, 23.5 * BOX_VS)  # the box's centre (effective faces 3.5 and 43.5)
     L = rn.Light("inner", type="point", position=tuple(P), shadow="box", box_voxel_size=BOX_VS, dsm_k=k)
-    desc = L.to_core(1.0)
+    desc = rn.to_core(L, K=1.0)
     o = _core.DsmOptions()
-    o.step_voxels = 0.25  # a first batch of 32 samples spans 8 voxels: τ 1.0, past the cap
+    o.dsm_step = 0.25  # a first batch of 32 samples spans 8 voxels: τ 1.0, past the cap
     dsm = _core.build_dsm(vol, desc, o)
     rng = np.random.default_rng(3)
     pts = rng.uniform(8 * BOX_VS, 39 * BOX_VS, (4000, 3))
@@ -294,7 +294,7 @@ def test_box_dsm_stops_where_the_light_is_gone(box):
     # Below the cap the map is the uncapped one (dsm_k 0: no cap) to the bit
     # (every voxel a lookup there blends is below the cap too).
     whole = rn.Light("inner", type="point", position=tuple(P), shadow="box", box_voxel_size=BOX_VS, dsm_k=0.0)
-    uncapped = _core.build_dsm(vol, whole.to_core(1.0), o).sample(pts).astype(np.float64)
+    uncapped = _core.build_dsm(vol, rn.to_core(whole, K=1.0), o).sample(pts).astype(np.float64)
     assert np.array_equal(got[below], uncapped[below])
     assert np.abs(uncapped - ref).max() <= 0.03 * ref.max()  # and both are the analytic depth there
     assert np.all(got[above] >= 0.9 * cap)               # light there: < exp(−0.9·16.1) = 5e-7
@@ -303,10 +303,10 @@ def test_box_dsm_stops_where_the_light_is_gone(box):
     assert light_err[above].max() <= 1e-6
     # The cap depends on dsm_k, so a box map's cache key does; a frustum
     # map's does not (it stores the whole depth).
-    other = rn.Light("inner", type="point", position=tuple(P), shadow="box", box_voxel_size=BOX_VS,
-                     dsm_k=2 * k).to_core(1.0)
+    other = rn.to_core(rn.Light("inner", type="point", position=tuple(P), shadow="box", box_voxel_size=BOX_VS,
+                                dsm_k=2 * k))
     assert _core.dsm_key(vol, desc, o) != _core.dsm_key(vol, other, o)
-    sun = [rn.Light("sun", direction=(0, -1, 0), resolution=(64, 64, 64), dsm_k=kk).to_core(1.0) for kk in (1, 9)]
+    sun = [rn.to_core(rn.Light("sun", direction=(0, -1, 0), resolution=(64, 64, 64), dsm_k=kk)) for kk in (1, 9)]
     assert _core.dsm_key(vol, sun[0], o) == _core.dsm_key(vol, sun[1], o)
 
 
@@ -323,7 +323,7 @@ def test_dsm_memory_estimate_follows_what_is_stored(blob_volume, lt):
     # 4 bytes of value, ~6 of bricks, the build's parts. Frustums this size
     # take the coarse-build path (their full size is over 64 MiB), which
     # must find the few voxels a frustum around a blob stores.
-    desc = rn.Light(**lt).to_core(1.0)
+    desc = rn.to_core(rn.Light(**lt), K=1.0)
     est = _core.estimate_dsm_bytes(blob_volume, desc, _core.DsmOptions())
     stored = _core.build_dsm(blob_volume, desc, _core.DsmOptions()).grid.active_voxel_count
     assert 8.0 * stored <= est, (est, stored)  # never well under
@@ -341,11 +341,11 @@ def test_shadow_maps_too_large_together_are_refused_before_any_is_built(blob, bl
     if not avail > 0:
         pytest.skip("MemAvailable unknown here")
     probe = rn.Light("probe", direction=(-0.3, -1.0, -0.2), resolution=(1024, 1024, 1024))
-    e1024 = _core.estimate_dsm_bytes(blob_volume, probe.to_core(1.0), _core.DsmOptions())
+    e1024 = _core.estimate_dsm_bytes(blob_volume, rn.to_core(probe, K=1.0), _core.DsmOptions())
     target = 0.3 * 0.75 * avail  # each map: under half of what a frame may hold
     r = int(min(8192, 1024 * (target / e1024) ** (1 / 3)))
     sun = rn.Light("sun0", direction=(-0.3, -1.0, -0.2), resolution=(r, r, r))
-    one = _core.estimate_dsm_bytes(blob_volume, sun.to_core(1.0), _core.DsmOptions())
+    one = _core.estimate_dsm_bytes(blob_volume, rn.to_core(sun, K=1.0), _core.DsmOptions())
     assert one < 0.5 * 0.75 * avail
     n = int(np.ceil(1.5 * 0.75 * avail / one))  # half again over the limit: memory freed meanwhile cannot let it by
     assert 3 <= n <= 64
@@ -677,3 +677,44 @@ def test_outputs_are_checked_by_the_api_before_any_work(blob, tmp_path):
         rn.write_outputs(result, exr=str(tmp_path / "b.exr"), png=str(tmp_path / "nope" / "b.png"))
     assert not (tmp_path / "b.exr").exists()                  # nothing half-written
     assert rn.write_outputs(result, exr=str(tmp_path / "b.exr")) == [str(tmp_path / "b.exr")]
+
+
+# ---- one vocabulary: the settings classes and their C++ structs -----------------
+
+
+@pytest.mark.parametrize("obj", [
+    rn.Camera(position=(1, 2, 3), fov=30, focal=35.0, aperture=0.98, width=320, height=200, near=0.5, far=90),
+    rn.Light("rim", type="spot", direction=(0, -1, 0.2), position=(1, 9, 2), color=(1, 0.5, 0.25), intensity=2,
+             cone=50, penumbra=7, decay="quadratic", dsm_k=3, shadow="box", resolution=(32, 48, 64),
+             box_voxel_size=0.2, gobo="fish.####.png", gobo_channel="luminance", gobo_point=(1, 2, 3),
+             gobo_normal=(0, 0, 1), gobo_up=(0, 1, 0), gobo_size=(4, 5)),
+    rn.RenderSettings(step=0.5, step_world=0.01, K=8, density_scale=2, cutoff=1e-4, color=(0.9, 0.8, 0.7),
+                      phase_g=0.3, seed=7, jitter=False, deep_per_light=True, deep_max_alpha=0.4, deep_max_steps=9),
+], ids=["Camera", "Light", "RenderSettings"])
+def test_settings_fields_are_the_core_structs_fields(obj):
+    """Every field of the Python class is the C++ struct's, under the same
+    name, and survives the copy (no converter renames or drops one)."""
+    import dataclasses
+    core = rn.to_core(obj)
+    skip = rn._NOT_IN_CORE.get(type(obj), {})
+    for f in dataclasses.fields(obj):
+        if f.name in skip:
+            assert not hasattr(core, f.name), f"{f.name} is in the core struct: remove it from _NOT_IN_CORE"
+            continue
+        want, got = getattr(obj, f.name), getattr(core, f.name)
+        if isinstance(want, tuple):
+            assert tuple(got) == pytest.approx(want), f.name
+        elif isinstance(want, float):
+            assert got == pytest.approx(want), f.name
+        else:
+            assert got == want, f.name
+
+
+def test_to_core_light_takes_the_renders_K_only_when_dsm_k_is_none():
+    assert rn.to_core(rn.Light("a"), K=8.0).dsm_k == 8.0
+    assert rn.to_core(rn.Light("a", dsm_k=2.0), K=8.0).dsm_k == 2.0
+    with pytest.raises(cumulo.InputError, match="light 'a': dsm_k"):
+        rn.to_core(rn.Light("a"))
+    with pytest.raises(cumulo.InputError, match="gobo_channel 'green'"):
+        rn.to_core(rn.Light("a", gobo_channel="green"), K=1.0)
+    assert rn.to_core(rn.Camera()).focal is None  # None: the fov is used

@@ -10,6 +10,7 @@ import pytest
 
 import cumulo
 from cumulo import _core, tracks
+from cumulo import render as rn
 from cumulo.render import Camera, Light
 
 
@@ -89,8 +90,8 @@ def test_camera_replaces_placement_and_lens(tmp_path):
     c = t.camera(1.5, base)                                       # focal interpolated, then converted
     assert c.focal == pytest.approx(37.5)
     assert c.fov == pytest.approx(_core.hfov_from_focal(37.5, 1.417), abs=1e-12)
-    c.to_core()                                                   # a valid render camera
-    _core.validate_camera(c.to_core())
+    rn.to_core(c)                                                   # a valid render camera
+    _core.validate_camera(rn.to_core(c))
 
 
 @pytest.mark.parametrize("focal, aperture", [(35, 1.417), (12, 0.98), (85, 1.417), (300, 2.0)])
@@ -232,7 +233,7 @@ def test_chan_camera_with_vfov_and_interpolation(tmp_path):
     r = math.sqrt(0.5)
     assert _close(np.subtract(mid.aim, mid.position), (-r, 0, -r))
     assert mid.fov == pytest.approx(tracks.hfov_from_vfov(40, aspect))
-    _core.validate_camera(mid.to_core())
+    _core.validate_camera(rn.to_core(mid))
 
 
 def test_chan_without_vfov_keeps_lens_and_converts_to_cumulo_track(tmp_path):

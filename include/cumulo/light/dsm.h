@@ -23,9 +23,9 @@ namespace cumulo::light {
 struct DsmOptions {
     /// March step in density voxels: the spacing of the samples summed into
     /// each map value (what a finer step changes: BENCHMARKS.md).
-    double step_voxels = 1.0;
+    double dsm_step = 1.0;
     /// Folder for cached DSMs; "" = no cache.
-    std::string cache_dir;
+    std::string dsm_cache;
 };
 
 struct DeepShadowMap {

@@ -1,7 +1,8 @@
 /// @file kinds.h
-/// @brief What kind a light is: its type, its shadow grid and its decay.
+/// @brief What kind a light is: its type, its shadow grid, its decay
+///        and its gobo channel.
 ///        One enum per concept, shared by the light a user describes
-///        (light.h) and the light the kernels read (render/kernels/march.h).
+///        (light.h) and the light the kernels read (render/kernels/light_view.h).
 #pragma once
 
 namespace cumulo::light {
@@ -9,5 +10,7 @@ namespace cumulo::light {
 enum class LightType { Distant, Spot, Point };
 enum class ShadowGrid { None, Frustum, Box };
 enum class Decay { None, Linear, Quadratic };
+/// What of a gobo image attenuates the light: its alpha or its luminance.
+enum class GoboChannel { Alpha, Luminance };
 
 } // namespace cumulo::light

@@ -17,15 +17,15 @@ struct LightDesc {
     /// Spot: where it points. Point: unused.
     double direction[3] = {0, -1, 0};
     double position[3] = {0, 10, 0};   ///< spot and point
-    double cone_degrees = 40.0;        ///< spot: full cone angle
-    double penumbra_degrees = 5.0;     ///< spot: soft edge inside the cone
+    double cone = 40.0;                ///< spot: full cone angle, degrees
+    double penumbra = 5.0;             ///< spot: soft edge inside the cone, degrees
     Decay decay = Decay::None;         ///< Maya's default for volume lights
     double dsm_k = 1.0;                ///< K of exp(−K·DSM) (thesis Table 4.2)
     ShadowGrid shadow = ShadowGrid::Frustum;
-    int frustum_resolution[3] = {256, 256, 256};  ///< across, across, depth
+    int resolution[3] = {256, 256, 256};  ///< frustum DSM voxels: across, across, depth
     double box_voxel_size = 0.0;       ///< world units; 0: 2 density voxels
     std::string gobo;                  ///< image path; "" = none
-    bool gobo_alpha = true;            ///< alpha (else luminance) attenuates
+    GoboChannel gobo_channel = GoboChannel::Alpha;  ///< what of the gobo image attenuates
     /// World-space gobo plane for box-grid lights (thesis Fig. 4.5b).
     double gobo_point[3] = {0, 0, 0};
     double gobo_normal[3] = {0, 1, 0};
@@ -35,5 +35,7 @@ struct LightDesc {
 
 const char* to_string(LightType t);
 const char* to_string(ShadowGrid g);
+const char* to_string(Decay d);
+const char* to_string(GoboChannel c);
 
 } // namespace cumulo::light

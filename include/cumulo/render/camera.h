@@ -17,7 +17,7 @@ struct Camera {
     float tan_half_h = 0.5f;  ///< tan(hfov / 2)
     float tan_half_v = 0.5f;  ///< tan(vfov / 2) = tan_half_h · height / width
     int width = 640, height = 360;
-    float near_clip = 1e-3f, far_clip = 1e30f;
+    float near = 1e-3f, far = 1e30f;  ///< clip distances along forward
 
     /// Direction (unit) through film position (px, py) in pixels, (0, 0)
     /// the top-left corner of the image.
@@ -34,11 +34,11 @@ struct CameraDesc {
     double position[3] = {0, 0, 10};
     double aim[3] = {0, 0, 0};
     double up[3] = {0, 1, 0};
-    double hfov_degrees = 45.0;  ///< used when focal_mm <= 0
-    double focal_mm = 0.0;       ///< Maya focal length; > 0 overrides hfov
-    double aperture_inches = 1.417;  ///< Maya horizontal film aperture
+    double fov = 45.0;        ///< horizontal, degrees; used when focal <= 0
+    double focal = 0.0;       ///< Maya focal length, mm; > 0 overrides fov
+    double aperture = 1.417;  ///< Maya horizontal film aperture, inches
     int width = 640, height = 360;
-    double near_clip = 1e-3, far_clip = 1e30;
+    double near = 1e-3, far = 1e30;  ///< clip distances along the view axis
 };
 
 /// @throw InputError for a degenerate frame (aim == position, up parallel

@@ -16,17 +16,17 @@
 namespace cumulo::render {
 
 struct RenderSettings {
-    double step_voxels = 1.0;     ///< march step, in density voxels (used if step_world <= 0)
+    double step = 1.0;            ///< march step, in density voxels (used if step_world <= 0)
     double step_world = 0.0;      ///< march step, world units
     double K = 1.0;               ///< ray-march extinction K (thesis Table 4.2)
     double density_scale = 1.0;
     double cutoff = 1e-3;         ///< transmittance cutoff
-    double material[3] = {1, 1, 1};  ///< C^S
+    double color[3] = {1, 1, 1};  ///< the material colour C^S
     double phase_g = 0.0;         ///< Henyey–Greenstein g (0: isotropic, the thesis)
     std::uint32_t seed = 1;
     bool jitter = true;
     int tile = 16;
-    /// Deep output (see kernels/march.h DeepParams): used when render() is
+    /// Deep output (see kernels/deep_sink.h DeepParams): used when render() is
     /// given a DeepImage to fill.
     bool deep_per_light = false;
     double deep_max_alpha = 0.6;

@@ -45,6 +45,17 @@ const char* to_string(ShadowGrid g)
     }
 }
 
+const char* to_string(Decay d)
+{
+    switch (d) {
+    case Decay::Linear: return "linear";
+    case Decay::Quadratic: return "quadratic";
+    default: return "none";
+    }
+}
+
+const char* to_string(GoboChannel c) { return c == GoboChannel::Alpha ? "alpha" : "luminance"; }
+
 namespace {
 
 struct Hasher {
@@ -105,7 +116,7 @@ DeepShadowMap build_frustum(const render::Volume& v, const LightDesc& light, con
     dsm.kind = ShadowGrid::Frustum;
     dsm.frustum = light_frustum(v, light);
     const FrustumMap& F = dsm.frustum;
-    const float step = float(opt.step_voxels * v.voxel_size);
+    const float step = float(opt.dsm_step * v.voxel_size);
     const BrickView& density = v.view();
     const int nz = F.nz;
 
@@ -234,7 +245,7 @@ DeepShadowMap build_box(const render::Volume& v, const LightDesc& light, const D
                          " gives more than 4096 voxels across the cloud");
     auto grid = box_topology(v, b);
     const openvdb::math::Transform::Ptr xform = grid->transformPtr();
-    const float step = float(opt.step_voxels * v.voxel_size);
+    const float step = float(opt.dsm_step * v.voxel_size);
     const float cap = box_tau_cap(light);
     const BrickView& density = v.view();
     openvdb::tree::LeafManager<openvdb::FloatTree> leaves(grid->tree());
@@ -267,8 +278,8 @@ FrustumMap light_frustum(const render::Volume& v, const LightDesc& light)
 {
     const double zero[3] = {0, 0, 0};
     const double* dir = light.type == LightType::Point ? zero : light.direction;
-    const double half = light.type == LightType::Spot ? 0.5 * light.cone_degrees : 0.0;
-    const int* res = light.frustum_resolution;
+    const double half = light.type == LightType::Spot ? 0.5 * light.cone : 0.0;
+    const int* res = light.resolution;
     return fit_frustum(light.type == LightType::Distant, light.position, dir, v.lo, v.hi, res[0], res[1], res[2], half);
 }
 
@@ -283,14 +294,14 @@ std::uint64_t dsm_key(const render::Volume& volume, const LightDesc& light, cons
     for (int a = 0; a < 3; ++a) {
         h.add(light.position[a]);
         h.add(light.direction[a]);
-        h.add(light.frustum_resolution[a]);
+        h.add(light.resolution[a]);
     }
-    if (light.type == LightType::Spot) h.add(light.cone_degrees);
+    if (light.type == LightType::Spot) h.add(light.cone);
     if (light.shadow == ShadowGrid::Box) {
         h.add(box_voxel(volume, light));
         h.add(double(box_tau_cap(light)));
     }
-    h.add(options.step_voxels);
+    h.add(options.dsm_step);
     return h.h;
 }
 
@@ -310,7 +321,7 @@ double estimate_dsm_bytes(const render::Volume& volume, const LightDesc& light, 
     constexpr double kFrustumBytes = 16.0, kBoxBytes = 20.0;
     if (light.shadow == ShadowGrid::None) return 0.0;
     if (light.shadow == ShadowGrid::Frustum) {
-        const int* res = light.frustum_resolution;
+        const int* res = light.resolution;
         const double full = double(res[0]) * res[1] * res[2];
         if (full * kFrustumBytes <= double(64 << 20)) return full * kFrustumBytes;
         constexpr int kCoarse = 48;
@@ -318,11 +329,11 @@ double estimate_dsm_bytes(const render::Volume& volume, const LightDesc& light, 
         LightDesc coarse = light;
         double cells = 1.0;
         for (int a = 0; a < 3; ++a) {
-            coarse.frustum_resolution[a] = std::max(2, (res[a] + s - 1) / s);
-            cells *= coarse.frustum_resolution[a];
+            coarse.resolution[a] = std::max(2, (res[a] + s - 1) / s);
+            cells *= coarse.resolution[a];
         }
         DsmOptions o = options;
-        o.step_voxels = 4.0;
+        o.dsm_step = 4.0;
         const double stored = double(build_frustum(volume, coarse, o).grid->activeVoxelCount());
         return std::min(full, stored * (full / cells)) * kFrustumBytes;
     }
@@ -352,14 +363,13 @@ DeepShadowMap build_dsm(const render::Volume& volume, const LightDesc& light, co
     DeepShadowMap dsm;
     dsm.kind = light.shadow;
     if (light.shadow == ShadowGrid::None) return dsm;
-    if (!(options.step_voxels > 0.0) || options.step_voxels > 8.0)
-        throw InputError("dsm step must be in (0, 8] voxels");
+    if (!(options.dsm_step > 0.0) || options.dsm_step > 8.0) throw InputError("dsm step must be in (0, 8] voxels");
     const std::uint64_t key = dsm_key(volume, light, options);
     std::string path;
-    if (!options.cache_dir.empty()) {
+    if (!options.dsm_cache.empty()) {
         std::ostringstream name;
         name << "dsm_" << std::hex << key << ".vdb";
-        path = (fs::path(options.cache_dir) / name.str()).string();
+        path = (fs::path(options.dsm_cache) / name.str()).string();
         std::error_code ec;
         if (fs::exists(path, ec)) {
             try {
@@ -388,7 +398,7 @@ DeepShadowMap build_dsm(const render::Volume& volume, const LightDesc& light, co
     dsm.key = key;
     if (!path.empty()) {
         std::error_code ec;
-        fs::create_directories(options.cache_dir, ec);
+        fs::create_directories(options.dsm_cache, ec);
         io::write_vdb(path, {dsm.grid});
         dsm.cache_path = path;
     }

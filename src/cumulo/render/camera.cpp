@@ -24,9 +24,9 @@ Camera make_camera(const CameraDesc& d)
         os << "camera: resolution " << d.width << "x" << d.height << " must be 1..32768 on each side";
         throw InputError(os.str());
     }
-    const double hfov = d.focal_mm > 0.0 ? hfov_from_focal(d.focal_mm, d.aperture_inches) : d.hfov_degrees;
+    const double hfov = d.focal > 0.0 ? hfov_from_focal(d.focal, d.aperture) : d.fov;
     if (!(hfov > 0.0 && hfov < 179.0)) throw InputError("camera: field of view must be in (0, 179) degrees");
-    if (!(d.near_clip >= 0.0) || !(d.far_clip > d.near_clip)) throw InputError("camera: need 0 <= near < far");
+    if (!(d.near >= 0.0) || !(d.far > d.near)) throw InputError("camera: need 0 <= near < far");
     Camera c;
     c.position = {float(d.position[0]), float(d.position[1]), float(d.position[2])};
     const Vec3 aim{float(d.aim[0]), float(d.aim[1]), float(d.aim[2])};
@@ -42,8 +42,8 @@ Camera make_camera(const CameraDesc& d)
     c.tan_half_v = c.tan_half_h * float(d.height) / float(d.width);
     c.width = d.width;
     c.height = d.height;
-    c.near_clip = float(d.near_clip);
-    c.far_clip = float(std::min(d.far_clip, 1e30));
+    c.near = float(d.near);
+    c.far = float(std::min(d.far, 1e30));
     return c;
 }
 

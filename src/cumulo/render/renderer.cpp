@@ -41,8 +41,7 @@ void validate_light(const light::LightDesc& L)
         if (!(l > 0)) throw InputError(w + "direction must not be zero");
     }
     if (L.type == light::LightType::Spot &&
-        (!(L.cone_degrees > 0 && L.cone_degrees < 179) || !(L.penumbra_degrees >= 0) ||
-         L.penumbra_degrees > 0.5 * L.cone_degrees))
+        (!(L.cone > 0 && L.cone < 179) || !(L.penumbra >= 0) || L.penumbra > 0.5 * L.cone))
         throw InputError(w + "cone must be in (0, 179) degrees and penumbra in [0, cone/2]");
     if (L.shadow == light::ShadowGrid::Box && L.box_voxel_size < 0)
         throw InputError(w + "box_voxel_size must be > 0 (or 0 for automatic)");
@@ -64,7 +63,7 @@ double checked_step(const Volume& volume, const std::vector<RenderLight>& lights
     auto positive = [](double v, const char* f) {
         if (!(v > 0.0) || !std::isfinite(v)) throw InputError(std::string("render setting ") + f + " must be > 0");
     };
-    const double step = S.step_world > 0.0 ? S.step_world : S.step_voxels * volume.voxel_size;
+    const double step = S.step_world > 0.0 ? S.step_world : S.step * volume.voxel_size;
     positive(step, "step");
     if (step < 0.01 * volume.voxel_size) throw InputError("render setting step is below 1/100 voxel");
     positive(S.K, "K");
@@ -72,8 +71,7 @@ double checked_step(const Volume& volume, const std::vector<RenderLight>& lights
     if (!(S.cutoff >= 0.0 && S.cutoff < 1.0)) throw InputError("render setting cutoff must be in [0, 1)");
     if (!(S.phase_g > -1.0 && S.phase_g < 1.0)) throw InputError("render setting phase_g must be in (-1, 1)");
     for (int c = 0; c < 3; ++c)
-        if (!(S.material[c] >= 0.0) || !std::isfinite(S.material[c]))
-            throw InputError("render setting color must be >= 0");
+        if (!(S.color[c] >= 0.0) || !std::isfinite(S.color[c])) throw InputError("render setting color must be >= 0");
     if (S.tile < 1 || S.tile > 1024) throw InputError("render setting tile must be 1..1024");
     return step;
 }
@@ -96,13 +94,13 @@ LightView light_view(const RenderLight& light, const RenderSettings& S)
     LightView L;
     L.type = D.type;
     const float I = float(D.intensity);
-    L.radiance = {I * float(D.color[0] * S.material[0]), I * float(D.color[1] * S.material[1]),
-                  I * float(D.color[2] * S.material[2])};
+    L.radiance = {I * float(D.color[0] * S.color[0]), I * float(D.color[1] * S.color[1]),
+                  I * float(D.color[2] * S.color[2])};
     L.dir = normalize(v3(D.direction));
     L.pos = v3(D.position);
     if (D.type == light::LightType::Spot) {
-        L.cos_outer = float(std::cos(0.5 * D.cone_degrees * M_PI / 180.0));
-        L.cos_inner = float(std::cos((0.5 * D.cone_degrees - D.penumbra_degrees) * M_PI / 180.0));
+        L.cos_outer = float(std::cos(0.5 * D.cone * M_PI / 180.0));
+        L.cos_inner = float(std::cos((0.5 * D.cone - D.penumbra) * M_PI / 180.0));
         if (L.cos_inner <= L.cos_outer) L.cos_inner = L.cos_outer + 1e-6f;
     }
     L.decay = D.decay;

@@ -89,7 +89,7 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
     const Vec3 o = cam.position;
     const Vec3 oi = vol.world_to_index.point(o), di = vol.world_to_index.vector(d);
     // Clip to the index box and the camera's near/far range.
-    float t0 = cam.near_clip / dot(d, cam.forward), t1 = cam.far_clip / dot(d, cam.forward);
+    float t0 = cam.near / dot(d, cam.forward), t1 = cam.far / dot(d, cam.forward);
     const float ov[3] = {oi.x, oi.y, oi.z}, dv[3] = {di.x, di.y, di.z};
     if (!clip_box(ov, dv, vol.lo, vol.hi, t0, t1)) return;
     const float xi = P.jitter ? hash01(std::uint32_t(px), std::uint32_t(py), P.seed) : 0.5f;
