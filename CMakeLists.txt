@@ -70,7 +70,13 @@ endif()
 # a render that writes only EXRs (OpenEXR, in the core) never needs them.
 add_library(cumulo_imageio STATIC
   src/cumulo/io/image_io.cpp
-  src/cumulo/io/compositing.cpp
+  src/cumulo/comp/detail.cpp
+  src/cumulo/comp/tidy.cpp
+  src/cumulo/comp/flatten.cpp
+  src/cumulo/comp/merge.cpp
+  src/cumulo/comp/depth.cpp
+  src/cumulo/comp/regrade.cpp
+  src/cumulo/comp/files.cpp
 )
 target_link_libraries(cumulo_imageio PUBLIC cumulo_core OpenImageIO::OpenImageIO)
 target_compile_options(cumulo_imageio PRIVATE -Wall -Wextra -Wno-unused-parameter)

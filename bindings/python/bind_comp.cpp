@@ -1,9 +1,17 @@
 /// @file bind_comp.cpp
-/// @brief Compositing for Python: pass regrading, deep flatten / merge /
-///        holdout, depth maps, and deep images read back or built from arrays.
+/// @brief Compositing for Python (cumulo._imageio), the names of
+///        include/cumulo/comp/: every operation on in-memory images
+///        (Image, DeepImage: cumulo._core's types) and, overloaded, on files
+///        (paths; comp/files.h, whose errors name the file). cumulo.comp
+///        wraps these.
 #include "common.h"
+#include "cumulo/comp/depth.h"
+#include "cumulo/comp/files.h"
+#include "cumulo/comp/flatten.h"
+#include "cumulo/comp/merge.h"
+#include "cumulo/comp/regrade.h"
+#include "cumulo/comp/tidy.h"
 #include "cumulo/error.h"
-#include "cumulo/io/compositing.h"
 
 #include <nanobind/stl/array.h>
 #include <nanobind/stl/pair.h>
@@ -17,105 +25,175 @@ namespace cumulo::python {
 namespace {
 using Counts = nb::ndarray<const std::uint32_t, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
 using Samples = nb::ndarray<const float, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
+
+/// Grades from any Python objects with comp::Grade's fields (name, color,
+/// intensity): cumulo.comp.Grade, a namedtuple, ... — no converter between.
+std::vector<comp::Grade> grades_of(nb::iterable grades)
+{
+    std::vector<comp::Grade> out;
+    for (nb::handle g : grades) {
+        comp::Grade c;
+        try {
+            c.name = nb::cast<std::string>(g.attr("name"));
+            c.color = nb::cast<std::array<float, 3>>(g.attr("color"));
+            c.intensity = nb::cast<float>(g.attr("intensity"));
+        } catch (const std::exception&) {
+            throw InputError("a grade needs name (str), color (3 numbers) and intensity (a number), got " +
+                             nb::cast<std::string>(nb::repr(g)));
+        }
+        out.push_back(c);
+    }
+    return out;
+}
 } // namespace
 
 void bind_comp(nb::module_& m)
 {
+    using io::DeepImage;
+    using io::Image;
     using nb::arg;
-    nb::class_<io::PassGrade>(m, "PassGrade")
-        .def(nb::init<>())
-        .def(
-            "__init__",
-            [](io::PassGrade* g, const std::string& name, std::array<float, 3> color, float intensity) {
-                new (g) io::PassGrade{name, {color[0], color[1], color[2]}, intensity};
-            },
-            arg("name"), arg("color") = std::array<float, 3>{1, 1, 1}, arg("intensity") = 1.0f)
-        .def_rw("name", &io::PassGrade::name)
-        .def_prop_rw(
-            "color", [](const io::PassGrade& g) { return std::array<float, 3>{g.color[0], g.color[1], g.color[2]}; },
-            [](io::PassGrade& g, std::array<float, 3> c) {
-                for (int i = 0; i < 3; ++i) g.color[i] = c[i];
-            })
-        .def_rw("intensity", &io::PassGrade::intensity);
 
+    // ---- regrade.h --------------------------------------------------------------
+    m.def(
+        "light_passes", [](const Image& image) { return comp::light_passes(image); }, arg("image"),
+        "The light passes (<name>.R/.G/.B) of a flat image, in channel order.");
     m.def(
         "light_passes",
-        [](const std::string& p) {
+        [](const std::string& path) {
             nb::gil_scoped_release release;
-            return io::light_passes(p);
+            return comp::light_passes(path);
         },
-        arg("path"), "The light passes (<name>.R/.G/.B) of a flat image, in channel order.");
+        arg("path"));
     m.def(
-        "comp",
-        [](const std::string& in, const std::vector<io::PassGrade>& grades, const std::string& plate) {
+        "regrade",
+        [](const Image& image, nb::iterable grades, const Image* plate) {
+            const std::vector<comp::Grade> g = grades_of(grades);
             nb::gil_scoped_release release;
-            return io::comp(in, grades, plate);
+            return comp::regrade(image, g, plate);
         },
-        arg("input"), arg("grades"), arg("plate") = "",
-        "Regraded light passes summed into a new beauty (R, G, B, A, graded passes, Z), optionally over a plate.");
+        arg("image"), arg("grades"), arg("plate").none() = nb::none(),
+        "Regraded light passes summed into a new beauty (R, G, B, A, graded passes, Z), optionally over a plate. "
+        "grades: objects with name, color, intensity (cumulo.comp.Grade).");
     m.def(
-        "deep_flatten_image",
-        [](const std::string& in) {
+        "regrade",
+        [](const std::string& path, nb::iterable grades, const std::string& plate) {
+            const std::vector<comp::Grade> g = grades_of(grades);
             nb::gil_scoped_release release;
-            return io::deep_flatten(in);
+            return comp::regrade(path, g, plate);
         },
-        arg("input"), "The flattened deep image (ImageBufAlgo::flatten), float, display window.");
+        arg("path"), arg("grades"), arg("plate") = "");
+
+    // ---- flatten.h, merge.h -----------------------------------------------------
     m.def(
         "deep_flatten",
-        [](const std::string& in, const std::string& out) {
+        [](const DeepImage& image) {
             nb::gil_scoped_release release;
-            io::deep_flatten(in, out);
+            return comp::deep_flatten(image);
         },
-        arg("input"), arg("output"));
+        arg("image"), "The flattened deep image (ImageBufAlgo::flatten): R, G, B, A, Z, others; float.");
+    m.def(
+        "deep_flatten",
+        [](const std::string& path) {
+            nb::gil_scoped_release release;
+            return comp::deep_flatten(path);
+        },
+        arg("path"));
     m.def(
         "deep_merge",
-        [](const std::vector<std::string>& in, const std::string& out, bool cull) {
+        [](const std::vector<const DeepImage*>& images, bool cull) {
             nb::gil_scoped_release release;
-            io::deep_merge(in, out, cull);
+            return comp::deep_merge(images, cull);
         },
-        arg("inputs"), arg("output"), arg("occlusion_cull") = false);
+        arg("images"), arg("occlusion_cull") = false,
+        "Deep images merged (ImageBufAlgo::deep_merge, pairwise in order), canonical and tidy.");
     m.def(
-        "deep_holdout",
-        [](const std::string& src, const std::string& holdout, const std::string& out) {
+        "deep_merge",
+        [](const std::vector<std::string>& paths, bool cull) {
             nb::gil_scoped_release release;
-            io::deep_holdout(src, holdout, out);
+            return comp::deep_merge(paths, cull);
         },
-        arg("source"), arg("holdout"), arg("output"));
+        arg("paths"), arg("occlusion_cull") = false);
+    m.def(
+        "deep_flatten_held_out",
+        [](const DeepImage& source, const DeepImage& holdout) {
+            nb::gil_scoped_release release;
+            return comp::deep_flatten_held_out(source, holdout);
+        },
+        arg("source"), arg("holdout"),
+        "The flat image of source seen through holdout, volumetrically (like Nuke's DeepHoldout).");
+    m.def(
+        "deep_flatten_held_out",
+        [](const std::string& source, const std::string& holdout) {
+            nb::gil_scoped_release release;
+            return comp::deep_flatten_held_out(source, holdout);
+        },
+        arg("source"), arg("holdout"));
+
+    // ---- depth.h ----------------------------------------------------------------
     m.def(
         "depth",
-        [](const std::string& in, bool normalized) {
+        [](const Image& image, bool normalized) {
             nb::gil_scoped_release release;
-            return io::depth(in, normalized);
+            return comp::depth(image, normalized);
         },
-        arg("input"), arg("normalized") = false, "Depth map: Z, A (or Y = normalized reversed depth, A).");
+        arg("image"), arg("normalized") = false, "Depth map: Z, A (or Y = normalized reversed depth, A).");
+    m.def(
+        "depth",
+        [](const std::string& path, bool normalized) {
+            nb::gil_scoped_release release;
+            return comp::depth(path, normalized);
+        },
+        arg("path"), arg("normalized") = false);
+    m.def(
+        "depth_range", [](const Image& image) { return comp::depth_range(image); }, arg("image"),
+        "(z_min, z_max) over the covered pixels.");
     m.def(
         "depth_range",
-        [](const std::string& in) {
+        [](const std::string& path) {
             nb::gil_scoped_release release;
-            return io::depth_range(in);
+            return comp::depth_range(path);
         },
-        arg("input"), "(z_min, z_max) over the covered pixels.");
+        arg("path"));
+
+    // ---- tidy.h, files.h --------------------------------------------------------
     m.def(
-        "read_deep_exr",
-        [](const std::string& p) {
+        "tidy",
+        [](const DeepImage& image) {
             nb::gil_scoped_release release;
-            return io::read_deep_exr(p);
+            return comp::tidy(image);
         },
-        arg("path"), "A deep EXR, canonical: display window, R, G, B, A, Z, ZBack first, tidy, float.");
+        arg("image"), "The deep image canonical: R, G, B, A, Z, ZBack first, samples sorted and not overlapping.");
+    m.def("check_matching", &comp::check_matching, arg("a"), arg("a_name"), arg("b"), arg("b_name"),
+          arg("same_channels"),
+          "InputError naming a_name and b_name unless the two deep images have one size (and channel set).");
+    m.def("is_tidy", &comp::is_tidy, arg("image"), "Channels R, G, B, A, Z, ZBack first; samples tidy.");
+    m.def(
+        "read_flat",
+        [](const std::string& path) {
+            nb::gil_scoped_release release;
+            return comp::read_flat(path);
+        },
+        arg("path"), "A flat file over its display window, float (a deep file: InputError).");
+    m.def(
+        "read_deep",
+        [](const std::string& path) {
+            nb::gil_scoped_release release;
+            return comp::read_deep(path);
+        },
+        arg("path"), "A deep file, canonical (tidy), over its display window, float.");
     m.def(
         "deep_untidy_pixels",
-        [](const std::string& p) {
+        [](const std::string& path) {
             nb::gil_scoped_release release;
             std::size_t n = 0;
-            io::read_deep_exr(p, &n);
+            (void)comp::read_deep(path, &n);
             return n;
         },
-        arg("path"), "How many pixels of a deep EXR are not tidy (unsorted, overlapping or coincident samples).");
-    m.def("is_tidy", &io::is_tidy, arg("image"), "Samples sorted front to back and not overlapping.");
+        arg("path"), "How many pixels of a deep file are not tidy (unsorted, overlapping or coincident samples).");
     m.def(
         "make_deep_image",
         [](const std::vector<std::string>& channels, Counts counts, Samples samples) {
-            io::DeepImage d;
+            DeepImage d;
             d.height = int(counts.shape(0));
             d.width = int(counts.shape(1));
             d.channels = channels;

@@ -5,7 +5,7 @@ A sea of cumulus clusters (built-in sphere clusters with the thesis's Cumulo
 layers), a sun key light with a frustum DSM and an animated gobo — a fish
 silhouette generated here, travelling across the frames — fill and rim
 lights and a few interior lights; each frame is composited with
-`cumulo.comp.comp` (key warm yellow, fill dim blue, rim peach, thesis Fig.
+`cumulo.comp.regrade` (key warm yellow, fill dim blue, rim peach, thesis Fig.
 5.2) over a sky plate into a PNG sequence, and an animated GIF preview.
 
     .venv/bin/python examples/kun/kun.py                       # 160x90, 3 frames (what the tests run)
@@ -156,7 +156,7 @@ def run(out: str, frames, w: int, h: int, voxels_across: float, frustum: int) ->
         exr = os.path.join(out, f"kun.{f:04d}.exr")
         rn.write_outputs(r, exr=exr)
         png = os.path.join(out, f"kun_comp.{f:04d}.png")
-        comp.comp(exr, GRADES, plate=plate, png=png)
+        comp.regrade(exr, GRADES, plate=plate, png=png)
         pngs.append(png)
     from PIL import Image
     imgs = [Image.open(p).convert("P", palette=Image.ADAPTIVE) for p in pngs]

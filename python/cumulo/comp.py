@@ -1,51 +1,57 @@
-"""Compositing: regrade light passes, deep flatten / merge / holdout, depth.
+"""Compositing on images: regrade light passes, deep flatten / merge /
+held-out flatten, depth maps.
 
-Thin wrappers over the C++ core (OpenImageIO's ImageBufAlgo and DeepData;
-see include/cumulo/io/compositing.h)::
+Every operation takes images in memory — cumulo's ``Image`` and
+``DeepImage``, e.g. a render's ``result.image`` and ``result.deep`` — or
+paths to files, and returns an image; given an output path, it also writes
+it. The names are those of the C++ core (include/cumulo/comp/, on
+OpenImageIO's ImageBufAlgo and DeepData)::
 
-    from cumulo import comp
-    comp.comp("cloud.exr", ["key=1,0.9,0.6@1.2", "fill=0.3,0.4,0.8"], plate="sky.png",
-              exr="out/comp.exr", png="out/comp.png")
-    comp.deep_merge(["left.deep.exr", "right.deep.exr"], "out/both.deep.exr")
-    comp.deep_flatten("out/both.deep.exr", "out/both.exr")
+    from cumulo import comp, render
+    r = render.render(scene, want_deep=True)
+    both = comp.deep_merge([r.deep, "other.deep.exr"], "out/both.deep.exr")   # no need to write r.deep first
+    flat = comp.deep_flatten(both, "out/both.exr")
+    comp.regrade("cloud.exr", ["key=1,0.9,0.6@1.2", "fill=0.3,0.4,0.8"], plate="sky.png",
+                 exr="out/comp.exr", png="out/comp.png")
     comp.depth("cloud.exr", "out/depth.exr", normalized=True)
 
-Images are taken over their display window (an EXR's data window may be
-smaller, e.g. deep_lowres_Trunks.exr). Deep inputs are read as R, G, B, A,
-Z, ZBack first (a missing ZBack is Z, missing R, G, B are 0), their samples
-made tidy; deep outputs are written with deepImageState = TIDY. Flat
-outputs are float EXRs. Every output is written atomically, after all the
-inputs were read and checked, so a failure leaves nothing behind.
+Files are taken over their display window (an EXR's data window may be
+smaller, e.g. deep_lowres_Trunks.exr); errors name the file. Deep inputs,
+files or images, are made canonical first (``tidy``: R, G, B, A, Z, ZBack
+first, a missing ZBack is Z, missing R, G, B are 0; samples sorted and not
+overlapping); deep outputs are written with deepImageState = TIDY, flat
+outputs as float EXRs. Every output is written atomically (a temporary name,
+then renamed), after all the inputs were read and checked, so a failure
+leaves nothing behind.
 """
 from __future__ import annotations
 
 import dataclasses
 import os
 import re
-from typing import TYPE_CHECKING, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import TYPE_CHECKING, Callable, Iterable, List, Mapping, Optional, Sequence, Tuple, TypeVar, Union
 
 from . import _core
-from ._core import InputError
+from ._core import Error, InputError
 
 if TYPE_CHECKING:
-    from . import _imageio  # imported on first use (OIIO): see each function
+    from . import _imageio  # noqa: F401  imported on first use (OIIO): see each function
 
-__all__ = ["Grade", "parse_grade", "comp", "light_passes", "deep_flatten", "deep_merge", "deep_holdout",
-           "depth", "read_deep"]
+__all__ = ["Grade", "parse_grade", "light_passes", "regrade", "deep_flatten", "deep_merge",
+           "deep_flatten_held_out", "depth", "read_deep", "read_flat", "tidy", "is_tidy"]
 
 PathLike = Union[str, os.PathLike]
+FlatInput = Union[PathLike, "_core.Image"]
+DeepInput = Union[PathLike, "_core.DeepImage"]
 
 
 @dataclasses.dataclass
 class Grade:
-    """A light pass's new colour and intensity: pass RGB × color × intensity."""
+    """A light pass's new colour and intensity: pass RGB × color × intensity
+    (the fields of the C++ ``cumulo::comp::Grade``)."""
     name: str
     color: Tuple[float, float, float] = (1.0, 1.0, 1.0)
     intensity: float = 1.0
-
-    def to_core(self) -> "_imageio.PassGrade":
-        from . import _imageio
-        return _imageio.PassGrade(self.name, tuple(float(c) for c in self.color), float(self.intensity))
 
 
 _NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
@@ -90,6 +96,34 @@ def _grades(grades: Union[None, Mapping, Iterable[GradeSpec]]) -> List[Grade]:
     return out
 
 
+# ---- the file edge ---------------------------------------------------------------------
+
+
+def _is_path(x) -> bool:
+    return isinstance(x, (str, os.PathLike))
+
+
+def _source(x, kind: type, what: str):
+    """A path as str, or an image of ``kind`` as it is."""
+    if _is_path(x):
+        return os.fspath(x)
+    if isinstance(x, kind):
+        return x
+    raise TypeError(f"{what}: expected a path or a cumulo {kind.__name__}, got {type(x).__name__}")
+
+
+T = TypeVar("T")
+
+
+def _named(path: str, call: Callable[[], T]) -> T:
+    """call(), its errors with ``path`` in front (what the C++ file layer,
+    comp/files.h, does for an all-files call)."""
+    try:
+        return call()
+    except Error as e:
+        raise type(e)(f"{path}: {e}") from None
+
+
 def _check_out(path: Optional[PathLike], ext: str) -> Optional[str]:
     if path is None:
         return None
@@ -99,38 +133,67 @@ def _check_out(path: Optional[PathLike], ext: str) -> Optional[str]:
     return path
 
 
-def _write_exr(path: str, image: "_core.Image") -> None:
+def _write_exr(path: str, image: "_core.Image", attributes=()) -> None:
     o = _core.ExrOptions()
     o.half = False
+    o.attributes = list(attributes)
     _core.write_exr(path, image, o)
 
 
-def light_passes(input: PathLike) -> List[str]:
-    """The light passes (``<name>.R/.G/.B``) of a flat EXR, in channel order."""
+def _deep_images(items: Sequence, names: Sequence[str], same_channels: bool):
+    """Paths read (canonical), images kept; checked pairwise against the
+    first, naming each by its file or by ``names``."""
     from . import _imageio
-    return list(_imageio.light_passes(os.fspath(input)))
+    labels = [os.fspath(x) if _is_path(x) else n for x, n in zip(items, names)]
+    images = [_imageio.read_deep(os.fspath(x)) if _is_path(x) else x for x in items]
+    for i in range(1, len(images)):
+        _imageio.check_matching(images[0], labels[0], images[i], labels[i], same_channels)
+    return images, labels
 
 
-def comp(input: PathLike, grades: Union[None, Mapping, Iterable[GradeSpec]] = None,
-         plate: Optional[PathLike] = None, exr: Optional[PathLike] = None,
-         png: Optional[PathLike] = None,
-         background: Tuple[float, float, float] = (0.0, 0.0, 0.0)) -> "_core.Image":
-    """Recolour and rescale the light passes of a flat EXR and sum them into
-    a new beauty (premultiplied; alpha = the input's A); passes without a
-    grade keep grade 1. ``grades``: Grade objects, ``"NAME=R,G,B[@I]"``
+# ---- operations ------------------------------------------------------------------------
+
+
+def light_passes(input: FlatInput) -> List[str]:
+    """The light passes (``<name>.R/.G/.B``) of a flat image, in channel order."""
+    from . import _imageio
+    return list(_imageio.light_passes(_source(input, _core.Image, "light_passes")))
+
+
+def regrade(input: FlatInput, grades: Union[None, Mapping, Iterable[GradeSpec]] = None,
+            plate: Optional[FlatInput] = None, exr: Optional[PathLike] = None,
+            png: Optional[PathLike] = None,
+            background: Tuple[float, float, float] = (0.0, 0.0, 0.0)) -> "_core.Image":
+    """Recolour and rescale the light passes of a flat image and sum them
+    into a new beauty (premultiplied; alpha = the input's A); passes without
+    a grade keep grade 1. ``grades``: Grade objects, ``"NAME=R,G,B[@I]"``
     strings, ``(name, (r, g, b)[, intensity])`` tuples, or a mapping
     ``{name: (r, g, b)}`` / ``{name: ((r, g, b), intensity)}``.
 
     An image without light passes is an RGB pack (thesis Fig. 3.5): its
-    passes are "R", "G", "B", each a mono light. With ``plate`` (any image
-    OIIO reads, stretched to the render's size when it differs) the beauty
-    goes over it. Returns the image (R, G, B, A, graded ``<pass>.R/G/B``, Z);
-    writes it to ``exr`` (float) and a PNG preview (over ``background``) when
-    given."""
+    passes are "R", "G", "B", each a mono light. With ``plate`` (an image, or
+    any file OIIO reads, 8-bit files linearized from sRGB; stretched to the
+    render's size when it differs) the beauty goes over it. Returns the image
+    (R, G, B, A, graded ``<pass>.R/G/B``, Z); writes it to ``exr`` (float)
+    and a PNG preview (over ``background``) when given."""
     from . import _imageio
     exr_path, png_path = _check_out(exr, "exr"), _check_out(png, "png")
-    core = [g.to_core() for g in _grades(grades)]
-    img = _imageio.comp(os.fspath(input), core, os.fspath(plate) if plate else "")
+    g = _grades(grades)
+    src = _source(input, _core.Image, "regrade")
+    if plate is not None and not (isinstance(plate, str) and not plate):
+        plate = _source(plate, _core.Image, "regrade plate")
+    else:
+        plate = None
+    if isinstance(src, str) and (plate is None or isinstance(plate, str)):
+        img = _imageio.regrade(src, g, plate or "")
+    else:
+        if isinstance(plate, str):
+            plate = _imageio.read_image(plate, True)
+        if isinstance(src, str):
+            flat = _imageio.read_flat(src)
+            img = _named(src, lambda: _imageio.regrade(flat, g, plate))
+        else:
+            img = _imageio.regrade(src, g, plate)
     if exr_path:
         _write_exr(exr_path, img)
     if png_path:
@@ -138,14 +201,15 @@ def comp(input: PathLike, grades: Union[None, Mapping, Iterable[GradeSpec]] = No
     return img
 
 
-def deep_flatten(input: PathLike, output: Optional[PathLike] = None,
+def deep_flatten(input: DeepInput, output: Optional[PathLike] = None,
                  png: Optional[PathLike] = None) -> "_core.Image":
-    """Flatten a deep EXR (OIIO's ImageBufAlgo::flatten) to a float EXR:
-    R, G, B, A, Z and any other channels (ZBack dropped); Z is 1e30 where a
-    pixel has no samples. Returns the flat image."""
+    """Flatten a deep image (OIIO's ImageBufAlgo::flatten, front-to-back
+    "over"): R, G, B, A, Z and any other channels (ZBack dropped); Z is 1e30
+    where a pixel has no samples. Returns the flat image; writes it as a
+    float EXR to ``output`` and a PNG preview to ``png`` when given."""
     from . import _imageio
     out, png_path = _check_out(output, "exr"), _check_out(png, "png")
-    img = _imageio.deep_flatten_image(os.fspath(input))
+    img = _imageio.deep_flatten(_source(input, _core.DeepImage, "deep_flatten"))
     if out:
         _write_exr(out, img)
     if png_path:
@@ -153,50 +217,98 @@ def deep_flatten(input: PathLike, output: Optional[PathLike] = None,
     return img
 
 
-def deep_merge(inputs: Sequence[PathLike], output: PathLike, occlusion_cull: bool = False) -> str:
-    """Merge deep EXRs (same display window and channels) into one tidy deep
-    EXR (OIIO's ImageBufAlgo::deep_merge, pairwise in order)."""
+def deep_merge(inputs: Sequence[DeepInput], output: Optional[PathLike] = None,
+               occlusion_cull: bool = False) -> "_core.DeepImage":
+    """Merge deep images (one size, one set of channels; OIIO's
+    ImageBufAlgo::deep_merge, pairwise in order) into one canonical, tidy
+    deep image, returned and, given ``output``, written as a deep EXR. With
+    ``occlusion_cull``, samples behind a sample of alpha ≥ 1 are dropped."""
     from . import _imageio
     out = _check_out(output, "exr")
-    _imageio.deep_merge([os.fspath(p) for p in inputs], out, bool(occlusion_cull))
-    return out
+    items = [_source(x, _core.DeepImage, "deep_merge") for x in inputs]
+    if all(isinstance(x, str) for x in items):
+        merged = _imageio.deep_merge(items, bool(occlusion_cull))
+        labels = items
+    else:
+        images, labels = _deep_images(items, [f"input {i + 1}" for i in range(len(items))], True)
+        merged = _imageio.deep_merge(images, bool(occlusion_cull))
+    if out:
+        if not _imageio.is_tidy(merged):
+            raise Error(f"{out}: internal error: deep samples are not tidy")
+        o = _core.DeepExrOptions()
+        o.attributes = [("cumulo/comp", " ".join(["deep_merge"] + (["--occlusion-cull"] if occlusion_cull else [])
+                                                 + labels))]
+        _core.write_deep_exr(out, merged, o)
+    return merged
 
 
-def deep_holdout(source: PathLike, holdout: PathLike, output: PathLike) -> str:
-    """The flat image of ``source`` held out by ``holdout`` (Nuke's
-    DeepHoldout): source's samples composited front to back, each weighted by
-    the holdout's transmittance at its depth, so a cloud chunk can hold out
-    another. Written as a flat float EXR."""
+def deep_flatten_held_out(source: DeepInput, holdout: DeepInput,
+                          output: Optional[PathLike] = None) -> "_core.Image":
+    """The flat image of ``source`` seen through ``holdout``, like Nuke's
+    DeepHoldout: source's samples composited front to back, each weighted by
+    the holdout's transmittance at its depth. Any holdout sample holds out,
+    volumetrically (a cloud chunk holds out the one behind it), not only
+    opaque ones as in OIIO's deep_holdout, which returns a deep image.
+    Channels: source's without Z and ZBack, then Z. Returns it; writes a flat
+    float EXR to ``output`` when given."""
     from . import _imageio
     out = _check_out(output, "exr")
-    _imageio.deep_holdout(os.fspath(source), os.fspath(holdout), out)
-    return out
+    s = _source(source, _core.DeepImage, "deep_flatten_held_out")
+    h = _source(holdout, _core.DeepImage, "deep_flatten_held_out holdout")
+    if isinstance(s, str) and isinstance(h, str):
+        img = _imageio.deep_flatten_held_out(s, h)
+    else:
+        (s, h), _ = _deep_images([s, h], ["the source", "the holdout"], False)
+        img = _imageio.deep_flatten_held_out(s, h)
+    if out:
+        _write_exr(out, img)
+    return img
 
 
-def depth(input: PathLike, output: Optional[PathLike] = None, normalized: bool = False) -> "_core.Image":
-    """A depth map for defocus from a flat EXR's Z or a deep EXR (flattened
-    by OIIO). Channels Z, A (Z = 0 where A = 0); with ``normalized``, Y, A
-    where Y is the thesis's reversed normalized depth
+def depth(input: Union[FlatInput, "_core.DeepImage"], output: Optional[PathLike] = None,
+          normalized: bool = False) -> "_core.Image":
+    """A depth map for defocus from a flat image's Z or a deep image
+    (flattened by OIIO). Channels Z, A (Z = 0 where A = 0); with
+    ``normalized``, Y, A where Y is the thesis's reversed normalized depth
     ``(z_max − z) / (z_max − z_min)`` over the covered pixels (1 nearest,
-    0 farthest and where A = 0). The EXR records z_min, z_max in the
-    ``cumulo/depth_range`` attribute."""
+    0 farthest and where A = 0). The EXR written to ``output`` records z_min,
+    z_max in its ``cumulo/depth_range`` attribute."""
     from . import _imageio
     out = _check_out(output, "exr")
-    src = os.fspath(input)
+    src = input if isinstance(input, _core.DeepImage) else _source(input, _core.Image, "depth")
+    if isinstance(src, _core.DeepImage):
+        src = _imageio.deep_flatten(src)
     img = _imageio.depth(src, bool(normalized))
     if out:
         lo, hi = _imageio.depth_range(src)
-        o = _core.ExrOptions()
-        o.half = False
-        o.attributes = [("cumulo/depth_range", f"{lo:.9g} {hi:.9g}"),
-                        ("cumulo/depth", "normalized reversed (1 at z_min, 0 at z_max)" if normalized
-                         else "camera depth, 0 where A = 0")]
-        _core.write_exr(out, img, o)
+        _write_exr(out, img, [("cumulo/depth_range", f"{lo:.9g} {hi:.9g}"),
+                              ("cumulo/depth", "normalized reversed (1 at z_min, 0 at z_max)" if normalized
+                               else "camera depth, 0 where A = 0")])
     return img
 
 
 def read_deep(path: PathLike) -> "_core.DeepImage":
-    """A deep EXR as cumulo's DeepImage (display window, R, G, B, A, Z,
+    """A deep file as a canonical DeepImage (display window, R, G, B, A, Z,
     ZBack first, tidy, float)."""
     from . import _imageio
-    return _imageio.read_deep_exr(os.fspath(path))
+    return _imageio.read_deep(os.fspath(path))
+
+
+def read_flat(path: PathLike) -> "_core.Image":
+    """A flat file over its display window, float (no sRGB decoding; a deep
+    file is refused: flatten it with ``deep_flatten``)."""
+    from . import _imageio
+    return _imageio.read_flat(os.fspath(path))
+
+
+def tidy(image: "_core.DeepImage") -> "_core.DeepImage":
+    """``image`` canonical, as every deep operation takes its inputs: R, G,
+    B, A, Z, ZBack first, samples sorted front to back and not overlapping."""
+    from . import _imageio
+    return _imageio.tidy(image)
+
+
+def is_tidy(image: "_core.DeepImage") -> bool:
+    """Whether ``image`` is canonical (see ``tidy``)."""
+    from . import _imageio
+    return bool(_imageio.is_tidy(image))

@@ -15,6 +15,7 @@ merge gets it right.
 """
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -95,7 +96,7 @@ def test_unit_grades_reproduce_the_beauty(scenes):
     src = scenes["dir"] / "AB.exr"
     assert cp.light_passes(src) == ["fill", "key"]       # OIIO lists EXR channels sorted
     for grades in (None, {"key": (1, 1, 1), "fill": (1, 1, 1)}, ["key=1,1,1@1", "fill=@1"]):
-        img = cp.comp(src, grades)
+        img = cp.regrade(src, grades)
         assert list(img.channels) == ["R", "G", "B", "A", "fill.R", "fill.G", "fill.B",
                                       "key.R", "key.G", "key.B", "Z"]
         np.testing.assert_allclose(arr(img)[..., :4], r.array[..., :4], atol=1e-5)
@@ -107,16 +108,16 @@ def test_a_grade_scales_its_pass_linearly(scenes):
     src = scenes["dir"] / "AB.exr"
     key, fill = rn.light_pass(r, "key"), rn.light_pass(r, "fill")
     g = np.array([2.0, 0.5, 0.25]) * 1.5
-    img = cp.comp(src, [cp.Grade("key", (2.0, 0.5, 0.25), 1.5), "fill=0.3,0.4,0.8"])
+    img = cp.regrade(src, [cp.Grade("key", (2.0, 0.5, 0.25), 1.5), "fill=0.3,0.4,0.8"])
     want = key * g + fill * np.array([0.3, 0.4, 0.8])
     np.testing.assert_allclose(arr(img)[..., :3], want, atol=1e-5)
     np.testing.assert_array_equal(ch(img, "A"), r.array[..., 3])           # coverage unchanged
     np.testing.assert_allclose(arr(img)[..., [list(img.channels).index(f"key.{c}") for c in "RGB"]],
                                key * g, atol=1e-6)
     # Linear: doubling the intensity adds the graded pass once more.
-    img2 = cp.comp(src, {"key": ((2.0, 0.5, 0.25), 3.0), "fill": (0.3, 0.4, 0.8)})
+    img2 = cp.regrade(src, {"key": ((2.0, 0.5, 0.25), 3.0), "fill": (0.3, 0.4, 0.8)})
     np.testing.assert_allclose(arr(img2)[..., :3] - arr(img)[..., :3], key * g, atol=1e-5)
-    off = cp.comp(src, ["key=@0"])
+    off = cp.regrade(src, ["key=@0"])
     np.testing.assert_allclose(arr(off)[..., :3], fill, atol=1e-6)
 
 
@@ -129,7 +130,7 @@ def test_comp_over_a_plate(scenes, tmp_path):
     _imageio.write_png(str(tmp_path / "plate.png"), _core.Image(np.ascontiguousarray(plate_img), ["R", "G", "B"]),
                     (0.0, 0.0, 0.0))
     plate = _srgb_decode(np.round(_srgb_encode(_srgb_decode(v)) * 255) / 255)
-    img = cp.comp(scenes["dir"] / "AB.exr", None, plate=tmp_path / "plate.png", exr=tmp_path / "c.exr",
+    img = cp.regrade(scenes["dir"] / "AB.exr", None, plate=tmp_path / "plate.png", exr=tmp_path / "c.exr",
                   png=tmp_path / "c.png")
     a = r.array[..., 3:4]
     np.testing.assert_allclose(arr(img)[..., :3], r.array[..., :3] + (1 - a) * plate, atol=2e-5)
@@ -153,13 +154,13 @@ def test_rgb_packed_input(scenes, tmp_path):
     o.half = False
     _core.write_exr(str(tmp_path / "packed.exr"), packed, o)
     assert cp.light_passes(tmp_path / "packed.exr") == []
-    img = cp.comp(tmp_path / "packed.exr", ["R=1,0.9,0.6", "G=0.3,0.4,0.8@2", "B=@0"])
+    img = cp.regrade(tmp_path / "packed.exr", ["R=1,0.9,0.6", "G=0.3,0.4,0.8@2", "B=@0"])
     p = arr(packed)
     want = p[..., 0:1] * [1, 0.9, 0.6] + p[..., 1:2] * np.array([0.3, 0.4, 0.8]) * 2
     assert list(img.channels) == ["R", "G", "B", "A"]
     np.testing.assert_allclose(arr(img)[..., :3], want, atol=1e-5)
     with pytest.raises(_core.InputError, match="RGB-packed"):
-        cp.comp(tmp_path / "packed.exr", ["key=1,1,1"])
+        cp.regrade(tmp_path / "packed.exr", ["key=1,1,1"])
 
 
 @pytest.mark.parametrize("text, want", [
@@ -268,14 +269,14 @@ def test_holdout_removes_the_chunk_behind(scenes, tmp_path):
     # An opaque plane between B's front lobe and cloud A.
     z = 0.5 * (zf[:, 5].max() + za[:, 4].min())
     plane = _opaque_plane(tmp_path / "plane.deep.exr", z=z)
-    cp.deep_holdout(d / "AB.deep.exr", plane, tmp_path / "h.exr")
+    cp.deep_flatten_held_out(d / "AB.deep.exr", plane, tmp_path / "h.exr")
     got, ch = _flat(tmp_path / "h.exr")
     assert ch[:4] == ["R", "G", "B", "A"] and "ZBack" not in ch and ch[-1] == "Z"
     ref = scenes["F"].array[..., :4]                                # the front lobe alone
     assert np.abs(got[..., :4] - ref).mean() <= 0.01 * ref[..., :3].mean()
     # A plane in front of everything, over the left half only: that half goes.
     half = _opaque_plane(tmp_path / "half.deep.exr", z=1.0, columns=slice(0, W // 2))
-    cp.deep_holdout(d / "AB.deep.exr", half, tmp_path / "l.exr")
+    cp.deep_flatten_held_out(d / "AB.deep.exr", half, tmp_path / "l.exr")
     left, _ = _flat(tmp_path / "l.exr")
     full = arr(cp.deep_flatten(d / "AB.deep.exr"))
     assert np.all(left[:, : W // 2, :4] == 0)
@@ -290,7 +291,7 @@ def test_a_cloud_holds_out_the_cloud_behind(scenes, tmp_path):
     front, back = d / "F.deep.exr", d / "A.deep.exr"
     zf, za = np.asarray(cp.read_deep(front).samples), np.asarray(cp.read_deep(back).samples)
     assert zf[:, 5].max() < za[:, 4].min()  # F entirely in front of A
-    cp.deep_holdout(back, front, tmp_path / "held.exr")
+    cp.deep_flatten_held_out(back, front, tmp_path / "held.exr")
     held, _ = _flat(tmp_path / "held.exr")
     cp.deep_merge([front, back], tmp_path / "m.deep.exr")
     merged = arr(cp.deep_flatten(tmp_path / "m.deep.exr"))[..., :4]
@@ -330,6 +331,123 @@ def test_depth_from_flat_and_deep(scenes, tmp_path):
     assert np.all(zd[flat_a == 0] == 0)
     assert np.all((zd[flat_a > 0] > 5.0) & (zd[flat_a > 0] < 8.0))
     assert (flat_a > 0).sum() == covered.sum()
+
+
+# ---- images in memory: a render merged, held out, flattened without a file -----------
+
+
+def _same_deep(a, b):
+    assert list(a.channels) == list(b.channels) and (a.width, a.height) == (b.width, b.height)
+    np.testing.assert_array_equal(np.asarray(a.counts), np.asarray(b.counts))
+    np.testing.assert_array_equal(np.asarray(a.samples), np.asarray(b.samples))
+
+
+def _empty_deep(like):
+    return _imageio.make_deep_image(list(like.channels), np.zeros((like.height, like.width), np.uint32),
+                                    np.zeros((0, len(like.channels)), np.float32))
+
+
+def test_flatten_of_an_in_memory_render_is_the_flat_render(scenes):
+    r = scenes["AB"]
+    assert isinstance(r.deep, _core.DeepImage) and cp.is_tidy(r.deep)     # the renderer's output is canonical
+    img = cp.deep_flatten(r.deep)
+    assert list(img.channels) == ["R", "G", "B", "A", "Z"]
+    np.testing.assert_allclose(arr(img)[..., :4], r.array[..., :4], atol=1e-5)
+    # ...and is what flattening its file gives (a float EXR: the same samples).
+    np.testing.assert_array_equal(arr(img), arr(cp.deep_flatten(scenes["dir"] / "AB.deep.exr")))
+
+
+def test_merge_in_memory_without_touching_disk(scenes, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    merged = cp.deep_merge([scenes["A"].deep, scenes["B"].deep])
+    assert listing(tmp_path) == []
+    assert cp.is_tidy(merged)
+    d = scenes["dir"]
+    _same_deep(merged, cp.deep_merge([d / "A.deep.exr", d / "B.deep.exr"]))
+    ref = scenes["AB"].array[..., :4]
+    assert np.abs(arr(cp.deep_flatten(merged))[..., :4] - ref).mean() <= 0.01 * ref[..., :3].mean()
+    # Images and files mixed; written when asked.
+    out = tmp_path / "m.deep.exr"
+    mixed = cp.deep_merge([scenes["A"].deep, d / "B.deep.exr"], out)
+    _same_deep(mixed, merged)
+    _same_deep(cp.read_deep(out), merged)
+    assert b"deep_merge input 1 " + str(d / "B.deep.exr").encode() in out.read_bytes()
+
+
+def test_merge_with_an_empty_deep_image_is_identity(scenes):
+    a = scenes["A"].deep
+    assert a.sample_count > 1000
+    _same_deep(cp.deep_merge([a, _empty_deep(a)]), a)
+    _same_deep(cp.deep_merge([_empty_deep(a), a]), a)
+
+
+def test_held_out_in_memory(scenes):
+    d = scenes["dir"]
+    held = cp.deep_flatten_held_out(scenes["A"].deep, scenes["F"].deep)
+    np.testing.assert_array_equal(arr(held), arr(cp.deep_flatten_held_out(d / "A.deep.exr", d / "F.deep.exr")))
+    np.testing.assert_array_equal(arr(held), arr(cp.deep_flatten_held_out(scenes["A"].deep, d / "F.deep.exr")))
+    # flatten(merge(F, A)) = flatten(F) + A held out by F, all in memory.
+    F, A = scenes["F"].deep, scenes["A"].deep
+    parts = arr(cp.deep_flatten(F))[..., :4] + arr(held)[..., :4]
+    np.testing.assert_allclose(parts, arr(cp.deep_flatten(cp.deep_merge([F, A])))[..., :4], rtol=1e-4, atol=2e-5)
+
+
+def test_tidy_in_memory():
+    """Unsorted, overlapping samples with the channels out of order and no
+    ZBack's case: every operation tidies its in-memory inputs as it does files'."""
+    counts = np.array([[2, 0]], np.uint32)
+    # A, Z, zback, B, G, R: [2, 4] before [1, 3] (unsorted, overlapping)
+    samples = np.array([[0.5, 2, 4, 0.1, 0.2, 0.3], [0.4, 1, 3, 0.2, 0.2, 0.2]], np.float32)
+    messy = _imageio.make_deep_image(["A", "Z", "zback", "B", "G", "R"], counts, samples)
+    assert not cp.is_tidy(messy)
+    t = cp.tidy(messy)
+    assert list(t.channels) == DEEP6 and cp.is_tidy(t)
+    assert np.asarray(t.counts)[0, 0] == 3                          # [1, 2] [2, 3] [3, 4]
+    np.testing.assert_array_equal(np.asarray(t.samples)[:, 4], [1, 2, 3])
+    np.testing.assert_array_equal(arr(cp.deep_flatten(messy)), arr(cp.deep_flatten(t)))
+    _same_deep(cp.deep_merge([messy, _empty_deep(t)]), t)
+
+
+def test_regrade_and_depth_in_memory(scenes, tmp_path):
+    r, src = scenes["AB"], scenes["dir"] / "AB.exr"
+    grades = ["key=2,0.5,0.25@1.5", "fill=0.3,0.4,0.8"]
+    mem, fil = cp.regrade(r.image, grades), cp.regrade(src, grades)
+    assert sorted(mem.channels) == sorted(fil.channels)
+    for c in fil.channels:                              # the file lists its passes sorted; the render does not
+        np.testing.assert_array_equal(ch(mem, c), ch(fil, c), err_msg=c)
+    np.testing.assert_array_equal(arr(cp.regrade(cp.read_flat(src), grades)), arr(fil))
+    with pytest.raises(_core.InputError, match="AB.deep.exr: is a deep image"):
+        cp.read_flat(scenes["dir"] / "AB.deep.exr")
+    plate = _core.Image(np.full((5, 7, 3), 0.2, np.float32), ["R", "G", "B"])
+    over = cp.regrade(r.image, grades, plate=plate)
+    a = r.array[..., 3:4]
+    np.testing.assert_allclose(arr(over)[..., :3], arr(mem)[..., :3] + (1 - a) * 0.2, atol=1e-6)
+    np.testing.assert_array_equal(arr(cp.regrade(src, grades, plate=plate))[..., :4], arr(over)[..., :4])
+    # depth of the flat render, of its deep samples (flattened), as of their files
+    np.testing.assert_array_equal(arr(cp.depth(r.image)), arr(cp.depth(src)))
+    np.testing.assert_array_equal(arr(cp.depth(r.deep, normalized=True)),
+                                  arr(cp.depth(scenes["dir"] / "AB.deep.exr", normalized=True)))
+    assert cp.light_passes(r.image) == ["key", "fill"]
+
+
+def test_in_memory_errors(scenes, bad_inputs):
+    A = scenes["A"].deep
+    with pytest.raises(_core.InputError, match="^no light pass named 'rim'"):
+        cp.regrade(scenes["A"].image, ["rim=1,1,1"])
+    plate = _core.Image(np.zeros((2, 2, 3), np.float32), ["R", "G", "B"])
+    src = scenes["dir"] / "A.exr"
+    with pytest.raises(_core.InputError, match="^" + re.escape(f"{src}: no light pass named 'rim'")):
+        cp.regrade(src, ["rim=1,1,1"], plate=plate)                 # a file with an image: still named
+    small = bad_inputs / "small.deep.exr"
+    want = f"input 1 and {small} have different resolutions: 96x64 and 10x10"
+    with pytest.raises(_core.InputError, match="^" + re.escape(want)):
+        cp.deep_merge([A, small])
+    with pytest.raises(_core.InputError, match="^input 1 and input 2 have different channels"):
+        cp.deep_merge([A, cp.read_deep(bad_inputs / "perlight.deep.exr")])
+    with pytest.raises(_core.InputError, match="^the source and the holdout have different resolutions"):
+        cp.deep_flatten_held_out(A, cp.read_deep(small))
+    with pytest.raises(TypeError, match="deep_flatten: expected a path or a cumulo DeepImage, got Image"):
+        cp.deep_flatten(scenes["A"].image)
 
 
 # ---- real files ----------------------------------------------------------------------
@@ -439,6 +557,10 @@ def test_help_documents_the_syntax(cli):
     h = cli("deep", "--help").stdout
     for op in ("flatten", "merge", "holdout", "depth", "--occlusion-cull", "--normalized"):
         assert op in h
+    # holdout writes a flat image, and any sample holds out (not only opaque ones)
+    h = " ".join(cli("deep", "holdout", "--help").stdout.split())
+    assert "flat EXR output" in h and "deep EXR output" not in h and "opaque samples" not in h
+    assert "Every HOLDOUT sample holds out, volumetrically, not only opaque ones" in h
 
 
 def test_cli_comp_and_deep_write_outputs(cli, scenes, tmp_path):

@@ -50,7 +50,7 @@ def _color(text: str):
 
 def run(args) -> int:
     grades = [cp.parse_grade(g) for g in args.grades]
-    cp.comp(args.input, grades, plate=args.plate, exr=args.output, png=args.png,
+    cp.regrade(args.input, grades, plate=args.plate, exr=args.output, png=args.png,
             background=_color(args.background))
     print(f"wrote {args.output}")
     if args.png:

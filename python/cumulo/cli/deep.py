@@ -7,7 +7,8 @@ from .. import InputError
 from .. import comp as cp
 
 HELP = """\
-Deep EXR compositing on OpenImageIO.
+Deep EXR compositing on OpenImageIO (the cumulo.comp functions of the same
+names: deep_flatten, deep_merge, deep_flatten_held_out, depth).
 
   cumulo deep flatten IN.exr OUT.exr [--png OUT.png]
   cumulo deep merge A.exr B.exr [C.exr ...] -o OUT.exr [--occlusion-cull]
@@ -16,10 +17,12 @@ Deep EXR compositing on OpenImageIO.
 
 Images are taken over their display window. Deep inputs are read as
 R, G, B, A, Z, ZBack first (no ZBack: ZBack = Z; no R, G, B: black) and
-tidied; deep outputs are written with deepImageState = TIDY. merge needs the
-same display window and channels in every input. holdout writes the flat image
-of SRC seen through HOLDOUT: each SRC sample weighted by HOLDOUT's
-transmittance at its depth (volumetric, like Nuke's DeepHoldout).
+tidied; deep outputs are written with deepImageState = TIDY. merge writes a
+deep EXR and needs the same display window and channels in every input.
+holdout writes a *flat* EXR: SRC seen through HOLDOUT, each SRC sample
+weighted by HOLDOUT's transmittance at its depth, so every HOLDOUT sample,
+not only opaque ones, holds out volumetrically (like Nuke's DeepHoldout;
+cumulo.comp.deep_flatten_held_out).
 depth takes a flat EXR's Z or a deep EXR's flattened Z and writes Z, A
 (Z = 0 where A = 0), or with --normalized Y, A: Y = (zmax - z) / (zmax - zmin),
 1 at the nearest covered depth, 0 at the farthest and where A = 0.
@@ -46,10 +49,13 @@ def add_parser(sub):
     m.set_defaults(run=run_merge)
 
     h = ops.add_parser("holdout",
-                       help="the flat image of SRC held out by HOLDOUT (volumetric, like Nuke's DeepHoldout)")
-    h.add_argument("source", help="deep EXR to hold out")
-    h.add_argument("holdout", help="deep EXR whose opaque samples hold it out")
-    h.add_argument("-o", "--output", required=True, help="deep EXR output")
+                       help="flat EXR of SRC held out by HOLDOUT (volumetric, like Nuke's DeepHoldout)",
+                       description="Writes the flat image of SRC seen through HOLDOUT: each SRC sample weighted "
+                                   "by HOLDOUT's transmittance at its depth. Every HOLDOUT sample holds out, "
+                                   "volumetrically, not only opaque ones (cumulo.comp.deep_flatten_held_out).")
+    h.add_argument("source", metavar="SRC", help="deep EXR to hold out")
+    h.add_argument("holdout", metavar="HOLDOUT", help="deep EXR whose samples (any alpha) hold it out")
+    h.add_argument("-o", "--output", required=True, help="flat EXR output (float)")
     h.set_defaults(run=run_holdout)
 
     d = ops.add_parser("depth", help="depth map for defocus from a flat or deep EXR")
@@ -76,12 +82,14 @@ def run_flatten(args) -> int:
 def run_merge(args) -> int:
     if len(args.inputs) < 2:
         raise InputError(f"deep merge needs at least two inputs, got {len(args.inputs)}")
-    print(f"wrote {cp.deep_merge(args.inputs, args.output, occlusion_cull=args.occlusion_cull)}")
+    cp.deep_merge(args.inputs, args.output, occlusion_cull=args.occlusion_cull)
+    print(f"wrote {args.output}")
     return 0
 
 
 def run_holdout(args) -> int:
-    print(f"wrote {cp.deep_holdout(args.source, args.holdout, args.output)}")
+    cp.deep_flatten_held_out(args.source, args.holdout, args.output)
+    print(f"wrote {args.output}")
     return 0
 
 

@@ -1,6 +1,6 @@
 /// @file oiio_message.h
 /// @brief Private: an OpenImageIO error as one line of text, for the
-///        errors of image_io.cpp and compositing.cpp (the CLI prints one line).
+///        errors of image_io.cpp and of src/cumulo/comp/ (the CLI prints one line).
 #pragma once
 #include <OpenImageIO/imageio.h>
 
