@@ -53,6 +53,7 @@ add_library(cumulo_core STATIC
   src/cumulo/render/camera.cpp
   src/cumulo/render/bricks.cpp
   src/cumulo/render/volume.cpp
+  src/cumulo/render/phase_function.cpp
   src/cumulo/render/renderer.cpp
 )
 target_include_directories(cumulo_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

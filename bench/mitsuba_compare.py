@@ -173,8 +173,12 @@ def cumulo_camera(pos, aim, w: int, h: int, hfov: float = HFOV):
 
 
 def render_cumulo(rho: np.ndarray, vs: float, res: Tuple[int, int], K: float, steps: Sequence[float],
-                  dsm_step: float = 1.0, frustum_res: int = 256, ss: int = 1, g: float = 0.0) -> Dict:
-    """cumulo at each march step (in voxels). Returns the volume/DSM times and,
+                  dsm_step: float = 1.0, frustum_res: int = 256, ss: int = 1, g: float = 0.0,
+                  phase: Optional[Dict] = None, light=None) -> Dict:
+    """cumulo at each march step (in voxels). ``phase``: render settings of
+    the phase function (e.g. {"phase": "mie", "droplet_um": 20}), else HG g.
+    ``light``: the light's travel direction (default LIGHT_DIR); the light is
+    a point in the sky (angle 0) like Mitsuba's directional emitter. Returns the volume/DSM times and,
     per step, the linear RGB (H, W, 3), alpha (H, W) and render seconds. With
     ss > 1 the frame is rendered ss times larger and box-filtered down (the
     pixel-area average Mitsuba computes)."""
@@ -186,7 +190,9 @@ def render_cumulo(rho: np.ndarray, vs: float, res: Tuple[int, int], K: float, st
     L = _core.LightDesc()
     L.name = "key"
     L.type = "distant"
-    L.direction = tuple(float(v) for v in light_dir())
+    ldir = light_dir() if light is None else np.asarray(light, dtype=np.float64) / np.linalg.norm(light)
+    L.direction = tuple(float(v) for v in ldir)
+    L.angle = 0.0
     L.color = (1.0, 1.0, 1.0)
     L.intensity = 1.0
     L.shadow = "frustum"
@@ -205,6 +211,8 @@ def render_cumulo(rho: np.ndarray, vs: float, res: Tuple[int, int], K: float, st
         s.K = float(K)
         s.step = float(step)
         s.phase_g = float(g)
+        for k, v in (phase or {}).items():
+            setattr(s, k, v)
         t0 = time.perf_counter()
         img, stats, _ = _core.render(vol, cam, [_core.RenderLight(L, dsm, None)], s)
         secs = time.perf_counter() - t0
@@ -224,8 +232,37 @@ def render_cumulo(rho: np.ndarray, vs: float, res: Tuple[int, int], K: float, st
 # Mitsuba
 # --------------------------------------------------------------------------
 
+def mitsuba_phase(phase: Dict) -> Dict:
+    """Mitsuba's phase plugin for cumulo's phase settings (the names of
+    cumulo.render.RenderSettings): ``hg``; ``dual`` as a ``blendphase`` of two
+    ``hg`` (weight = the second's, phase_w); ``mie`` (Jendersie & d'Eon) as a
+    ``blendphase`` of ``hg`` (g_HG) and a ``tabphase`` holding the Draine lobe
+    on a regular grid of cos θ."""
+    from cumulo import _core
+    kind = phase.get("phase", "hg")
+    g = float(phase.get("phase_g", 0.0))
+    if kind == "isotropic" or (kind == "hg" and g == 0.0):
+        return {"type": "isotropic"}
+    if kind == "hg":
+        return {"type": "hg", "g": g}
+    if kind == "dual":
+        return {"type": "blendphase", "weight": float(phase.get("phase_w", 0.3)),
+                "phase1": {"type": "hg", "g": g}, "phase2": {"type": "hg", "g": float(phase.get("phase_g2", -0.4))}}
+    if kind == "mie":
+        g_hg, g_d, alpha, w_d = _core.mie_fit(float(phase.get("droplet_um", 20.0)))
+        mu = np.linspace(-1.0, 1.0, 4001)
+        hg = (1 - g_d ** 2) / (1 + g_d ** 2 - 2 * g_d * mu) ** 1.5
+        draine = hg * (1 + alpha * mu ** 2) / (1 + alpha * (1 + 2 * g_d ** 2) / 3)
+        # tabphase's cos θ runs as hg's (checked: a tabphase of HG(0.7) in
+        # this order renders as hg with g = 0.7, front- and back-lit).
+        return {"type": "blendphase", "weight": float(w_d), "phase1": {"type": "hg", "g": float(g_hg)},
+                "phase2": {"type": "tabphase", "values": ", ".join(f"{v:.8g}" for v in draine)}}
+    raise ValueError(f"phase {kind!r}")
+
+
 def mitsuba_scene(mi, rho: np.ndarray, vs: float, res: Tuple[int, int], K: float, max_depth: int = 2,
-                  g: float = 0.0, origin=None, camera=None, light=None, light_color=(1.0, 1.0, 1.0)):
+                  g: float = 0.0, origin=None, camera=None, light=None, light_color=(1.0, 1.0, 1.0),
+                  phase: Optional[Dict] = None):
     """The same scene in Mitsuba: a null-BSDF cube holding a heterogeneous
     medium whose cell-centred grid covers cumulo's voxels exactly. g != 0:
     Henyey–Greenstein phase (g > 0 forward in both renderers). By default
@@ -249,7 +286,7 @@ def mitsuba_scene(mi, rho: np.ndarray, vs: float, res: Tuple[int, int], K: float
         "sigma_t": {"type": "gridvolume", "grid": mi.VolumeGrid(data), "filter_type": "trilinear",
                     "to_world": grid_to_world},
         "scale": float(K),
-        "phase": {"type": "isotropic"} if g == 0.0 else {"type": "hg", "g": float(g)},
+        "phase": mitsuba_phase(phase if phase is not None else {"phase": "hg", "phase_g": g}),
     }
     return mi.load_dict({
         "type": "scene",
@@ -425,16 +462,16 @@ def write_images(out_dir: Path, tag: str, cum_rgb: np.ndarray, alpha: np.ndarray
 # --------------------------------------------------------------------------
 
 def run(res=(160, 100), n=64, spp=4096, passes=8, K=4.0, steps=(1.0, 0.25), dsm_step=1.0,
-        frustum_res=256, ss=1, variant=None, max_depth=2, seed=0, g=0.0) -> Dict:
+        frustum_res=256, ss=1, variant=None, max_depth=2, seed=0, g=0.0, phase=None, light=None) -> Dict:
     """Renders both and compares; returns every number (no printing)."""
     mi, variant = setup_mitsuba(variant)
     rho, vs = make_density(n)
     t0 = time.perf_counter()
-    scene = mitsuba_scene(mi, rho, vs, res, K, max_depth, g)
+    scene = mitsuba_scene(mi, rho, vs, res, K, max_depth, g, light=light, phase=phase)
     t_load = time.perf_counter() - t0
     ray_err = camera_ray_mismatch(mi, scene, rho, vs, res)
     mits = render_mitsuba(mi, scene, spp, passes, seed)
-    cum = render_cumulo(rho, vs, res, K, steps, dsm_step, frustum_res, ss, g)
+    cum = render_cumulo(rho, vs, res, K, steps, dsm_step, frustum_res, ss, g, phase, light)
     results = []
     for st in cum["steps"]:
         cmp = compare(st["rgb"], st["alpha"], mits["passes"])
@@ -444,7 +481,9 @@ def run(res=(160, 100), n=64, spp=4096, passes=8, K=4.0, steps=(1.0, 0.25), dsm_
         "settings": {"res": list(res), "n": n, "voxel_size": vs, "spp": mits["spp"], "passes": passes,
                      "K": K, "tau_mid": optical_depth_mid(rho, vs, K), "dsm_step": dsm_step,
                      "frustum_res": frustum_res, "ss": ss, "variant": variant, "max_depth": max_depth, "g": g,
-                     "light_dir": light_dir().tolist(), "hfov": HFOV,
+                     "phase": phase,
+                     "light_dir": (light_dir() if light is None else np.asarray(light, float)).tolist(),
+                     "hfov": HFOV,
                      "llvm": os.environ.get("DRJIT_LIBLLVM_PATH", "")},
         "camera_ray_mismatch_deg": ray_err,
         "mitsuba": {"load_s": t_load, "pass_s": mits["seconds"], "total_s": float(sum(mits["seconds"]))},

@@ -1,6 +1,7 @@
 """Renders the gallery of image kinds into out/gallery/ (run after `make demo`):
-each light pass alone, the thesis's RGB-packed image, a gobo shadow, and the
-Houdini smoke of ../shared/data/vdb/gaffer_smoke.vdb.
+each light pass alone, the thesis's RGB-packed image, a gobo shadow, the
+Houdini smoke of ../shared/data/vdb/gaffer_smoke.vdb, and the phase functions
+side by side (phases_backlit.png: isotropic, hg, dual, mie).
 
     .venv/bin/python examples/gallery.py [--width 640]
 """
@@ -16,14 +17,14 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, ROOT)
 
-from cumulo import _core  # noqa: E402
+from cumulo import _core, _imageio  # noqa: E402
 from cumulo import render as rn  # noqa: E402
 from cumulo.cli.demo import demo_scene  # noqa: E402
 
 
 def save_rgb(path, rgb, alpha):
     img = _core.Image(np.ascontiguousarray(np.dstack([rgb, alpha]).astype(np.float32)), ["R", "G", "B", "A"])
-    _core.write_png(path, img, (0.0, 0.0, 0.0))
+    _imageio.write_png(path, img, (0.0, 0.0, 0.0))
 
 
 def fish_gobo(path, w=512, h=512):
@@ -59,7 +60,7 @@ def main() -> int:
     for L in white.lights:
         L.color = (1.0, 1.0, 1.0)
     packed = rn.rgb_pack(rn.render(white), ("rim", "key", "fill"))
-    _core.write_png(os.path.join(a.out, "rgb_pack.png"), packed, (0.0, 0.0, 0.0))
+    _imageio.write_png(os.path.join(a.out, "rgb_pack.png"), packed, (0.0, 0.0, 0.0))
     # 2. a gobo on the key light: a fish shadow across the top of the cloud
     gobo = os.path.join(a.out, "fish_gobo.exr")
     fish_gobo(gobo)
@@ -76,6 +77,20 @@ def main() -> int:
                              rn.Light("fill", direction=(0.7, -0.1, -0.7), color=(0.5, 0.6, 0.9), intensity=0.3)],
                      settings=rn.RenderSettings(K=0.6, background=(0.05, 0.05, 0.07)))
     rn.write_outputs(rn.render(smoke), png=os.path.join(a.out, "gaffer_smoke.png"))
+    # 4. phase functions, the demo cloud back-lit by a low sun (single
+    # scattering): isotropic | hg 0.8 over dual 0.8/-0.4/0.3 | mie 20 um
+    sun = rn.Light("sun", direction=(-0.25, -0.12, 1.0), color=(1.0, 0.92, 0.8), intensity=1.0)
+    tiles = []
+    for ph in (dict(phase="isotropic"), dict(phase="hg", phase_g=0.8),
+               dict(phase="dual", phase_g=0.8, phase_g2=-0.4, phase_w=0.3), dict(phase="mie", droplet_um=20.0)):
+        sc = rn.Scene(volume=vdb, camera=rn.Camera(position=(0, 3.5, 24), aim=(0, 2.2, 0), fov=40, width=w // 2,
+                                                   height=h // 2),
+                      lights=[sun], settings=rn.RenderSettings(K=8.0, **ph))
+        r = rn.render(sc)
+        ch = r.channels
+        tiles.append(r.array[..., [ch.index("R"), ch.index("G"), ch.index("B"), ch.index("A")]])
+    grid = np.vstack([np.hstack(tiles[:2]), np.hstack(tiles[2:])])
+    save_rgb(os.path.join(a.out, "phases_backlit.png"), grid[..., :3], grid[..., 3])
     for f in sorted(os.listdir(a.out)):
         print(os.path.join(a.out, f))
     return 0

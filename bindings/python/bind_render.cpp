@@ -18,6 +18,8 @@
 #include <condition_variable>
 #include <cstring>
 #include <mutex>
+#include <cmath>
+#include <limits>
 #include <optional>
 #include <thread>
 
@@ -61,6 +63,15 @@ light::Decay decay(const std::string& s)
     if (s == "quadratic") return light::Decay::Quadratic;
     throw InputError("decay '" + s + "' (use none, linear or quadratic)");
 }
+/// A light's own phase field: None (NaN in C++) takes the render's.
+std::optional<double> own(double v) { return std::isnan(v) ? std::nullopt : std::optional<double>(v); }
+double own_or_nan(std::optional<double> v) { return v ? *v : std::numeric_limits<double>::quiet_NaN(); }
+
+#define OWNPROP(field)                                                                                                 \
+    def_prop_rw(                                                                                                       \
+        #field, [](const light::LightDesc& l) { return own(l.field); },                                                \
+        [](light::LightDesc& l, std::optional<double> v) { l.field = own_or_nan(v); }, "None: the render's " #field)
+
 light::GoboChannel gobo_channel(const std::string& s)
 {
     if (s == "alpha") return light::GoboChannel::Alpha;
@@ -143,6 +154,21 @@ void bind_render(nb::module_& m)
         .def_prop_rw(
             "gobo_channel", [](const light::LightDesc& l) { return std::string(light::to_string(l.gobo_channel)); },
             [](light::LightDesc& l, const std::string& s) { l.gobo_channel = gobo_channel(s); })
+        .def_rw("angle", &light::LightDesc::angle)
+        .def_prop_rw(
+            "phase",
+            [](const light::LightDesc& l) {
+                return l.phase == render::PhaseKind::Inherit ? std::nullopt
+                                                             : std::optional<std::string>(render::to_string(l.phase));
+            },
+            [](light::LightDesc& l, std::optional<std::string> s) {
+                l.phase = s ? render::phase_kind(*s) : render::PhaseKind::Inherit;
+            },
+            "None: the render's phase")
+        .OWNPROP(phase_g)
+        .OWNPROP(phase_g2)
+        .OWNPROP(phase_w)
+        .OWNPROP(droplet_um)
         .V3PROP(light::LightDesc, gobo_point)
         .V3PROP(light::LightDesc, gobo_normal)
         .V3PROP(light::LightDesc, gobo_up)
@@ -154,6 +180,24 @@ void bind_render(nb::module_& m)
                 l.gobo_size[1] = s[1];
             });
     m.def("validate_light", &render::validate_light, arg("light"));
+    m.def("validate_settings", &render::validate_settings, arg("settings"));
+    m.def(
+        "mie_fit",
+        [](double d) {
+            const render::MieFit f = render::mie_fit(d);
+            return std::array<double, 4>{f.g_hg, f.g_d, f.alpha, f.w_d};
+        },
+        arg("droplet_um"), "Jendersie & d'Eon's (g_HG, g_D, alpha, w_D) for droplet diameter d (um).");
+    m.def(
+        "phase_table",
+        [](const render::RenderSettings& S, const light::LightDesc& L) {
+            // The table the light's scattering reads (phase averaged over its disc).
+            const render::PhaseDesc p = render::light_phase(L, S);
+            render::validate_phase(p, "phase");
+            return render::phase_table(p, L.type == light::LightType::Distant ? L.angle : 0.0);
+        },
+        arg("settings"), arg("light"),
+        "The light's phase table (kernels/phase.h): p*4pi at s = i/(N-1), s = ((1 - cos theta)/2)^(1/4).");
     m.def(
         "check_light_placement",
         [](const render::Volume& v, const light::LightDesc& l) {
@@ -176,7 +220,16 @@ void bind_render(nb::module_& m)
         .def_rw("density_scale", &render::RenderSettings::density_scale)
         .def_rw("cutoff", &render::RenderSettings::cutoff)
         .V3PROP(render::RenderSettings, color)
+        .def_prop_rw(
+            "phase", [](const render::RenderSettings& r) { return std::string(render::to_string(r.phase)); },
+            [](render::RenderSettings& r, const std::string& s) {
+                r.phase = render::phase_kind(s);
+                if (r.phase == render::PhaseKind::Inherit) throw InputError("phase 'inherit' is for lights");
+            })
         .def_rw("phase_g", &render::RenderSettings::phase_g)
+        .def_rw("phase_g2", &render::RenderSettings::phase_g2)
+        .def_rw("phase_w", &render::RenderSettings::phase_w)
+        .def_rw("droplet_um", &render::RenderSettings::droplet_um)
         .def_rw("deep_per_light", &render::RenderSettings::deep_per_light)
         .def_rw("deep_max_alpha", &render::RenderSettings::deep_max_alpha)
         .def_rw("deep_max_steps", &render::RenderSettings::deep_max_steps)

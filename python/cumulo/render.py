@@ -13,7 +13,9 @@ Conventions: world right-handed, Y up; the camera looks down its −Z; a
 distant light's ``direction`` is the way its light travels. Radiance follows
 thesis eqs. 3.5–3.10: per step ``ΔT = exp(−K ρ Δs)``,
 ``L += T (1 − ΔT) Σ_l I_l C_l C^S p(θ) exp(−K_dsm,l DSM_l)``, with the phase
-p = 1 (isotropic, the thesis) unless ``phase_g`` ≠ 0 (Henyey–Greenstein × 4π).
+p × 4π of ``phase`` (``hg`` with ``phase_g`` = 0, the default, is isotropic:
+the thesis; ``dual``, ``mie``: cloud phases), averaged over a distant light's
+disc (``angle``).
 EXR channels: ``R G B A`` (premultiplied), ``<light>.R/G/B`` per light (they
 sum to the beauty) and ``Z``: the opacity-weighted mean camera depth
 ``Σ w_i z_i / Σ w_i`` with ``w_i = T_i (1 − ΔT_i)``, 0 where ``A = 0``.
@@ -78,6 +80,13 @@ class Light:
     gobo_normal: Vec3 = (0.0, 1.0, 0.0)
     gobo_up: Vec3 = (0.0, 0.0, -1.0)
     gobo_size: Tuple[float, float] = (10.0, 10.0)
+    angle: float = 0.53               # distant: angular diameter, degrees (the sun's); the phase is averaged over it
+    # The phase its scattering sees; None: the render's (RenderSettings.phase ...).
+    phase: Optional[str] = None       # isotropic | hg | dual | mie
+    phase_g: Optional[float] = None
+    phase_g2: Optional[float] = None
+    phase_w: Optional[float] = None
+    droplet_um: Optional[float] = None
 
 
 @dataclasses.dataclass
@@ -88,7 +97,14 @@ class RenderSettings:
     density_scale: float = 1.0
     cutoff: float = 1e-3
     color: Vec3 = (1.0, 1.0, 1.0)     # material colour C^S
+    # The phase function (docs/rendering.md): hg with g = 0 is isotropic,
+    # the thesis's model; dual = (1 - w) HG(g) + w HG(g2); mie: water
+    # droplets of droplet_um (Jendersie & d'Eon 2023, 5-50 um).
+    phase: str = "hg"                 # isotropic | hg | dual | mie
     phase_g: float = 0.0
+    phase_g2: float = -0.4
+    phase_w: float = 0.3
+    droplet_um: float = 20.0
     seed: int = 1
     jitter: bool = True
     dsm_step: float = 1.0             # DSM accumulation step, density voxels
@@ -306,6 +322,8 @@ def render(scene: Scene, progress: Optional[Callable[[int, int], None]] = None,
         raise InputError(f"{where}: {e}") from None
     cam = to_core(scene.camera)
     _core.validate_camera(cam)
+    rs = to_core(s)
+    _core.validate_settings(rs)
     opts = _core.DsmOptions()
     opts.dsm_step = float(s.dsm_step)
     opts.dsm_cache = os.fspath(s.dsm_cache) if s.dsm_cache else ""
@@ -335,7 +353,6 @@ def render(scene: Scene, progress: Optional[Callable[[int, int], None]] = None,
             note(f"light '{L.name}': {L.shadow} DSM {how} in {dsm.seconds:.2f} s "
                  f"({dsm.grid.active_voxel_count:,} voxels{', ' + dsm.cache_path if dsm.cache_path else ''})")
         core_lights.append(_core.RenderLight(desc, dsm, gobo))
-    rs = to_core(s)
     image, stats, deep = _core.render(vol, cam, core_lights, rs, progress, bool(want_deep or scene.deep))
     note(f"rendered {cam.width}x{cam.height} in {stats.seconds:.2f} s on {stats.threads} threads: "
          f"{stats.density_lookups:,} density + {stats.dsm_lookups:,} DSM lookups "
@@ -456,10 +473,14 @@ LIGHT_ATTRS = {"name": xmlset.str_attr(), "type": xmlset.choice_attr("distant", 
                "dsm_k": _F(0), "shadow": xmlset.choice_attr("frustum", "box", "none"), "resolution": _int3,
                "box_voxel_size": _F(0), "gobo": xmlset.str_attr(),
                "gobo_channel": xmlset.choice_attr("alpha", "luminance"),
-               "gobo_point": _V(), "gobo_normal": _V(), "gobo_up": _V(), "gobo_size": _float2}
+               "gobo_point": _V(), "gobo_normal": _V(), "gobo_up": _V(), "gobo_size": _float2,
+               "angle": _F(0, 20), "phase": xmlset.choice_attr("isotropic", "hg", "dual", "mie"),
+               "phase_g": _F(-0.99, 0.99), "phase_g2": _F(-0.99, 0.99), "phase_w": _F(0, 1), "droplet_um": _F(5, 50)}
 SETTINGS_ATTRS = {"step": _F(0, min_exclusive=True), "step_world": _F(0), "K": _F(0, min_exclusive=True),
                   "density_scale": _F(0, min_exclusive=True), "cutoff": _F(0, 0.999), "color": _V(),
-                  "phase_g": _F(-0.99, 0.99), "seed": xmlset.int_attr(0, 2**32 - 1), "jitter": xmlset.bool_attr(),
+                  "phase": xmlset.choice_attr("isotropic", "hg", "dual", "mie"), "phase_g": _F(-0.99, 0.99),
+                  "phase_g2": _F(-0.99, 0.99), "phase_w": _F(0, 1), "droplet_um": _F(5, 50),
+                  "seed": xmlset.int_attr(0, 2**32 - 1), "jitter": xmlset.bool_attr(),
                   "dsm_step": _F(0, 8, min_exclusive=True), "dsm_cache": xmlset.str_attr(), "half": xmlset.bool_attr(),
                   "frame": xmlset.int_attr(-10**6, 10**6), "deep_per_light": xmlset.bool_attr(),
                   "deep_half": xmlset.bool_attr(), "deep_max_alpha": _F(0, 0.9, min_exclusive=True),

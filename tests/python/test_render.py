@@ -28,6 +28,7 @@ step of 1/20 voxel keeps the error in alpha below ~2e-5.
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -718,3 +719,69 @@ def test_to_core_light_takes_the_renders_K_only_when_dsm_k_is_none():
     with pytest.raises(cumulo.InputError, match="gobo_channel 'green'"):
         rn.to_core(rn.Light("a", gobo_channel="green"), K=1.0)
     assert rn.to_core(rn.Camera()).focal is None  # None: the fov is used
+
+
+# ---- phase functions ---------------------------------------------------------------
+
+
+def _blob_render(blob, lights, **settings):
+    scene = rn.Scene(volume=blob, camera=rn.Camera(**BLOB_CAMERA), lights=lights,
+                     settings=rn.RenderSettings(K=4.0, **settings))
+    return rn.render(scene).array.astype(np.float64)
+
+
+@pytest.mark.parametrize("phase", [dict(phase="hg", phase_g=0.8),
+                                   dict(phase="dual", phase_g=0.8, phase_g2=-0.4, phase_w=0.3),
+                                   dict(phase="mie", droplet_um=20.0)], ids=["hg", "dual", "mie"])
+def test_a_distant_lights_phase_scales_each_pixel_by_its_angle(blob, phase):
+    """For a distant light the scattering angle is one per ray, so the phase
+    is a per-pixel factor: the image over the isotropic one equals the
+    phase's value (kernels/phase.h's table, here averaged over the sun's
+    disc) at the angle between the light and each pixel's ray."""
+    sun = light("sun", direction=(0.3, -0.4, 1.0))   # toward the camera: forward lobes show
+    iso = _blob_render(blob, [sun], phase="isotropic")
+    got = _blob_render(blob, [sun], **phase)
+    table = np.asarray(_core.phase_table(rn.to_core(rn.RenderSettings(**phase)), rn.to_core(sun, K=1.0)))
+    d = rays(rn.Camera(**BLOB_CAMERA))
+    wi = np.array(sun.direction) / np.linalg.norm(sun.direction)
+    wo = -d
+    s = (0.5 * (1.0 - np.clip(wo @ wi, -1, 1))) ** 0.25
+    want = np.interp(s, np.linspace(0, 1, len(table)), table)
+    lit = iso[..., 0] > 1e-3 * iso[..., 0].max()
+    ratio = got[..., 0][lit] / iso[..., 0][lit]
+    np.testing.assert_allclose(ratio, want[lit], rtol=2e-3)
+    assert ratio.max() > 1.5, "a forward-lit view should be brighter than isotropic"
+    # The same alpha: the phase moves light, not density.
+    np.testing.assert_array_equal(got[..., 3], iso[..., 3])
+
+
+def test_a_light_can_override_the_phase(blob):
+    """An interior light of the thesis workflow may stay isotropic in a
+    cloud-phase scene: its pass equals the isotropic scene's."""
+    inner = light("inner", type="point", position=(0.2, 0.1, 0.0), shadow="box", box_voxel_size=0.2, dsm_k=4.0)
+    sun = light("sun", direction=(0.3, -0.4, 1.0))
+    iso = _blob_render(blob, [sun, inner], phase="isotropic")
+    mixed = _blob_render(blob, [sun, dataclasses.replace(inner, phase="isotropic")], phase="hg", phase_g=0.8)
+    hg = _blob_render(blob, [sun, inner], phase="hg", phase_g=0.8)
+    np.testing.assert_allclose(mixed[..., 7:10], iso[..., 7:10], rtol=1e-6, atol=1e-9)  # inner.R/G/B
+    assert not np.allclose(hg[..., 7:10], iso[..., 7:10], rtol=1e-2)                     # it was not already equal
+    np.testing.assert_allclose(mixed[..., 4:7], hg[..., 4:7], rtol=1e-6, atol=1e-9)      # the sun keeps hg
+
+
+@pytest.mark.parametrize("settings, lt, want", [
+    (dict(phase="dual", phase_w=1.5), {}, "render setting phase_w must be in [0, 1]"),
+    (dict(phase="dual", phase_g2=-1.0), {}, "render setting phase_g2 must be in (-1, 1)"),
+    (dict(phase="mie", droplet_um=2.0), {}, "render setting droplet_um must be in [5, 50]"),
+    (dict(phase="hg", phase_g=1.0), {}, "render setting phase_g must be in (-1, 1)"),
+    (dict(), dict(phase_g=-1.5), "light 'sun': phase_g must be in (-1, 1)"),
+    (dict(), dict(angle=30.0), "light 'sun': angle must be in [0, 20]"),
+    (dict(phase="rayleigh"), {}, "phase 'rayleigh' (use isotropic, hg, dual or mie)"),
+])
+def test_bad_phase_settings_fail_before_any_work(blob, settings, lt, want, tmp_path):
+    scene = rn.Scene(volume=blob, camera=rn.Camera(**BLOB_CAMERA), lights=[light("sun", **lt)],
+                     settings=rn.RenderSettings(dsm_cache=str(tmp_path / "cache"), **settings),
+                     exr=str(tmp_path / "x.exr"))
+    with pytest.raises(cumulo.InputError) as e:
+        rn.render(scene)
+    assert want in str(e.value)
+    assert not (tmp_path / "cache").exists() and not (tmp_path / "x.exr").exists()  # no map built, nothing written

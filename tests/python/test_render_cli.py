@@ -418,3 +418,30 @@ def test_bad_set(cli, tmp_path, blob_vdb, assignment, want):
     for w in want:
         assert w in msg, msg
     assert_nothing_written(tmp_path)
+
+
+@pytest.mark.parametrize("where, attrs, want", [
+    ("settings", {"phase": "rayleigh"}, ["phase", "rayleigh"]),
+    ("settings", {"phase": "dual", "phase_w": "1.5"}, ["phase_w", "1.5"]),
+    ("settings", {"phase": "mie", "droplet_um": "3"}, ["droplet_um", "3"]),
+    ("light", {"phase_g2": "-1"}, ["phase_g2", "-1"]),
+    ("light", {"angle": "45"}, ["angle", "45"]),
+])
+def test_bad_phase_attributes(cli, tmp_path, blob_vdb, where, attrs, want):
+    """Each bad phase setting: one line naming the file and the field, exit 2, nothing written."""
+    if where == "settings":
+        xml = write_settings(tmp_path, blob_vdb, settings=attrs)
+    else:
+        xml = write_settings(tmp_path, blob_vdb, lights=[{**KEY, **attrs}, FILL])
+    msg = fails(cli, xml)
+    assert str(xml) in msg
+    for w in want:
+        assert w in msg, msg
+    assert_nothing_written(tmp_path)
+
+
+def test_phase_attributes_render(cli, tmp_path, blob_vdb):
+    xml = write_settings(tmp_path, blob_vdb, settings={"phase": "mie", "droplet_um": "15"},
+                         lights=[{**KEY, "angle": "1.0"}, {**FILL, "phase": "isotropic"}])
+    r = cli("render", xml)
+    assert r.returncode == 0, r.stderr

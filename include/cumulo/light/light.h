@@ -3,6 +3,9 @@
 ///        point; each with its shadow grid (frustum, box, none) and gobo.
 #pragma once
 #include "cumulo/light/kinds.h"
+#include "cumulo/render/kernels/phase.h"
+
+#include <limits>
 
 #include <string>
 
@@ -21,6 +24,16 @@ struct LightDesc {
     double penumbra = 5.0;             ///< spot: soft edge inside the cone, degrees
     Decay decay = Decay::None;         ///< Maya's default for volume lights
     double dsm_k = 1.0;                ///< K of exp(−K·DSM) (thesis Table 4.2)
+    /// Distant: the angular diameter of the light's disc, degrees (the sun's
+    /// 0.53°): the phase is averaged over it (render/phase_function.h).
+    double angle = 0.53;
+    /// The phase function this light's scattering sees: Inherit (and NaN
+    /// parameters) take the render's (RenderSettings::phase ...).
+    render::PhaseKind phase = render::PhaseKind::Inherit;
+    double phase_g = std::numeric_limits<double>::quiet_NaN();
+    double phase_g2 = std::numeric_limits<double>::quiet_NaN();
+    double phase_w = std::numeric_limits<double>::quiet_NaN();
+    double droplet_um = std::numeric_limits<double>::quiet_NaN();
     ShadowGrid shadow = ShadowGrid::Frustum;
     int resolution[3] = {256, 256, 256};  ///< frustum DSM voxels: across, across, depth
     double box_voxel_size = 0.0;       ///< world units; 0: 2 density voxels

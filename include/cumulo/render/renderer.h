@@ -7,6 +7,7 @@
 #include "cumulo/light/dsm.h"
 #include "cumulo/light/light.h"
 #include "cumulo/render/camera.h"
+#include "cumulo/render/phase_function.h"
 #include "cumulo/render/volume.h"
 
 #include <atomic>
@@ -22,7 +23,13 @@ struct RenderSettings {
     double density_scale = 1.0;
     double cutoff = 1e-3;         ///< transmittance cutoff
     double color[3] = {1, 1, 1};  ///< the material colour C^S
-    double phase_g = 0.0;         ///< Henyey–Greenstein g (0: isotropic, the thesis)
+    /// The phase function (phase_function.h); a light may override it.
+    /// hg with g = 0 is isotropic, the thesis's model.
+    PhaseKind phase = PhaseKind::HG;
+    double phase_g = 0.0;         ///< HG g, and the dual lobe's first lobe
+    double phase_g2 = -0.4;       ///< dual: the second lobe's g
+    double phase_w = 0.3;         ///< dual: the second lobe's weight
+    double droplet_um = 20.0;     ///< mie: droplet diameter, µm (5–50)
     std::uint32_t seed = 1;
     bool jitter = true;
     int tile = 16;
@@ -66,7 +73,18 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
                  const RenderSettings& settings, RenderControl* control = nullptr, RenderStats* stats = nullptr,
                  io::DeepImage* deep = nullptr);
 
+/// The phase function light @a light's scattering sees: its own where it
+/// sets one (a kind that is not Inherit, a parameter that is not NaN), the
+/// render's otherwise.
+PhaseDesc light_phase(const light::LightDesc& light, const RenderSettings& settings);
+
 /// Checks a light description (names the light and the field).
 void validate_light(const light::LightDesc& light);
+
+/// The render settings' checks that need no volume (K, density_scale,
+/// cutoff, the phase function, color, tile): render() runs them too, this is
+/// for failing before any shadow map is built.
+/// @throw InputError naming the setting
+void validate_settings(const RenderSettings& settings);
 
 } // namespace cumulo::render

@@ -22,7 +22,30 @@ namespace {
 
 Vec3 v3(const double d[3]) { return {float(d[0]), float(d[1]), float(d[2])}; }
 
+/// The render's phase function.
+PhaseDesc scene_phase(const RenderSettings& S)
+{
+    PhaseDesc p;
+    p.kind = S.phase;
+    p.g = S.phase_g;
+    p.g2 = S.phase_g2;
+    p.w = S.phase_w;
+    p.droplet_um = S.droplet_um;
+    return p;
+}
+
 } // namespace
+
+PhaseDesc light_phase(const light::LightDesc& D, const RenderSettings& S)
+{
+    PhaseDesc p = scene_phase(S);
+    if (D.phase != PhaseKind::Inherit) p.kind = D.phase;
+    if (!std::isnan(D.phase_g)) p.g = D.phase_g;
+    if (!std::isnan(D.phase_g2)) p.g2 = D.phase_g2;
+    if (!std::isnan(D.phase_w)) p.w = D.phase_w;
+    if (!std::isnan(D.droplet_um)) p.droplet_um = D.droplet_um;
+    return p;
+}
 
 void validate_light(const light::LightDesc& L)
 {
@@ -45,6 +68,32 @@ void validate_light(const light::LightDesc& L)
         throw InputError(w + "cone must be in (0, 179) degrees and penumbra in [0, cone/2]");
     if (L.shadow == light::ShadowGrid::Box && L.box_voxel_size < 0)
         throw InputError(w + "box_voxel_size must be > 0 (or 0 for automatic)");
+    if (!(L.angle >= 0.0 && L.angle <= 20.0)) throw InputError(w + "angle must be in [0, 20] degrees");
+    // The phase fields the light sets (the others are the render's).
+    auto open_unit = [&](double v, const char* f) {
+        if (!std::isnan(v) && !(v > -1.0 && v < 1.0)) throw InputError(w + f + " must be in (-1, 1)");
+    };
+    open_unit(L.phase_g, "phase_g");
+    open_unit(L.phase_g2, "phase_g2");
+    if (!std::isnan(L.phase_w) && !(L.phase_w >= 0.0 && L.phase_w <= 1.0))
+        throw InputError(w + "phase_w must be in [0, 1]");
+    if (!std::isnan(L.droplet_um) && !(L.droplet_um >= 5.0 && L.droplet_um <= 50.0))
+        throw InputError(w + "droplet_um must be in [5, 50] (the Mie fit's range)");
+}
+
+void validate_settings(const RenderSettings& S)
+{
+    auto positive = [](double v, const char* f) {
+        if (!(v > 0.0) || !std::isfinite(v)) throw InputError(std::string("render setting ") + f + " must be > 0");
+    };
+    if (!(S.step > 0.0) && !(S.step_world > 0.0)) throw InputError("render setting step must be > 0");
+    positive(S.K, "K");
+    positive(S.density_scale, "density_scale");
+    if (!(S.cutoff >= 0.0 && S.cutoff < 1.0)) throw InputError("render setting cutoff must be in [0, 1)");
+    validate_phase(scene_phase(S), "render setting");
+    for (int c = 0; c < 3; ++c)
+        if (!(S.color[c] >= 0.0) || !std::isfinite(S.color[c])) throw InputError("render setting color must be >= 0");
+    if (S.tile < 1 || S.tile > 1024) throw InputError("render setting tile must be 1..1024");
 }
 
 namespace {
@@ -60,19 +109,11 @@ double checked_step(const Volume& volume, const std::vector<RenderLight>& lights
         if (l.desc.name == "R" || l.desc.name == "G" || l.desc.name == "B" || l.desc.name == "A" || l.desc.name == "Z")
             throw InputError("light name '" + l.desc.name + "' would clash with a beauty channel");
     }
-    auto positive = [](double v, const char* f) {
-        if (!(v > 0.0) || !std::isfinite(v)) throw InputError(std::string("render setting ") + f + " must be > 0");
-    };
     const double step = S.step_world > 0.0 ? S.step_world : S.step * volume.voxel_size;
-    positive(step, "step");
+    if (!(step > 0.0) || !std::isfinite(step)) throw InputError("render setting step must be > 0");
     if (step < 0.01 * volume.voxel_size) throw InputError("render setting step is below 1/100 voxel");
-    positive(S.K, "K");
-    positive(S.density_scale, "density_scale");
-    if (!(S.cutoff >= 0.0 && S.cutoff < 1.0)) throw InputError("render setting cutoff must be in [0, 1)");
-    if (!(S.phase_g > -1.0 && S.phase_g < 1.0)) throw InputError("render setting phase_g must be in (-1, 1)");
-    for (int c = 0; c < 3; ++c)
-        if (!(S.color[c] >= 0.0) || !std::isfinite(S.color[c])) throw InputError("render setting color must be >= 0");
-    if (S.tile < 1 || S.tile > 1024) throw InputError("render setting tile must be 1..1024");
+    validate_settings(S);
+    for (const auto& l : lights) validate_phase(light_phase(l.desc, S), "light '" + l.desc.name + "':");
     return step;
 }
 
@@ -88,10 +129,16 @@ std::vector<std::string> image_channels(const std::vector<RenderLight>& lights)
 
 /// One light as the kernel reads it: radiance (colour × intensity ×
 /// material), geometry, its shadow map's view and its gobo.
-LightView light_view(const RenderLight& light, const RenderSettings& S)
+LightView light_view(const RenderLight& light, const RenderSettings& S, std::vector<std::vector<float>>& tables)
 {
     const light::LightDesc& D = light.desc;
     LightView L;
+    const PhaseDesc phase = light_phase(D, S);
+    if (!is_isotropic(phase)) {
+        // Only a distant light is a disc in the sky; a local light is a point.
+        tables.push_back(phase_table(phase, D.type == light::LightType::Distant ? D.angle : 0.0));
+        L.phase.table = tables.back().data();
+    }
     L.type = D.type;
     const float I = float(D.intensity);
     L.radiance = {I * float(D.color[0] * S.color[0]), I * float(D.color[1] * S.color[1]),
@@ -184,12 +231,12 @@ void pack_box_lights(const std::vector<RenderLight>& lights, std::vector<LightVi
         packs.values.push_back(std::move(packed));
         // Shadow only (isotropic phase, no cone, decay or gobo): the
         // pack's sums are formed in its lookup pass.
-        bool plain = S.phase_g == 0.0;
+        bool plain = true;
         std::vector<float> ks(kPack, 0.f);
         for (size_t g = 0; g < members.size(); ++g) {
             const LightView& V = views[members[g]];
             plain = plain && V.type != light::LightType::Spot && V.decay == light::Decay::None &&
-                V.gobo_mode == LightView::GoboMode::None;
+                V.gobo_mode == LightView::GoboMode::None && !V.phase.table;
             ks[g] = V.dsm_k;
         }
         packs.ks.push_back(std::move(ks));
@@ -209,7 +256,6 @@ MarchParams march_params(const RenderSettings& S, double step)
     P.K = float(S.K);
     P.density_scale = float(S.density_scale);
     P.cutoff = float(S.cutoff);
-    P.phase_g = float(S.phase_g);
     P.seed = S.seed;
     P.jitter = S.jitter;
     return P;
@@ -350,7 +396,9 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
 
     std::vector<LightView> views;
     views.reserve(lights.size());
-    for (const RenderLight& l : lights) views.push_back(light_view(l, S));
+    std::vector<std::vector<float>> phase_tables;  // the views point into them
+    phase_tables.reserve(lights.size());
+    for (const RenderLight& l : lights) views.push_back(light_view(l, S, phase_tables));
     Packs packs;
     pack_box_lights(lights, views, S, packs);
     FrameView F;

@@ -8,6 +8,7 @@
 #include "cumulo/math.h"
 #include "cumulo/render/kernels/bricks.h"
 #include "cumulo/render/kernels/frustum_map.h"
+#include "cumulo/render/kernels/phase.h"
 #include "cumulo/render/kernels/sampling.h"
 
 namespace cumulo::render {
@@ -50,6 +51,7 @@ struct LightView {
     const float* gobo = nullptr;
     int gobo_w = 0, gobo_h = 0;
     Vec3 plane_point, plane_u, plane_v, plane_n;  ///< u, v scaled by 1/size
+    PhaseView phase;  ///< the phase its scattering sees (averaged over its disc)
 };
 
 CUMULO_HOSTDEV inline float bilinear(const float* img, int w, int h, float u, float v)

@@ -40,7 +40,6 @@ struct MarchParams {
     float K = 1.f;             ///< extinction per unit density per world unit
     float density_scale = 1.f;
     float cutoff = 1e-3f;      ///< stop when T < cutoff
-    float phase_g = 0.f;
     std::uint32_t seed = 1;
     bool jitter = true;
 };
@@ -96,6 +95,12 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
     const float ds = P.step;
     const Vec3 wo = d * -1.f;
     const float cos_fwd = dot(d, cam.forward);
+    // A distant light's phase is the same all along the ray (its light
+    // travels one way; the ray looks one way): once per ray, not per sample.
+    float ray_phase[kMaxLights];
+    for (int l = 0; l < nlights; ++l)
+        ray_phase[l] =
+            lights[l].type == light::LightType::Distant ? eval_phase(lights[l].phase, lights[l].dir, wo) : 1.f;
     float T = 1.f, wsum = 0.f, zsum = 0.f;
     // 3D DDA over 8³ cells in index space.
     Vec3 p = oi + di * t0;
@@ -185,23 +190,26 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
             }
             const float kd = L.dsm_k;
             for (int j = 0; j < m; ++j) lf[j] = exp_fast(-kd * ltau[j]);
-            // Without a spot cone, decay or gobo, seen through an isotropic
-            // phase function, the light has nothing more to add.
+            // Without a spot cone, decay or gobo, and with a distant light's
+            // or an isotropic phase (ray_phase), the light has nothing more
+            // to add per sample.
+            const bool local_phase = L.type != light::LightType::Distant && L.phase.table;
             if (L.type == light::LightType::Spot || L.decay != light::Decay::None ||
-                L.gobo_mode != LightView::GoboMode::None || P.phase_g != 0.f)
+                L.gobo_mode != LightView::GoboMode::None || local_phase)
                 for (int j = 0; j < m; ++j) {
                     Vec3 wi;
                     const float f = light_factor(L, Vec3{lx[j], ly[j], lz[j]}, Vec3{fx[j], fy[j], fz[j]}, wi);
-                    lf[j] *= f * phase(P.phase_g, wi, wo);
+                    lf[j] *= local_phase ? f * eval_phase(L.phase, wi, wo) : f;
                 }
+            const Vec3 rad = L.radiance * ray_phase[l];
             Vec3 acc = out.light[l];
-            for (int j = 0; j < m; ++j) acc = acc + L.radiance * (lf[j] * lw[j]);
+            for (int j = 0; j < m; ++j) acc = acc + rad * (lf[j] * lw[j]);
             out.light[l] = acc;
             if (want_deep)
                 for (int j = 0; j < m; ++j) {
-                    Lbatch[j][3 * l] = L.radiance.x * lf[j];
-                    Lbatch[j][3 * l + 1] = L.radiance.y * lf[j];
-                    Lbatch[j][3 * l + 2] = L.radiance.z * lf[j];
+                    Lbatch[j][3 * l] = rad.x * lf[j];
+                    Lbatch[j][3 * l + 1] = rad.y * lf[j];
+                    Lbatch[j][3 * l + 2] = rad.z * lf[j];
                 }
         }
         for (int j = 0; j < m; ++j) {
