@@ -72,6 +72,13 @@ double own_or_nan(std::optional<double> v) { return v ? *v : std::numeric_limits
         #field, [](const light::LightDesc& l) { return own(l.field); },                                                \
         [](light::LightDesc& l, std::optional<double> v) { l.field = own_or_nan(v); }, "None: the render's " #field)
 
+light::MultipleScattering multiple_scattering(const std::string& s)
+{
+    if (s == "none") return light::MultipleScattering::None;
+    if (s == "octaves") return light::MultipleScattering::Octaves;
+    throw InputError("multiple_scattering '" + s + "' (use none or octaves)");
+}
+
 light::GoboChannel gobo_channel(const std::string& s)
 {
     if (s == "alpha") return light::GoboChannel::Alpha;
@@ -169,6 +176,17 @@ void bind_render(nb::module_& m)
         .OWNPROP(phase_g2)
         .OWNPROP(phase_w)
         .OWNPROP(droplet_um)
+        .def_prop_rw(
+            "multiple_scattering",
+            [](const light::LightDesc& l) {
+                return l.multiple_scattering == light::MultipleScattering::Inherit
+                    ? std::nullopt
+                    : std::optional<std::string>(light::to_string(l.multiple_scattering));
+            },
+            [](light::LightDesc& l, std::optional<std::string> s) {
+                l.multiple_scattering = s ? multiple_scattering(*s) : light::MultipleScattering::Inherit;
+            },
+            "None: the render's")
         .V3PROP(light::LightDesc, gobo_point)
         .V3PROP(light::LightDesc, gobo_normal)
         .V3PROP(light::LightDesc, gobo_up)
@@ -230,6 +248,14 @@ void bind_render(nb::module_& m)
         .def_rw("phase_g2", &render::RenderSettings::phase_g2)
         .def_rw("phase_w", &render::RenderSettings::phase_w)
         .def_rw("droplet_um", &render::RenderSettings::droplet_um)
+        .def_prop_rw(
+            "multiple_scattering",
+            [](const render::RenderSettings& r) { return std::string(light::to_string(r.multiple_scattering)); },
+            [](render::RenderSettings& r, const std::string& s) { r.multiple_scattering = multiple_scattering(s); })
+        .def_rw("octaves", &render::RenderSettings::octaves)
+        .def_rw("octave_extinction", &render::RenderSettings::octave_extinction)
+        .def_rw("octave_scattering", &render::RenderSettings::octave_scattering)
+        .def_rw("octave_eccentricity", &render::RenderSettings::octave_eccentricity)
         .def_rw("deep_per_light", &render::RenderSettings::deep_per_light)
         .def_rw("deep_max_alpha", &render::RenderSettings::deep_max_alpha)
         .def_rw("deep_max_steps", &render::RenderSettings::deep_max_steps)

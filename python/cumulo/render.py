@@ -87,6 +87,7 @@ class Light:
     phase_g2: Optional[float] = None
     phase_w: Optional[float] = None
     droplet_um: Optional[float] = None
+    multiple_scattering: Optional[str] = None  # none | octaves; None: the render's
 
 
 @dataclasses.dataclass
@@ -105,6 +106,16 @@ class RenderSettings:
     phase_g2: float = -0.4
     phase_w: float = 0.3
     droplet_um: float = 20.0
+    # Multiple scattering (docs/rendering.md): none (single scattering, the
+    # thesis) or octaves (Wrenninge et al. 2013): octave i scales the light's
+    # optical depth by octave_extinction^i, its weight by octave_scattering^i
+    # and the phase's g by octave_eccentricity^i; fitted to Mitsuba's full
+    # multiple scattering (BENCHMARKS.md).
+    multiple_scattering: str = "none"
+    octaves: int = 3
+    octave_extinction: float = 0.4
+    octave_scattering: float = 0.7
+    octave_eccentricity: float = 0.5
     seed: int = 1
     jitter: bool = True
     dsm_step: float = 1.0             # DSM accumulation step, density voxels
@@ -324,6 +335,10 @@ def render(scene: Scene, progress: Optional[Callable[[int, int], None]] = None,
     _core.validate_camera(cam)
     rs = to_core(s)
     _core.validate_settings(rs)
+    if (want_deep or scene.deep) and any((L.multiple_scattering or s.multiple_scattering) == "octaves"
+                                         for L in scene.lights):
+        raise InputError('deep output with multiple_scattering="octaves" is not supported yet (its octaves see '
+                         'through the cloud\'s alpha): render the deep image with multiple_scattering="none"')
     opts = _core.DsmOptions()
     opts.dsm_step = float(s.dsm_step)
     opts.dsm_cache = os.fspath(s.dsm_cache) if s.dsm_cache else ""
@@ -475,11 +490,15 @@ LIGHT_ATTRS = {"name": xmlset.str_attr(), "type": xmlset.choice_attr("distant", 
                "gobo_channel": xmlset.choice_attr("alpha", "luminance"),
                "gobo_point": _V(), "gobo_normal": _V(), "gobo_up": _V(), "gobo_size": _float2,
                "angle": _F(0, 20), "phase": xmlset.choice_attr("isotropic", "hg", "dual", "mie"),
-               "phase_g": _F(-0.99, 0.99), "phase_g2": _F(-0.99, 0.99), "phase_w": _F(0, 1), "droplet_um": _F(5, 50)}
+               "phase_g": _F(-0.99, 0.99), "phase_g2": _F(-0.99, 0.99), "phase_w": _F(0, 1), "droplet_um": _F(5, 50),
+               "multiple_scattering": xmlset.choice_attr("none", "octaves")}
 SETTINGS_ATTRS = {"step": _F(0, min_exclusive=True), "step_world": _F(0), "K": _F(0, min_exclusive=True),
                   "density_scale": _F(0, min_exclusive=True), "cutoff": _F(0, 0.999), "color": _V(),
                   "phase": xmlset.choice_attr("isotropic", "hg", "dual", "mie"), "phase_g": _F(-0.99, 0.99),
                   "phase_g2": _F(-0.99, 0.99), "phase_w": _F(0, 1), "droplet_um": _F(5, 50),
+                  "multiple_scattering": xmlset.choice_attr("none", "octaves"), "octaves": xmlset.int_attr(1, 8),
+                  "octave_extinction": _F(0, 1, min_exclusive=True), "octave_scattering": _F(0, 1, min_exclusive=True),
+                  "octave_eccentricity": _F(0, 1),
                   "seed": xmlset.int_attr(0, 2**32 - 1), "jitter": xmlset.bool_attr(),
                   "dsm_step": _F(0, 8, min_exclusive=True), "dsm_cache": xmlset.str_attr(), "half": xmlset.bool_attr(),
                   "frame": xmlset.int_attr(-10**6, 10**6), "deep_per_light": xmlset.bool_attr(),

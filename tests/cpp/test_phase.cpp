@@ -67,9 +67,9 @@ TEST(Phase, MieFitMatchesTheReferenceValuesAt20um)
 
 TEST(Phase, EveryTableIsNormalised)
 {
-    const PhaseDesc phases[] = {make(PhaseKind::HG, 0.8), make(PhaseKind::HG, -0.5), make(PhaseKind::Dual, 0.8),
-                                make(PhaseKind::Mie, 0, 0, 0, 20.0), make(PhaseKind::Mie, 0, 0, 0, 5.0),
-                                make(PhaseKind::Mie, 0, 0, 0, 50.0)};
+    const PhaseDesc phases[] = {make(PhaseKind::HG, 0.8),           make(PhaseKind::HG, -0.5),
+                                make(PhaseKind::Dual, 0.8),         make(PhaseKind::Mie, 0, 0, 0, 20.0),
+                                make(PhaseKind::Mie, 0, 0, 0, 5.0), make(PhaseKind::Mie, 0, 0, 0, 50.0)};
     for (const PhaseDesc& p : phases)
         for (double angle : {0.0, 0.53, 2.0}) {
             const std::vector<float> t = phase_table(p, angle);
@@ -83,8 +83,7 @@ TEST(Phase, EveryTableIsNormalised)
 
 TEST(Phase, TableEqualsTheFunctionBetweenEntries)
 {
-    const PhaseDesc phases[] = {make(PhaseKind::HG, 0.8), make(PhaseKind::Dual, 0.7, -0.4, 0.35),
-                                make(PhaseKind::Mie)};
+    const PhaseDesc phases[] = {make(PhaseKind::HG, 0.8), make(PhaseKind::Dual, 0.7, -0.4, 0.35), make(PhaseKind::Mie)};
     for (const PhaseDesc& p : phases) {
         const std::vector<float> t = phase_table(p, 0.0);
         const PhaseView v{t.data()};

@@ -785,3 +785,69 @@ def test_bad_phase_settings_fail_before_any_work(blob, settings, lt, want, tmp_p
         rn.render(scene)
     assert want in str(e.value)
     assert not (tmp_path / "cache").exists() and not (tmp_path / "x.exr").exists()  # no map built, nothing written
+
+
+# ---- multiple scattering: octaves -----------------------------------------------------
+
+
+OCTAVES = dict(multiple_scattering="octaves", octaves=4, octave_extinction=0.5, octave_scattering=0.8)
+
+
+def test_octaves_leave_a_thin_wisp_single_scattered(blob):
+    """Normalised by Σ b^i, octaves add nothing where the medium is thin
+    (every octave sees T ≈ 1 toward the camera and the light)."""
+    scene = dict(volume=blob, camera=rn.Camera(**BLOB_CAMERA), lights=[light("sun", direction=(-0.5, -1.0, -0.3))])
+    thin = dict(K=0.02, cutoff=0.0)
+    single = rn.render(rn.Scene(**scene, settings=rn.RenderSettings(**thin))).array.astype(np.float64)
+    octaves = rn.render(rn.Scene(**scene, settings=rn.RenderSettings(**thin, **OCTAVES))).array.astype(np.float64)
+    lit = single[..., 3] > 1e-4
+    np.testing.assert_allclose(octaves[..., 0][lit], single[..., 0][lit], rtol=0.02)
+    # ... and brighten a dense cloud, where light is scattered more than once.
+    dense = dict(K=8.0)
+    s1 = rn.render(rn.Scene(**scene, settings=rn.RenderSettings(**dense))).array
+    s2 = rn.render(rn.Scene(**scene, settings=rn.RenderSettings(**dense, **OCTAVES))).array
+    assert s2[..., 0].mean() > 1.5 * s1[..., 0].mean()
+    # The same alpha (light moves, not density), but for the octaves' march
+    # going on past the cutoff (1e-3) where the camera's T ends.
+    np.testing.assert_allclose(s2[..., 3], s1[..., 3], atol=1.01e-3)
+    # The passes still sum to the beauty.
+    np.testing.assert_allclose(s2[..., 4:7], s2[..., 0:3], rtol=1e-6)
+
+
+def test_a_light_can_stay_single_scattered_in_an_octave_render(blob):
+    sun = light("sun", direction=(-0.5, -1.0, -0.3))
+    inner = light("inner", type="point", position=(0.2, 0.1, 0.0), shadow="box", box_voxel_size=0.2, dsm_k=4.0)
+    scene = dict(volume=blob, camera=rn.Camera(**BLOB_CAMERA))
+    single = rn.render(rn.Scene(**scene, lights=[sun, inner], settings=rn.RenderSettings(K=4.0))).array
+    mixed = rn.render(rn.Scene(**scene, lights=[sun, dataclasses.replace(inner, multiple_scattering="none")],
+                               settings=rn.RenderSettings(K=4.0, **OCTAVES))).array
+    # The interior light's pass is its single scattering (the octave render
+    # marches on past the cutoff for the octaves: within 0.2 % of the peak).
+    np.testing.assert_allclose(mixed[..., 7:10], single[..., 7:10], atol=2e-3 * single[..., 7:10].max())
+    assert mixed[..., 4].mean() > 1.2 * single[..., 4].mean()  # the sun's pass is multiply scattered
+
+
+@pytest.mark.parametrize("settings, want", [
+    (dict(multiple_scattering="twice"), "multiple_scattering 'twice' (use none or octaves)"),
+    (dict(multiple_scattering="octaves", octaves=9), "render setting octaves must be 1..8"),
+    (dict(multiple_scattering="octaves", octave_extinction=0.0), "octave_extinction must be in (0, 1]"),
+    (dict(multiple_scattering="octaves", octave_scattering=1.5), "octave_scattering must be in (0, 1]"),
+    (dict(multiple_scattering="octaves", octave_eccentricity=-0.1), "octave_eccentricity must be in [0, 1]"),
+])
+def test_bad_octave_settings_fail_before_any_work(blob, settings, want, tmp_path):
+    scene = rn.Scene(volume=blob, camera=rn.Camera(**BLOB_CAMERA), lights=[light("sun")],
+                     settings=rn.RenderSettings(dsm_cache=str(tmp_path / "cache"), **settings),
+                     exr=str(tmp_path / "x.exr"))
+    with pytest.raises(cumulo.InputError) as e:
+        rn.render(scene)
+    assert want in str(e.value)
+    assert not (tmp_path / "cache").exists() and not (tmp_path / "x.exr").exists()
+
+
+def test_deep_output_with_octaves_is_refused_before_any_work(blob, tmp_path):
+    scene = rn.Scene(volume=blob, camera=rn.Camera(**BLOB_CAMERA), lights=[light("sun")],
+                     settings=rn.RenderSettings(dsm_cache=str(tmp_path / "cache"), **OCTAVES),
+                     deep=str(tmp_path / "d.exr"))
+    with pytest.raises(cumulo.InputError, match="deep output with multiple_scattering"):
+        rn.render(scene)
+    assert not (tmp_path / "cache").exists()

@@ -426,6 +426,8 @@ def test_bad_set(cli, tmp_path, blob_vdb, assignment, want):
     ("settings", {"phase": "mie", "droplet_um": "3"}, ["droplet_um", "3"]),
     ("light", {"phase_g2": "-1"}, ["phase_g2", "-1"]),
     ("light", {"angle": "45"}, ["angle", "45"]),
+    ("settings", {"multiple_scattering": "twice"}, ["multiple_scattering", "twice"]),
+    ("settings", {"multiple_scattering": "octaves", "octaves": "12"}, ["octaves", "12"]),
 ])
 def test_bad_phase_attributes(cli, tmp_path, blob_vdb, where, attrs, want):
     """Each bad phase setting: one line naming the file and the field, exit 2, nothing written."""
@@ -441,7 +443,9 @@ def test_bad_phase_attributes(cli, tmp_path, blob_vdb, where, attrs, want):
 
 
 def test_phase_attributes_render(cli, tmp_path, blob_vdb):
-    xml = write_settings(tmp_path, blob_vdb, settings={"phase": "mie", "droplet_um": "15"},
-                         lights=[{**KEY, "angle": "1.0"}, {**FILL, "phase": "isotropic"}])
+    xml = write_settings(tmp_path, blob_vdb, settings={"phase": "mie", "droplet_um": "15",
+                                                       "multiple_scattering": "octaves", "octaves": "2"},
+                         lights=[{**KEY, "angle": "1.0"}, {**FILL, "phase": "isotropic",
+                                                           "multiple_scattering": "none"}])
     r = cli("render", xml)
     assert r.returncode == 0, r.stderr

@@ -34,6 +34,9 @@ struct LightDesc {
     double phase_g2 = std::numeric_limits<double>::quiet_NaN();
     double phase_w = std::numeric_limits<double>::quiet_NaN();
     double droplet_um = std::numeric_limits<double>::quiet_NaN();
+    /// Single or multiple scattering for this light (Inherit: the render's);
+    /// an interior light of the thesis workflow may stay single.
+    MultipleScattering multiple_scattering = MultipleScattering::Inherit;
     ShadowGrid shadow = ShadowGrid::Frustum;
     int resolution[3] = {256, 256, 256};  ///< frustum DSM voxels: across, across, depth
     double box_voxel_size = 0.0;       ///< world units; 0: 2 density voxels
@@ -50,5 +53,6 @@ const char* to_string(LightType t);
 const char* to_string(ShadowGrid g);
 const char* to_string(Decay d);
 const char* to_string(GoboChannel c);
+const char* to_string(MultipleScattering m);
 
 } // namespace cumulo::light

@@ -28,6 +28,8 @@ struct PhaseDesc {
     double g2 = -0.4;          ///< dual: the second (backward) lobe
     double w = 0.3;            ///< dual: the second lobe's weight
     double droplet_um = 20.0;  ///< Mie: droplet diameter, µm
+    /// Every lobe's g scaled by this (a multiple-scattering octave's c^i).
+    double eccentricity = 1.0;
 };
 
 /// Jendersie & d'Eon's fit for droplet diameter d (µm).

@@ -30,6 +30,16 @@ struct RenderSettings {
     double phase_g2 = -0.4;       ///< dual: the second lobe's g
     double phase_w = 0.3;         ///< dual: the second lobe's weight
     double droplet_um = 20.0;     ///< mie: droplet diameter, µm (5–50)
+    /// Multiple scattering by octaves (Wrenninge, Kulla & Lundqvist 2013,
+    /// "Oz: the great and volumetric"): Σ_{i<octaves} b^i · exp(−a^i K_dsm
+    /// DSM) · p(θ; c^i g), normalised by Σ b^i so that a thin wisp is
+    /// single scattering; a = octave_extinction, b = octave_scattering,
+    /// c = octave_eccentricity (one DSM lookup serves every octave).
+    light::MultipleScattering multiple_scattering = light::MultipleScattering::None;
+    int octaves = 3;
+    double octave_extinction = 0.4;
+    double octave_scattering = 0.7;
+    double octave_eccentricity = 0.5;
     std::uint32_t seed = 1;
     bool jitter = true;
     int tile = 16;

@@ -56,6 +56,15 @@ const char* to_string(Decay d)
 
 const char* to_string(GoboChannel c) { return c == GoboChannel::Alpha ? "alpha" : "luminance"; }
 
+const char* to_string(MultipleScattering m)
+{
+    switch (m) {
+    case MultipleScattering::None: return "none";
+    case MultipleScattering::Octaves: return "octaves";
+    default: return "inherit";
+    }
+}
+
 namespace {
 
 struct Hasher {

@@ -76,17 +76,18 @@ void validate_phase(const PhaseDesc& p, const std::string& where)
 
 bool is_isotropic(const PhaseDesc& p)
 {
-    return p.kind == PhaseKind::Isotropic || (p.kind == PhaseKind::HG && p.g == 0.0);
+    return p.kind == PhaseKind::Isotropic || (p.kind == PhaseKind::HG && p.g * p.eccentricity == 0.0);
 }
 
 double phase_value(const PhaseDesc& p, double c)
 {
+    const double e = p.eccentricity;
     switch (p.kind) {
-    case PhaseKind::HG: return hg(p.g, c);
-    case PhaseKind::Dual: return (1.0 - p.w) * hg(p.g, c) + p.w * hg(p.g2, c);
+    case PhaseKind::HG: return hg(e * p.g, c);
+    case PhaseKind::Dual: return (1.0 - p.w) * hg(e * p.g, c) + p.w * hg(e * p.g2, c);
     case PhaseKind::Mie: {
         const MieFit m = mie_fit(p.droplet_um);
-        return (1.0 - m.w_d) * hg(m.g_hg, c) + m.w_d * draine(m.g_d, m.alpha, c);
+        return (1.0 - m.w_d) * hg(e * m.g_hg, c) + m.w_d * draine(e * m.g_d, m.alpha, c);
     }
     default: return 1.0;
     }

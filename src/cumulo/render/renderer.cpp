@@ -91,6 +91,15 @@ void validate_settings(const RenderSettings& S)
     positive(S.density_scale, "density_scale");
     if (!(S.cutoff >= 0.0 && S.cutoff < 1.0)) throw InputError("render setting cutoff must be in [0, 1)");
     validate_phase(scene_phase(S), "render setting");
+    if (S.multiple_scattering == light::MultipleScattering::Inherit)
+        throw InputError("render setting multiple_scattering must be none or octaves");
+    if (S.octaves < 1 || S.octaves > kMaxOctaves) throw InputError("render setting octaves must be 1..8");
+    if (!(S.octave_extinction > 0.0 && S.octave_extinction <= 1.0))
+        throw InputError("render setting octave_extinction must be in (0, 1]");
+    if (!(S.octave_scattering > 0.0 && S.octave_scattering <= 1.0))
+        throw InputError("render setting octave_scattering must be in (0, 1]");
+    if (!(S.octave_eccentricity >= 0.0 && S.octave_eccentricity <= 1.0))
+        throw InputError("render setting octave_eccentricity must be in [0, 1]");
     for (int c = 0; c < 3; ++c)
         if (!(S.color[c] >= 0.0) || !std::isfinite(S.color[c])) throw InputError("render setting color must be >= 0");
     if (S.tile < 1 || S.tile > 1024) throw InputError("render setting tile must be 1..1024");
@@ -134,10 +143,27 @@ LightView light_view(const RenderLight& light, const RenderSettings& S, std::vec
     const light::LightDesc& D = light.desc;
     LightView L;
     const PhaseDesc phase = light_phase(D, S);
+    // Only a distant light is a disc in the sky; a local light is a point.
+    const double angle = D.type == light::LightType::Distant ? D.angle : 0.0;
     if (!is_isotropic(phase)) {
-        // Only a distant light is a disc in the sky; a local light is a point.
-        tables.push_back(phase_table(phase, D.type == light::LightType::Distant ? D.angle : 0.0));
+        tables.push_back(phase_table(phase, angle));
         L.phase.table = tables.back().data();
+    }
+    const light::MultipleScattering ms =
+        D.multiple_scattering != light::MultipleScattering::Inherit ? D.multiple_scattering : S.multiple_scattering;
+    if (ms == light::MultipleScattering::Octaves && S.octaves > 1) {
+        L.octaves = S.octaves;
+        for (int i = 0; i < S.octaves; ++i) {
+            L.octave_k[i] = float(std::pow(S.octave_extinction, i) * D.dsm_k);
+            PhaseDesc pi = phase;
+            pi.eccentricity = std::pow(S.octave_eccentricity, i);
+            if (i == 0) {
+                L.octave_phase[0] = L.phase;
+            } else if (!is_isotropic(pi)) {
+                tables.push_back(phase_table(pi, angle));
+                L.octave_phase[i].table = tables.back().data();
+            }
+        }
     }
     L.type = D.type;
     const float I = float(D.intensity);
@@ -236,7 +262,7 @@ void pack_box_lights(const std::vector<RenderLight>& lights, std::vector<LightVi
         for (size_t g = 0; g < members.size(); ++g) {
             const LightView& V = views[members[g]];
             plain = plain && V.type != light::LightType::Spot && V.decay == light::Decay::None &&
-                V.gobo_mode == LightView::GoboMode::None && !V.phase.table;
+                V.gobo_mode == LightView::GoboMode::None && !V.phase.table && V.octaves <= 1;
             ks[g] = V.dsm_k;
         }
         packs.ks.push_back(std::move(ks));
@@ -249,9 +275,22 @@ void pack_box_lights(const std::vector<RenderLight>& lights, std::vector<LightVi
     }
 }
 
-MarchParams march_params(const RenderSettings& S, double step)
+MarchParams march_params(const RenderSettings& S, double step, const std::vector<LightView>& views)
 {
     MarchParams P;
+    bool octaves = false;
+    for (const LightView& v : views) octaves = octaves || v.octaves > 1;
+    if (octaves) {
+        // Octave i: extinction a^i, scattering b^i (albedo (b/a)^i),
+        // normalised by Σ b^k so that a thin wisp is single scattering.
+        P.octaves = S.octaves;
+        double norm = 0.0;
+        for (int i = 0; i < S.octaves; ++i) norm += std::pow(S.octave_scattering, i);
+        for (int i = 0; i < S.octaves; ++i) {
+            P.octave_a[i] = float(std::pow(S.octave_extinction, i));
+            P.octave_w[i] = float(std::pow(S.octave_scattering / S.octave_extinction, i) / norm);
+        }
+    }
     P.step = float(step);
     P.K = float(S.K);
     P.density_scale = float(S.density_scale);
@@ -397,7 +436,7 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
     std::vector<LightView> views;
     views.reserve(lights.size());
     std::vector<std::vector<float>> phase_tables;  // the views point into them
-    phase_tables.reserve(lights.size());
+    phase_tables.reserve(lights.size() * (kMaxOctaves + 1));  // no reallocation: views point into it
     for (const RenderLight& l : lights) views.push_back(light_view(l, S, phase_tables));
     Packs packs;
     pack_box_lights(lights, views, S, packs);
@@ -406,8 +445,11 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
     F.density = density_view(volume);
     F.lights = views.data();
     F.nlights = int(views.size());
-    F.params = march_params(S, step);
+    F.params = march_params(S, step, views);
     F.deep = deep_params(S, deep != nullptr);
+    if (F.deep.enabled && F.params.octaves > 1)
+        throw InputError("deep output with multiple_scattering=\"octaves\" is not supported yet (its octaves see "
+                         "through the cloud's alpha): render the deep image with multiple_scattering=\"none\"");
     const DeepParams& DP = F.deep;
 
     // Every value of every pixel is written by the march (in parallel,

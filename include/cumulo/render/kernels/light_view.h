@@ -16,6 +16,9 @@ namespace cumulo::render {
 /// The most lights one render takes (a pixel keeps a radiance per light).
 constexpr int kMaxLights = 32;
 
+/// The most multiple-scattering octaves a light takes.
+constexpr int kMaxOctaves = 8;
+
 /// Box lights whose DSMs share one map are looked up kPack at a time.
 constexpr int kPack = 8;
 
@@ -52,6 +55,12 @@ struct LightView {
     int gobo_w = 0, gobo_h = 0;
     Vec3 plane_point, plane_u, plane_v, plane_n;  ///< u, v scaled by 1/size
     PhaseView phase;  ///< the phase its scattering sees (averaged over its disc)
+    /// Multiple scattering by octaves (MarchParams::octaves): octave i's
+    /// shadow exp(−octave_k[i]·τ), octave_k[i] = a^i·K_dsm, and its phase
+    /// with eccentricity c^i (octave_phase[0] is phase). 1: single.
+    int octaves = 1;
+    float octave_k[kMaxOctaves] = {};
+    PhaseView octave_phase[kMaxOctaves];
 };
 
 CUMULO_HOSTDEV inline float bilinear(const float* img, int w, int h, float u, float v)

@@ -42,6 +42,15 @@ struct MarchParams {
     float cutoff = 1e-3f;      ///< stop when T < cutoff
     std::uint32_t seed = 1;
     bool jitter = true;
+    /// Multiple scattering by octaves (Wrenninge et al. 2013): octave i is
+    /// the render with extinction scaled by octave_a[i] = a^i and
+    /// scattering by b^i: along the camera ray T_i = T^(a^i), and a step
+    /// adds T_i (1 − ΔT^(a^i)) · octave_w[i] (octave_w[i] = (b/a)^i / Σ b^k:
+    /// albedo b^i/a^i, normalised so that a thin wisp is single
+    /// scattering). Lights with LightView::octaves > 1 use them. 1: none.
+    int octaves = 1;
+    float octave_a[kMaxOctaves] = {};
+    float octave_w[kMaxOctaves] = {};
 };
 
 struct DensityView {
@@ -99,8 +108,9 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
     // travels one way; the ray looks one way): once per ray, not per sample.
     float ray_phase[kMaxLights];
     for (int l = 0; l < nlights; ++l)
-        ray_phase[l] =
-            lights[l].type == light::LightType::Distant ? eval_phase(lights[l].phase, lights[l].dir, wo) : 1.f;
+        ray_phase[l] = lights[l].type == light::LightType::Distant && lights[l].octaves <= 1
+            ? eval_phase(lights[l].phase, lights[l].dir, wo)
+            : 1.f;
     float T = 1.f, wsum = 0.f, zsum = 0.f;
     // 3D DDA over 8³ cells in index space.
     Vec3 p = oi + di * t0;
@@ -135,6 +145,13 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
     float lx[kBatch], ly[kBatch], lz[kBatch], fx[kBatch], fy[kBatch], fz[kBatch];
     float ptau[kPack][kBatch], px_[kBatch], py_[kBatch], pz_[kBatch];  // a light pack's depths
     float psum[kPack];  // a light pack's shadowed sums
+    // Octaves: each lit sample's camera optical depth, each octave's step
+    // weight, and a light's shadowed contribution.
+    float ltc[kBatch], lc[kBatch];
+    float lwo[kMaxOctaves][kBatch];
+    const int no = P.octaves > 1 ? P.octaves : 1;
+    float tau_cam = 0.f;
+    const float tau_stop = no > 1 ? -log_fast(P.cutoff > 1e-30f ? P.cutoff : 1e-30f) / P.octave_a[no - 1] : 0.f;
     int nb = 0;
     bool done = false;
     // Local copies: the batch loops store to arrays the compiler cannot
@@ -147,18 +164,41 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
             bdT[k] = exp_fast(-Kds * brho[k]);
         }
         out.samples += std::uint64_t(nb);
-        // Which samples are lit, up to where the ray becomes opaque.
+        // Which samples are lit, up to where the ray becomes opaque (for
+        // octaves: where the last octave's T^(a^(N-1)) does).
         int m = 0;
         float Tk = T;
-        for (int k = 0; k < nb; ++k) {
-            if (brho[k] <= 0.f) continue;
-            lit[m] = k;
-            lw[m] = Tk * (1.f - bdT[k]);
-            ++m;
-            Tk *= bdT[k];
-            if (Tk < P.cutoff) {
-                done = true;
-                break;
+        if (no == 1) {
+            for (int k = 0; k < nb; ++k) {
+                if (brho[k] <= 0.f) continue;
+                lit[m] = k;
+                lw[m] = Tk * (1.f - bdT[k]);
+                ++m;
+                Tk *= bdT[k];
+                if (Tk < P.cutoff) {
+                    done = true;
+                    break;
+                }
+            }
+        } else {
+            float tau = tau_cam;
+            for (int k = 0; k < nb; ++k) {
+                if (brho[k] <= 0.f) continue;
+                lit[m] = k;
+                lw[m] = Tk * (1.f - bdT[k]);
+                ltc[m] = tau;
+                ++m;
+                Tk *= bdT[k];
+                tau += Kds * brho[k];
+                if (tau > tau_stop) {
+                    done = true;
+                    break;
+                }
+            }
+            for (int i = 0; i < no; ++i) {
+                const float ai = P.octave_a[i], wi = P.octave_w[i];
+                for (int j = 0; j < m; ++j)
+                    lwo[i][j] = exp_fast(-ai * ltc[j]) * (1.f - exp_fast(-ai * Kds * brho[lit[j]])) * wi;
             }
         }
         for (int j = 0; j < m; ++j) {
@@ -188,22 +228,48 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
             } else {
                 out.lookups += std::uint64_t(shadow_depths(L, lx, ly, lz, fx, fy, fz, ltau, m));
             }
-            const float kd = L.dsm_k;
-            for (int j = 0; j < m; ++j) lf[j] = exp_fast(-kd * ltau[j]);
-            // Without a spot cone, decay or gobo, and with a distant light's
-            // or an isotropic phase (ray_phase), the light has nothing more
-            // to add per sample.
             const bool local_phase = L.type != light::LightType::Distant && L.phase.table;
-            if (L.type == light::LightType::Spot || L.decay != light::Decay::None ||
-                L.gobo_mode != LightView::GoboMode::None || local_phase)
-                for (int j = 0; j < m; ++j) {
-                    Vec3 wi;
-                    const float f = light_factor(L, Vec3{lx[j], ly[j], lz[j]}, Vec3{fx[j], fy[j], fz[j]}, wi);
-                    lf[j] *= local_phase ? f * eval_phase(L.phase, wi, wo) : f;
+            const bool per_sample = L.type == light::LightType::Spot || L.decay != light::Decay::None ||
+                L.gobo_mode != LightView::GoboMode::None || local_phase;
+            if (L.octaves <= 1) {
+                const float kd = L.dsm_k;
+                for (int j = 0; j < m; ++j) lf[j] = exp_fast(-kd * ltau[j]);
+                // Without a spot cone, decay or gobo, and with a distant
+                // light's or an isotropic phase (ray_phase), the light has
+                // nothing more to add per sample.
+                if (per_sample)
+                    for (int j = 0; j < m; ++j) {
+                        Vec3 wi;
+                        const float f = light_factor(L, Vec3{lx[j], ly[j], lz[j]}, Vec3{fx[j], fy[j], fz[j]}, wi);
+                        lf[j] *= local_phase ? f * eval_phase(L.phase, wi, wo) : f;
+                    }
+                for (int j = 0; j < m; ++j) lc[j] = lf[j] * lw[j];
+            } else {
+                // Octaves (Wrenninge et al. 2013): Σ_i lwo_i · exp(−a^i K_dsm
+                // τ) · p_i(θ), one DSM lookup for all; a distant light's p_i
+                // are one per ray.
+                const int lo_ = L.octaves < no ? L.octaves : no;
+                float ok[kMaxOctaves], op[kMaxOctaves];
+                for (int i = 0; i < lo_; ++i) {
+                    ok[i] = -L.octave_k[i];
+                    op[i] = L.type == light::LightType::Distant ? eval_phase(L.octave_phase[i], L.dir, wo) : 1.f;
                 }
+                for (int j = 0; j < m; ++j) {
+                    float f = 1.f;
+                    Vec3 wi = L.dir;
+                    if (per_sample) f = light_factor(L, Vec3{lx[j], ly[j], lz[j]}, Vec3{fx[j], fy[j], fz[j]}, wi);
+                    float sum = 0.f;
+                    for (int i = 0; i < lo_; ++i) {
+                        const float p = local_phase ? eval_phase(L.octave_phase[i], wi, wo) : op[i];
+                        sum += lwo[i][j] * exp_fast(ok[i] * ltau[j]) * p;
+                    }
+                    lc[j] = f * sum;
+                    lf[j] = 0.f;  // (deep output is refused with octaves)
+                }
+            }
             const Vec3 rad = L.radiance * ray_phase[l];
             Vec3 acc = out.light[l];
-            for (int j = 0; j < m; ++j) acc = acc + rad * (lf[j] * lw[j]);
+            for (int j = 0; j < m; ++j) acc = acc + rad * lc[j];
             out.light[l] = acc;
             if (want_deep)
                 for (int j = 0; j < m; ++j) {
@@ -220,6 +286,7 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
             wsum += lw[j];
             zsum += lw[j] * bt[k] * cos_fwd;
             T *= bdT[k];
+            tau_cam += Kds * brho[k];
         }
         nb = 0;
     };
