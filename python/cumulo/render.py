@@ -39,7 +39,7 @@ from ._core import Grid, InputError, IoError, ParseError
 from .frames import frame_file
 
 __all__ = ["Camera", "Light", "RenderSettings", "Scene", "RenderResult", "render", "write_outputs",
-           "load_scene", "apply_overrides", "lights_from_points", "frame_path", "light_pass", "rgb_pack",
+           "load_scene", "apply_overrides", "quick_look", "lights_from_points", "frame_path", "light_pass", "rgb_pack",
            "to_core"]
 
 Vec3 = Tuple[float, float, float]
@@ -592,7 +592,8 @@ def apply_overrides(scene: Scene, assignments: Sequence[str]) -> Scene:
     """``--set`` values: ``camera.width=320``, ``settings.K=4``,
     ``light.key.intensity=2``, ``output.png=x.png``, ``volume.file=...``,
     each parsed and checked like the XML attribute of the same name."""
-    scene = copy.deepcopy(scene)
+    # A Grid volume is shared, not copied (overrides never touch it).
+    scene = copy.deepcopy(scene, memo={id(scene.volume): scene.volume} if isinstance(scene.volume, Grid) else None)
     for a in assignments:
         if "=" not in a:
             raise InputError(f"--set {a}: expected name=value")
@@ -626,3 +627,82 @@ def apply_overrides(scene: Scene, assignments: Sequence[str]) -> Scene:
         except ValueError as e:
             raise InputError(f"--set {name}: {e}") from None
     return scene
+
+
+#: Quick look (``cumulo render FILE.vdb``): the median optical depth of the
+#: view rays through the grid that K is chosen for (a cloud's look: lit
+#: faces, self-shadowed cores, translucent edges).
+QUICK_LOOK_TAU = 6.0
+
+
+def quick_look(path: Union[str, os.PathLike], grid: Optional[str] = None, width: int = 640, height: int = 360,
+               log: Optional[Callable[[str], None]] = None) -> Scene:
+    """A scene that shows any VDB: its float grid ``grid`` (by default the
+    first fog volume, else the first float grid), framed by a camera a
+    little above it, lit by a warm sun and a bluish sky fill, with K chosen
+    so that the median view ray through the grid has optical depth
+    QUICK_LOOK_TAU (the grid's units are unknown). A level set is turned
+    into fog (its inside dense, a falloff of two voxels): ``log`` says so.
+    Raises InputError for a file without a float grid (naming the grids it
+    has) or a ``grid`` it lacks (naming the float grids)."""
+    from . import io
+    import numpy as np
+    note = log or (lambda m: None)
+    path = os.fspath(path)
+    grids = io.info(path)
+    floats = [g for g in grids if g["value_type"] == "float"]
+    if grid is None:
+        fog = [g for g in floats if g["class"] == "fog volume"]
+        if not floats:
+            have = ", ".join(f"'{g['name']}' ({g['value_type']}, {g['class']})" for g in grids) or "none"
+            raise InputError(f"{path}: no float grid to render (it has {have})")
+        chosen = (fog or floats)[0]
+    else:
+        chosen = next((g for g in grids if g["name"] == grid), None)
+        if chosen is None or chosen["value_type"] != "float":
+            names = ", ".join(f"'{g['name']}'" for g in floats) or "none"
+            what = "is not a float grid" if chosen is not None else "is not in the file"
+            raise InputError(f"{path}: grid '{grid}' {what} (float grids: {names})")
+    density = _core.read_vdb_grid(path, chosen["name"])
+    if chosen["class"] == "level set":
+        vs = float(chosen["voxel_size"][0])
+        density = _core.fog_from_level_set(density, 2.0 * vs)
+        note(f"'{chosen['name']}' is a level set: rendered as fog (inside 1, a falloff of {2.0 * vs:.4g})")
+    if density.active_voxel_count == 0:
+        raise InputError(f"{path}: grid '{chosen['name']}' has no active voxels")
+    (lo, hi) = chosen["world_bbox"]
+    lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+    centre, radius = 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))
+    fov = 40.0
+    view = np.array([0.0, np.sin(np.radians(12.0)), np.cos(np.radians(12.0))])  # from the centre, a little above
+    fwd = -view
+    right = np.cross(fwd, (0.0, 1.0, 0.0))
+    right /= np.linalg.norm(right)
+    up = np.cross(right, fwd)
+    # The nearest camera that sees every corner of the box within 85 % of
+    # the frame: a corner c (from the centre) at distance d − c·view is
+    # inside when |c·right| ≤ 0.85 tan(hfov/2)·(d − c·view), the same in y.
+    th = 0.85 * np.tan(np.radians(fov / 2.0))
+    tv = th * height / width
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]) - centre
+    dist = float(max(np.max(np.abs(corners @ right) / th + corners @ view),
+                     np.max(np.abs(corners @ up) / tv + corners @ view)))
+    camera = Camera(position=tuple(centre + dist * view), aim=tuple(centre), fov=fov, width=width, height=height)
+    # K: ∫ρ ds along view rays (a light travelling with the view ray, the
+    # march from points behind the grid back toward the camera).
+    vol = _core.make_volume(density)
+    u = np.linspace(-0.5, 0.5, 15) * radius
+    pts = np.array([centre + fwd * radius * 1.01 + right * a + up * b for a in u for b in u], dtype=np.float32)
+    probe = Light("probe", direction=tuple(fwd), shadow="none")
+    tau = np.asarray(_core.march_optical_depth(vol, to_core(probe, K=1.0), pts, float(chosen["voxel_size"][0])))
+    positive = tau[tau > 0]
+    K = QUICK_LOOK_TAU / float(np.median(positive)) if positive.size else 1.0
+    note(f"quick look at '{chosen['name']}': K {K:.4g} (median view optical depth {QUICK_LOOK_TAU:g}), "
+         f"camera at distance {dist:.4g}")
+    # Shadow maps coarser than a final frame's (a preview at 640 across).
+    lights = [Light("key", direction=(-0.5, -0.7, -0.4), color=(1.0, 0.95, 0.85), intensity=1.0,
+                    resolution=(192, 192, 192)),
+              Light("sky", direction=(0.4, -0.9, 0.3), color=(0.45, 0.6, 0.95), intensity=0.35,
+                    resolution=(96, 96, 96))]
+    return Scene(volume=density, grid=chosen["name"], camera=camera, lights=lights,
+                 settings=RenderSettings(K=K, background=(0.32, 0.45, 0.62)))

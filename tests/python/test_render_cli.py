@@ -449,3 +449,45 @@ def test_phase_attributes_render(cli, tmp_path, blob_vdb):
                                                            "multiple_scattering": "none"}])
     r = cli("render", xml)
     assert r.returncode == 0, r.stderr
+
+
+# ---- quick look: cumulo render FILE.vdb --------------------------------------------
+
+
+def test_quick_look_frames_and_lights_any_fog_vdb(cli, tmp_path, shared_data):
+    png = tmp_path / "sphere.png"
+    r = cli("render", str(shared_data / "vdb" / "oiio_sphere.vdb"), "--png", str(png), "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert "quick look at 'density'" in r.stderr
+    img = _imageio.read_image(str(png), False).array
+    lum = img[..., :3].mean(axis=-1)
+    # Framed: the sphere is in the picture, not cut by the frame, not a speck.
+    bg = lum[0, 0]
+    cloud = np.abs(lum - bg) > 0.05
+    assert 0.05 < cloud.mean() < 0.6
+    assert not cloud[0].any() and not cloud[-1].any() and not cloud[:, 0].any() and not cloud[:, -1].any()
+    # Lit and self-shadowed: both brighter and darker parts than the mean.
+    assert np.percentile(lum[cloud], 95) - np.percentile(lum[cloud], 5) > 0.1
+
+
+def test_quick_look_turns_a_level_set_into_fog(cli, tmp_path, shared_data):
+    out = tmp_path / "ls.exr"
+    r = cli("render", str(shared_data / "vdb" / "gaffer_ls_sphere.vdb"), "-o", str(out), "--quiet",
+            "--set", "camera.width=64", "--set", "camera.height=36")
+    assert r.returncode == 0, r.stderr
+    assert "is a level set: rendered as fog" in r.stderr
+    a = read(out)
+    assert plane(a, "A").max() > 0.99
+
+
+@pytest.mark.parametrize("args, want", [
+    (["gaffer_points.vdb"], ["gaffer_points.vdb", "no float grid", "'points' (ptdataidx32, point)"]),
+    (["oiio_sphere.vdb", "--grid", "temperature"], ["oiio_sphere.vdb", "'temperature'", "float grids: 'density'"]),
+])
+def test_quick_look_says_why_it_cannot(cli, tmp_path, shared_data, args, want):
+    r = cli("render", str(shared_data / "vdb" / args[0]), *args[1:], "--png", str(tmp_path / "x.png"))
+    assert r.returncode == 2
+    msg = error_line(r)
+    for w in want:
+        assert w in msg, msg
+    assert not (tmp_path / "x.png").exists()

@@ -1,4 +1,6 @@
-"""``cumulo render settings.xml [-o out.exr] [--png out.png] [--set name=value ...]``."""
+"""``cumulo render settings.xml [-o out.exr] [--png out.png] [--set name=value ...]``, and
+``cumulo render FILE.vdb [-o out.exr] [--png out.png] [--grid NAME]``: a quick look at any VDB
+(cumulo.render.quick_look frames it and lights it)."""
 from __future__ import annotations
 
 import sys
@@ -8,7 +10,8 @@ from .. import render as rn
 
 def add_parser(sub):
     p = sub.add_parser("render", help="render a volume with lights and DSMs to EXR and PNG")
-    p.add_argument("settings", help="render settings XML")
+    p.add_argument("settings", help="render settings XML, or a .vdb file for a quick look")
+    p.add_argument("--grid", help="quick look: the float grid to render (default: the first fog volume)")
     p.add_argument("-o", "--output", help="EXR output (overrides <output exr>)")
     p.add_argument("--png", help="PNG preview (overrides <output png>)")
     p.add_argument("--deep", help="deep EXR output (overrides <output deep>)")
@@ -34,7 +37,18 @@ def progress_bar(quiet: bool):
 
 
 def run(args) -> int:
-    scene = rn.apply_overrides(rn.load_scene(args.settings), args.set)
+    from .. import InputError
+    say = lambda m: print(f"cumulo render: {m}", file=sys.stderr)  # noqa: E731
+    if args.settings.lower().endswith(".vdb"):
+        scene = rn.apply_overrides(rn.quick_look(args.settings, grid=args.grid, log=say), args.set)
+        if not args.output and not args.png and not args.deep:
+            import os
+            args.png = os.path.splitext(os.path.basename(args.settings))[0] + ".png"
+    elif args.grid:
+        raise InputError(f"{args.settings}: --grid is for a quick look at a .vdb file (the XML's <volume grid=...> "
+                         "names the grid)")
+    else:
+        scene = rn.apply_overrides(rn.load_scene(args.settings), args.set)
     if args.output:
         scene.exr = args.output
     if args.png:
@@ -42,11 +56,10 @@ def run(args) -> int:
     if args.deep:
         scene.deep = args.deep
     if not scene.exr and not scene.png and not scene.deep:
-        from .. import InputError
         raise InputError(f"{args.settings}: no output (give <output exr=...> or -o)")
     update, close = progress_bar(args.quiet)
     try:
-        result = rn.render(scene, progress=update, log=lambda m: print(f"cumulo render: {m}", file=sys.stderr))
+        result = rn.render(scene, progress=update, log=say)
     finally:
         close()
     for path in rn.write_outputs(result, exr=scene.exr, png=scene.png, deep=scene.deep):
