@@ -851,3 +851,20 @@ def test_deep_output_with_octaves_is_refused_before_any_work(blob, tmp_path):
     with pytest.raises(cumulo.InputError, match="deep output with multiple_scattering"):
         rn.render(scene)
     assert not (tmp_path / "cache").exists()
+
+
+@pytest.mark.parametrize("name, want", [
+    ("rim light", "use letters, digits and '_'"), ("key.top", "use letters, digits and '_'"),
+    ("2nd", "not starting with a digit"), ("depth", "EXR readers use themselves"),
+    ("RGBA", "EXR readers use themselves"), ("Z", "EXR readers use themselves"),
+])
+def test_light_names_must_make_clean_exr_layers(blob, name, want, tmp_path):
+    """A light's name is its EXR layer (<name>.R): Nuke splits at '.' and
+    spaces, and has layers of its own (issue 18)."""
+    scene = rn.Scene(volume=blob, camera=rn.Camera(**BLOB_CAMERA), lights=[light(name)],
+                     exr=str(tmp_path / "x.exr"))
+    with pytest.raises(cumulo.InputError) as e:
+        rn.render(scene)
+    assert f"light name '{name}'" in str(e.value) and want in str(e.value)
+    assert not (tmp_path / "x.exr").exists()
+    rn.render(dataclasses.replace(scene, lights=[light("key_Top2")], exr=None))  # letters, digits, '_' are fine

@@ -52,6 +52,25 @@ void validate_light(const light::LightDesc& L)
     const std::string w = "light '" + L.name + "': ";
     auto finite3 = [](const double* v) { return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]); };
     if (L.name.empty()) throw InputError("a light needs a name");
+    // Its name becomes the EXR layer <name>.R/.G/.B: letters, digits and
+    // '_' (a space or a '.' is a layer Nuke splits or mangles), and none of
+    // the names Nuke and OpenEXR readers take for their own channels.
+    bool ok = !(L.name[0] >= '0' && L.name[0] <= '9');
+    for (char c : L.name)
+        ok = ok && ((c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_');
+    if (!ok)
+        throw InputError("light name '" + L.name +
+                         "': use letters, digits and '_' (not starting with a digit): it becomes the EXR layer '" +
+                         L.name + ".R'");
+    // The beauty's channels exactly; Nuke's own layer names in any case.
+    const bool channel = L.name == "R" || L.name == "G" || L.name == "B" || L.name == "A" || L.name == "Z";
+    static const char* const reserved[] = {"rgb",     "rgba",     "alpha", "depth",  "deep", "motion",
+                                           "forward", "backward", "mask",  "beauty", "zback"};
+    std::string lower = L.name;
+    for (char& c : lower) c = char(c >= 'A' && c <= 'Z' ? c - 'A' + 'a' : c);
+    bool taken = channel;
+    for (const char* r : reserved) taken = taken || lower == r;
+    if (taken) throw InputError("light name '" + L.name + "' is a channel or layer name EXR readers use themselves");
     if (!finite3(L.color) || L.color[0] < 0 || L.color[1] < 0 || L.color[2] < 0)
         throw InputError(w + "color must be finite and >= 0");
     if (!std::isfinite(L.intensity) || L.intensity < 0) throw InputError(w + "intensity must be finite and >= 0");
@@ -115,8 +134,6 @@ double checked_step(const Volume& volume, const std::vector<RenderLight>& lights
     for (const auto& l : lights) {
         validate_light(l.desc);
         if (!names.insert(l.desc.name).second) throw InputError("two lights are named '" + l.desc.name + "'");
-        if (l.desc.name == "R" || l.desc.name == "G" || l.desc.name == "B" || l.desc.name == "A" || l.desc.name == "Z")
-            throw InputError("light name '" + l.desc.name + "' would clash with a beauty channel");
     }
     const double step = S.step_world > 0.0 ? S.step_world : S.step * volume.voxel_size;
     if (!(step > 0.0) || !std::isfinite(step)) throw InputError("render setting step must be > 0");
