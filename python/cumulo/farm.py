@@ -7,7 +7,17 @@ the shot's files on a shared filesystem at the same paths), a worker::
     dask worker tcp://HOST:8786 --nworkers 1 --nthreads 1
 
 then ``cumulo shot shot.py --scheduler tcp://HOST:8786`` (or
-``render_shot(shot, scheduler=...)``). The client prepares each frame's
+``render_shot(shot, scheduler=...)``).
+
+On a network others can reach, use TLS: a Dask task is a pickle, so anyone
+who can connect to a plain ``tcp://`` scheduler can run code on every
+worker. Give the scheduler, workers and client certificates signed by your
+CA (``dask scheduler --tls-ca-file ca.pem --tls-cert sched.pem --tls-key
+sched.key``, the same options for ``dask worker tls://HOST:8786``) and
+``cumulo shot ... --scheduler tls://HOST:8786 --tls-ca ca.pem --tls-cert
+me.pem --tls-key me.key`` (``security(ca, cert, key)`` in Python; without
+them a ``tls://`` address takes Dask's ``distributed.comm.tls`` config). A
+``tcp://`` address that is not the loopback gives a warning. The client prepares each frame's
 scene (tracks and ``per_frame`` run here, not on the workers) and submits
 one task per frame (``pure=False``, ``retries=2``). A task first checks
 whether its frame is already complete, so a retried or rescheduled frame is
@@ -17,14 +27,17 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import ipaddress
+import os
 import re
 import uuid
-from typing import Callable, List
+import warnings
+from typing import Callable, List, Optional
 
 from ._core import InputError, IoError
 from .jobs import cpu_count, failed_result, run_job
 
-__all__ = ["check_address", "connect", "run_jobs", "DEFAULT_TIMEOUT"]
+__all__ = ["check_address", "security", "connect", "run_jobs", "DEFAULT_TIMEOUT", "OpenSchedulerWarning"]
 
 DEFAULT_TIMEOUT = 10.0
 _ADDRESS = re.compile(r"(tcp|tls|ws|wss|ucx)://(\[[0-9a-fA-F:.]+\]|[A-Za-z0-9_.\-]+):(\d{1,5})\Z")
@@ -41,6 +54,51 @@ def check_address(address: str) -> str:
     return a
 
 
+class OpenSchedulerWarning(UserWarning):
+    """A plain tcp:// scheduler beyond the loopback: whoever reaches it can
+    run code on the workers (tasks are pickles)."""
+
+
+def _is_loopback(host: str) -> bool:
+    host = host.strip("[]")
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def warn_if_open(address: str) -> None:
+    """Warns (OpenSchedulerWarning) when ``address`` is plain tcp:// to a
+    host other than the loopback."""
+    m = _ADDRESS.match(check_address(address))
+    if m and m.group(1) == "tcp" and not _is_loopback(m.group(2)):
+        warnings.warn(f"scheduler {address}: plain tcp:// lets anyone who can reach it run code on the workers; "
+                      "on a shared network use tls:// with --tls-ca/--tls-cert/--tls-key (cumulo.farm)",
+                      OpenSchedulerWarning, stacklevel=3)
+
+
+def security(ca: Optional[str] = None, cert: Optional[str] = None, key: Optional[str] = None):
+    """Dask's ``Security`` for a ``tls://`` scheduler: the CA that signed the
+    cluster's certificates and this client's certificate and key (all three,
+    PEM files), encryption required. None of them: None (Dask's own config
+    applies to a tls:// address)."""
+    given = {"ca": ca, "cert": cert, "key": key}
+    if not any(given.values()):
+        return None
+    missing = [k for k, v in given.items() if not v]
+    if missing:
+        raise InputError(f"TLS needs --tls-ca, --tls-cert and --tls-key together (missing: {', '.join(missing)})")
+    for k, v in given.items():
+        if not os.path.isfile(os.fspath(v)):
+            raise IoError(f"{v}: no such file (the TLS {k})")
+    _import_distributed()
+    from distributed.security import Security
+    return Security(tls_ca_file=os.fspath(ca), tls_client_cert=os.fspath(cert), tls_client_key=os.fspath(key),
+                    require_encryption=True)
+
+
 def _import_distributed():
     try:
         import distributed
@@ -50,9 +108,10 @@ def _import_distributed():
     return distributed
 
 
-async def _probe(address: str, timeout: float) -> None:
+async def _probe(address: str, timeout: float, sec=None) -> None:
     from distributed.comm import connect as comm_connect
-    comm = await comm_connect(address, timeout=timeout)
+    kw = sec.get_connection_args("client") if sec is not None else {}
+    comm = await comm_connect(address, timeout=timeout, **kw)
     try:
         await comm.write({"op": "identity", "reply": True})
         reply = await comm.read()
@@ -62,12 +121,16 @@ async def _probe(address: str, timeout: float) -> None:
         comm.abort()
 
 
-def connect(address: str, timeout: float = DEFAULT_TIMEOUT):
+def connect(address: str, timeout: float = DEFAULT_TIMEOUT, security=None):
     """A ``distributed.Client`` on the scheduler at ``address``, or
     :class:`cumulo.IoError` within about ``timeout`` seconds when it cannot be
-    reached (no hang)."""
+    reached (no hang). ``security``: see :func:`security` (tls://)."""
     address = check_address(address)
+    warn_if_open(address)
     distributed = _import_distributed()
+    if security is None and address.startswith("tls://"):
+        from distributed.security import Security
+        security = Security()  # Dask's distributed.comm.tls config
     timeout = float(timeout)
     if not timeout > 0:
         raise InputError(f"scheduler timeout must be > 0 s, got {timeout}")
@@ -76,7 +139,7 @@ def connect(address: str, timeout: float = DEFAULT_TIMEOUT):
     try:
         # In a thread of its own: the caller may be running an event loop (Jupyter).
         with concurrent.futures.ThreadPoolExecutor(1) as ex:
-            ex.submit(asyncio.run, asyncio.wait_for(_probe(address, timeout), timeout + 1.0)).result()
+            ex.submit(asyncio.run, asyncio.wait_for(_probe(address, timeout, security), timeout + 1.0)).result()
     except (asyncio.TimeoutError, TimeoutError):
         raise IoError(f"scheduler {address}: no answer within {timeout:g} s") from None
     except MemoryError:
@@ -84,7 +147,7 @@ def connect(address: str, timeout: float = DEFAULT_TIMEOUT):
     except Exception as e:
         raise IoError(f"scheduler {address}: cannot connect: {e}") from None
     try:
-        return distributed.Client(address, timeout=timeout, set_as_default=False)
+        return distributed.Client(address, timeout=timeout, set_as_default=False, security=security)
     except Exception as e:
         raise IoError(f"scheduler {address}: cannot connect: {e}") from None
 
@@ -103,13 +166,13 @@ def _task(job):
 
 
 def run_jobs(jobs: List, address: str, emit: Callable, *, timeout: float = DEFAULT_TIMEOUT,
-             prime: bool = True, threads: int = 0) -> None:
+             prime: bool = True, threads: int = 0, security=None) -> None:
     """Submit one task per :class:`cumulo.jobs.FrameJob` to the cluster at
     ``address`` and ``emit`` each :class:`cumulo.jobs.FrameResult` as it
     arrives (a task that raised after its retries, or whose workers kept
     dying, gives a 'failed' result). With ``prime`` the first frame runs
     alone so the DSM cache is filled once."""
-    client = connect(address, timeout)
+    client = connect(address, timeout, security)
     distributed = _import_distributed()
     futures = []
     try:

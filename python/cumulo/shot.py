@@ -339,7 +339,7 @@ def _precheck(frame: int, scene: rn.Scene) -> None:
 def render_shot(shot: Shot, frames: FrameSpec = None, workers: int = 1, scheduler: Optional[str] = None,
                 progress: Optional[Callable[[int, int, FrameResult], None]] = None, *, force: bool = False,
                 journal: Optional[PathLike] = None, threads: Optional[int] = None,
-                timeout: float = 10.0, prime_cache: bool = True) -> ShotReport:
+                timeout: float = 10.0, prime_cache: bool = True, security=None) -> ShotReport:
     """Render ``shot`` (or ``frames`` of it), resumably.
 
     Frames whose outputs all exist and read back whole at the camera's size
@@ -347,7 +347,8 @@ def render_shot(shot: Shot, frames: FrameSpec = None, workers: int = 1, schedule
     written under a temporary name, then renamed. ``workers=N``: N local
     processes (spawned), each limited to ``cores / N`` threads (or
     ``threads``); ``scheduler="tcp://HOST:8786"``: one Dask task per frame
-    (:mod:`cumulo.farm`; ``timeout`` bounds reaching the scheduler). With a
+    (:mod:`cumulo.farm`; ``timeout`` bounds reaching the scheduler;
+    ``security``: :func:`cumulo.farm.security` for a ``tls://`` one). With a
     DSM cache the first frame is rendered alone so the others read its maps.
     ``progress(done, total, result)`` is called as each frame finishes;
     ``journal``: a file that gets one line per frame written (frame, worker,
@@ -414,7 +415,7 @@ def render_shot(shot: Shot, frames: FrameSpec = None, workers: int = 1, schedule
     prime = bool(prime_cache and any(j.scene.settings.dsm_cache for j in pending))
     if pending and scheduler is not None:
         from . import farm
-        farm.run_jobs(pending, scheduler, emit, timeout=timeout, prime=prime, threads=threads or 0)
+        farm.run_jobs(pending, scheduler, emit, timeout=timeout, prime=prime, threads=threads or 0, security=security)
     elif workers > 1 and len(pending) > 1:
         per = int(threads) if threads else max(1, cpu_count() // workers)
         for j in pending:

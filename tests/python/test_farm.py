@@ -7,8 +7,11 @@ from __future__ import annotations
 import collections
 import math
 import os
+import shutil
 import signal
+import subprocess
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -165,3 +168,68 @@ def test_cli_unreachable_scheduler_exit_2(cli, blob_vdb, tmp_path):
     assert elapsed < 10, elapsed
     line = error_line(cli("shot", script, "--scheduler", "http://x:1"))
     assert "expected tcp://HOST:PORT" in line
+
+
+# ---- a farm only its owners can use: TLS ------------------------------------------------
+
+
+def _openssl(*args):
+    subprocess.run(["openssl", *args], check=True, capture_output=True)
+
+
+@pytest.fixture(scope="module")
+def certs(tmp_path_factory):
+    """A CA, and one certificate it signs for 127.0.0.1 (scheduler, workers
+    and client alike), made with the openssl CLI; plus a second CA's
+    certificate the cluster does not trust."""
+    if shutil.which("openssl") is None:
+        pytest.skip("openssl not found")
+    d = tmp_path_factory.mktemp("tls")
+    for ca in ("ca", "rogue_ca"):
+        _openssl("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "2", "-subj", f"/CN=cumulo test {ca}",
+                 "-keyout", str(d / f"{ca}.key"), "-out", str(d / f"{ca}.pem"))
+    (d / "san.cnf").write_text("subjectAltName=IP:127.0.0.1,DNS:localhost\n")
+    for name, ca in (("node", "ca"), ("rogue", "rogue_ca")):
+        _openssl("req", "-newkey", "rsa:2048", "-nodes", "-subj", "/CN=127.0.0.1", "-keyout", str(d / f"{name}.key"),
+                 "-out", str(d / f"{name}.csr"))
+        _openssl("x509", "-req", "-in", str(d / f"{name}.csr"), "-CA", str(d / f"{ca}.pem"), "-CAkey",
+                 str(d / f"{ca}.key"), "-CAcreateserial", "-days", "2", "-extfile", str(d / "san.cnf"),
+                 "-out", str(d / f"{name}.pem"))
+    return d
+
+
+def test_a_tls_cluster_renders_for_a_client_with_a_certificate_and_refuses_others(certs, blob_vdb, tmp_path):
+    from distributed.security import Security
+    ca, cert, key = str(certs / "ca.pem"), str(certs / "node.pem"), str(certs / "node.key")
+    sec = Security(tls_ca_file=ca, tls_scheduler_cert=cert, tls_scheduler_key=key, tls_worker_cert=cert,
+                   tls_worker_key=key, tls_client_cert=cert, tls_client_key=key, require_encryption=True)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  protocol="tls://", security=sec, dashboard_address=":0") as c:
+        address = c.scheduler_address
+        assert address.startswith("tls://")
+        shot = make_shot(blob_vdb, tmp_path, frames="1-2")
+        rep = sh.render_shot(shot, scheduler=address, security=farm.security(ca, cert, key))
+        assert rep.rendered == [1, 2] and all_valid(shot)
+        # A certificate from another CA, or none at all, does not get in.
+        with pytest.raises(cumulo.IoError, match="cannot connect"):
+            farm.connect(address, timeout=5, security=farm.security(ca, str(certs / "rogue.pem"),
+                                                                     str(certs / "rogue.key")))
+        with pytest.raises(cumulo.IoError):
+            farm.connect(address.replace("tls://", "tcp://"), timeout=5)
+
+
+def test_tls_options_go_together_and_name_a_missing_file(certs):
+    with pytest.raises(cumulo.InputError, match="missing: key"):
+        farm.security(str(certs / "ca.pem"), str(certs / "node.pem"))
+    with pytest.raises(cumulo.IoError, match="nope.pem: no such file"):
+        farm.security(str(certs / "ca.pem"), "nope.pem", str(certs / "node.key"))
+
+
+def test_a_plain_tcp_scheduler_beyond_the_loopback_gives_a_warning():
+    with pytest.warns(farm.OpenSchedulerWarning, match="tls://"):
+        farm.warn_if_open("tcp://10.1.2.3:8786")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        farm.warn_if_open("tcp://127.0.0.1:8786")
+        farm.warn_if_open("tcp://localhost:8786")
+        farm.warn_if_open("tls://10.1.2.3:8786")

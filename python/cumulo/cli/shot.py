@@ -18,6 +18,9 @@ def add_parser(sub):
                    help="override a scene setting: camera.width=320, settings.K=4, light.key.intensity=2")
     p.add_argument("--workers", type=int, default=1, help="render N frames at once in local processes (default 1)")
     p.add_argument("--scheduler", metavar="tcp://HOST:8786", help="render on a Dask distributed cluster")
+    p.add_argument("--tls-ca", metavar="PEM", help="tls:// scheduler: the CA that signed the cluster's certificates")
+    p.add_argument("--tls-cert", metavar="PEM", help="tls:// scheduler: this client's certificate")
+    p.add_argument("--tls-key", metavar="PEM", help="tls:// scheduler: this client's private key")
     p.add_argument("--timeout", type=float, default=10.0,
                    help="seconds to reach the scheduler and see a worker (default 10)")
     p.add_argument("--force", action="store_true", help="render every frame again, even complete ones")
@@ -72,9 +75,13 @@ def run(args) -> int:
             say(f"frame {r.frame}: failed: {r.error}")
 
     try:
+        sec = None
+        if args.tls_ca or args.tls_cert or args.tls_key:
+            from .. import farm
+            sec = farm.security(args.tls_ca, args.tls_cert, args.tls_key)
         report = sh.render_shot(shot, workers=args.workers, scheduler=args.scheduler, progress=progress,
                                 force=args.force, journal=args.journal, timeout=args.timeout,
-                                threads=getattr(args, "threads", 0) or None)
+                                threads=getattr(args, "threads", 0) or None, security=sec)
     except KeyboardInterrupt:
         if bar is not None:
             bar.close()
