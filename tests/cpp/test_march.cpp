@@ -3,9 +3,12 @@
 ///        density: alpha against the analytic transmittance, the radiance
 ///        of an unshadowed isotropic light equal to alpha (eqs. 3.5–3.8
 ///        telescope), and the deep samples composited front to back equal
-///        to the flat pixel.
+///        to the flat pixel; on an optically thick box (K·ρ·voxel = 40),
+///        the default step's radiance and depth against the analytic
+///        integrals, and the shadow maps' optical depth near its face.
 
 #include "cumulo/render/camera.h"
+#include "cumulo/render/kernels/dsm_sweep.h"
 #include "cumulo/render/kernels/march.h"
 #include "cumulo/render/volume.h"
 
@@ -25,16 +28,24 @@ constexpr int kN = 24;         // voxels per side of the box
 constexpr double kVs = 0.1;    // voxel size
 constexpr float kK = 1.5f;     // extinction per unit density per world unit
 
-/// Density 1 on voxels [0, kN)³ (a fog box), 0 outside.
-Volume box_volume()
+/// Density @a rho on voxels [0, kN)³ (a fog box), 0 outside.
+Volume box_volume(float rho = 1.f)
 {
     openvdb::initialize();
     auto g = openvdb::FloatGrid::create(0.f);
     g->setTransform(openvdb::math::Transform::createLinearTransform(kVs));
     g->setGridClass(openvdb::GRID_FOG_VOLUME);
-    g->denseFill(openvdb::CoordBBox(openvdb::Coord(0), openvdb::Coord(kN - 1)), 1.f, true);
+    g->denseFill(openvdb::CoordBBox(openvdb::Coord(0), openvdb::Coord(kN - 1)), rho, true);
     return make_volume(g);
 }
+
+/// The thick box: K·ρ·voxel = 40 (one default step's optical depth).
+constexpr double kThickTau = 40.0;
+
+/// ∫ρ over the first x voxels (voxel units, ρ 1) past the box's +z face
+/// along its axis: the trilinear density rises linearly from 0 at index
+/// z = kN to 1 at z = kN − 1, then stays 1.
+double face_depth(double x) { return x <= 0.0 ? 0.0 : (x < 1.0 ? 0.5 * x * x : x - 0.5); }
 
 /// A camera on the box's axis looking down −z through its middle.
 Camera axis_camera()
@@ -176,6 +187,10 @@ TEST(March, AnOpaqueStepIsSplitIntoPiecesBelowHardAlpha)
     const LightView L = sun();
     MarchParams P = params(0.5f);
     P.density_scale = 1e4f;  // K rho ds = 1.5e4 * 0.05 per step
+    // Steps left whole: split into sub-steps of optical depth 0.25
+    // (substep.h), no step is opaque until the 1024 sub-steps a step may
+    // have are each thicker than 87, on grids denser still.
+    P.max_step_tau = 1e30f;
     P.cutoff = 1e-3f;        // the march stops at the first step
     DeepParams DP;
     DP.enabled = true;
@@ -193,4 +208,89 @@ TEST(March, AnOpaqueStepIsSplitIntoPiecesBelowHardAlpha)
     for (int s = 0; s < sink.count; ++s) A += (1.0 - A) * out[size_t(s) * 6 + 3];
     EXPECT_NEAR(A, 1.0, 1e-6);
     EXPECT_GT(out[5], out[4]);
+}
+
+TEST(March, AThickBoxAtTheDefaultStepMatchesTheAnalyticIntegral)
+{
+    // One voxel's optical depth is 40: a sample one voxel deep sees none of
+    // the light. A point light with quadratic decay just in front of the
+    // +z face makes the light fall by 3.5x across the lit layer, so one
+    // jittered sample per voxel misses the radiance by up to ~3x pixel to
+    // pixel; steps that follow the optical depth must give every pixel the
+    // integral ∫ σ T f ds within 1 % (and the opacity-weighted depth).
+    const Volume vol = box_volume();
+    const DensityView dv = density_view(vol);
+    const Camera cam = axis_camera();
+    MarchParams P = params(1.f);  // the default step, 1 voxel
+    P.cutoff = 1e-3f;             // the default cutoff
+    P.density_scale = float(kThickTau / (double(kK) * kVs));
+    const double c = 0.5 * (kN - 1) * kVs, a = 0.25;  // the light a quarter voxel before the face
+    LightView L;
+    L.type = light::LightType::Point;
+    L.radiance = {1.f, 1.f, 1.f};
+    L.pos = {float(c), float(c), float((kN + a) * kVs)};
+    L.decay = light::Decay::Quadratic;
+    L.shadow = light::ShadowGrid::None;
+    for (int py = 0; py < 3; ++py)
+        for (int px_ = 0; px_ < 3; ++px_) {
+            // The analytic integrals along the pixel's ray, from the face
+            // (x: voxels past it along z) to where T reaches the cutoff, as
+            // the march stops there; the density depends on z alone.
+            const Vec3 d = cam.direction(float(px_) + 0.5f, float(py) + 0.5f);
+            const double t_face = (cam.position.z - kN * kVs) / -d.z, dt = 1e-6;
+            double rad = 0.0, z_w = 0.0, w = 0.0, tau = 0.0;
+            for (double t = t_face + 0.5 * dt; std::exp(-tau) > 1e-3; t += dt) {
+                const double x = (kN * kVs - (cam.position.z + d.z * t)) / kVs;
+                const double sigma = kThickTau / kVs * (x < 1.0 ? x : 1.0);  // per world unit
+                const double wk = std::exp(-tau) * -std::expm1(-sigma * dt);
+                const double X[3] = {cam.position.x + d.x * t - L.pos.x, cam.position.y + d.y * t - L.pos.y,
+                                     cam.position.z + d.z * t - L.pos.z};
+                rad += wk / (X[0] * X[0] + X[1] * X[1] + X[2] * X[2]);
+                z_w += wk * t * dot(d, cam.forward);
+                w += wk;
+                tau += sigma * dt;
+            }
+            PixelResult px;
+            march_ray(cam, dv, &L, 1, P, px_, py, px);
+            EXPECT_NEAR(px.light[0].x, rad, 0.01 * rad) << "pixel " << px_ << ", " << py;
+            EXPECT_NEAR(px.alpha, 1.0 - 1e-3, 1e-3);
+            EXPECT_NEAR(px.depth, z_w / w, 0.01 * kVs);
+        }
+}
+
+TEST(DeepShadowMap, AThickBoxsOpticalDepthMatchesTheAnalyticIntegral)
+{
+    // dsm_k·ρ·voxel = 40: the box DSM's march and a frustum column's sweep
+    // at the default dsm_step (1 voxel) against ∫ρ ds near the +z face,
+    // where the midpoint rule alone is off by a third.
+    const float rho0 = float(kThickTau / (double(kK) * kVs));
+    const Volume vol = box_volume(rho0);
+    const BrickView& B = vol.view();
+    const float step = float(kVs), dsm_k = kK;
+    const double c = 0.5 * (kN - 1) * kVs;
+    const Vec3 up{0.f, 0.f, 1.f};
+    for (double x0 : {0.1, 0.3, 0.63, 1.37, 4.0}) {
+        const Vec3 X{float(c), float(c), float((kN - x0) * kVs)};
+        const double want = rho0 * kVs * face_depth(x0);
+        const float got = light::optical_depth_toward(B, vol.world_to_index, vol.lo, vol.hi, X, up, 1e30f, step,
+                                                      __builtin_huge_valf(), dsm_k);
+        EXPECT_NEAR(got, want, 0.01 * want) << "box march from " << x0 << " voxels deep";
+    }
+    // An orthographic frustum looking down −z, its near plane 0.37 voxel
+    // above the face, one voxel per depth step (one sample per segment).
+    light::FrustumMap F;
+    F.nx = F.ny = 3;
+    F.nz = 9;
+    F.width = float(4 * kVs);
+    F.depth = float((F.nz - 1) * kVs) / F.width;
+    F.origin = {float(c), float(c), float((kN + 0.37) * kVs)};
+    F.ax = {1.f, 0.f, 0.f};
+    F.ay = {0.f, -1.f, 0.f};
+    F.az = {0.f, 0.f, -1.f};
+    std::vector<float> col(size_t(F.nz)), seg(size_t(F.nz));
+    light::sweep_column(F, B, vol.world_to_index, step, 1, 1, col.data(), seg.data(), dsm_k);
+    for (int k = 0; k < F.nz; ++k) {
+        const double want = rho0 * kVs * face_depth(k - 0.37);
+        EXPECT_NEAR(col[k], want, 0.01 * want + 1e-6) << "frustum voxel " << k;
+    }
 }

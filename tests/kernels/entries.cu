@@ -53,22 +53,28 @@ extern "C" __global__ void cumulo_shade_frame_deep(const FrameView* frame, float
 }
 
 /// One thread per frustum column (i, j): its optical depths τ(k), nz
-/// floats, and where they change (light/dsm.cpp's sweep, column by column).
+/// floats, and where they change (light/dsm.cpp's sweep, column by column;
+/// optically thick segments split by the light's dsm_k).
 extern "C" __global__ void cumulo_sweep_frustum(light::FrustumMap F, BrickView density, Affine world_to_index,
-                                                float step, float* tau, float* scratch, light::ColumnSpan* spans)
+                                                float step, float dsm_k, float* tau, float* scratch,
+                                                light::ColumnSpan* spans)
 {
     const int c = thread_index();
     if (c >= F.nx * F.ny) return;
     const long long off = static_cast<long long>(c) * F.nz;
-    spans[c] = light::sweep_column(F, density, world_to_index, step, c % F.nx, c / F.nx, tau + off, scratch + off);
+    spans[c] =
+        light::sweep_column(F, density, world_to_index, step, c % F.nx, c / F.nx, tau + off, scratch + off, dsm_k);
 }
 
 /// One thread per box-grid voxel: the optical depth from its world
-/// position toward the light (a box DSM's march), capped.
+/// position toward the light (a box DSM's march), capped, optically thick
+/// steps split by the light's dsm_k.
 extern "C" __global__ void cumulo_box_depths(BrickView density, Affine world_to_index, const double* box, const Vec3* X,
-                                             Vec3 toward_light, float tmax, float step, float cap, float* tau, int n)
+                                             Vec3 toward_light, float tmax, float step, float cap, float dsm_k,
+                                             float* tau, int n)
 {
     const int v = thread_index();
     if (v >= n) return;
-    tau[v] = light::optical_depth_toward(density, world_to_index, box, box + 3, X[v], toward_light, tmax, step, cap);
+    tau[v] =
+        light::optical_depth_toward(density, world_to_index, box, box + 3, X[v], toward_light, tmax, step, cap, dsm_k);
 }

@@ -302,12 +302,15 @@ def test_box_dsm_stops_where_the_light_is_gone(box):
     light_err = np.abs(np.exp(-k * got) - np.exp(-k * ref))
     assert light_err[above].max() <= 1e-6
     # The cap depends on dsm_k, so a box map's cache key does; a frustum
-    # map's does not (it stores the whole depth).
+    # map's does not (it stores the whole depth) unless dsm_k may split its
+    # samples: dsm_k · ρmax · dsm_step above 0.25 (substep.h; here 0.03,
+    # 0.09 and 0.28).
     other = rn.to_core(rn.Light("inner", type="point", position=tuple(P), shadow="box", box_voxel_size=BOX_VS,
                                 dsm_k=2 * k))
     assert _core.dsm_key(vol, desc, o) != _core.dsm_key(vol, other, o)
-    sun = [rn.to_core(rn.Light("sun", direction=(0, -1, 0), resolution=(64, 64, 64), dsm_k=kk)) for kk in (1, 9)]
+    sun = [rn.to_core(rn.Light("sun", direction=(0, -1, 0), resolution=(64, 64, 64), dsm_k=kk)) for kk in (1, 3, 9)]
     assert _core.dsm_key(vol, sun[0], o) == _core.dsm_key(vol, sun[1], o)
+    assert _core.dsm_key(vol, sun[0], o) != _core.dsm_key(vol, sun[2], o)
 
 
 @pytest.mark.parametrize("lt", [

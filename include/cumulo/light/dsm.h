@@ -47,7 +47,8 @@ FrustumMap light_frustum(const render::Volume& volume, const LightDesc& light);
 
 /// The cache key: density hash, light geometry and shadow parameters (not
 /// colour, intensity, K or gobo: they do not change the map; a box map's key
-/// has its dsm_k, which sets where its marches stop).
+/// has its dsm_k, which sets where its marches stop, and any map's has its
+/// dsm_k where that may split optically thick samples, dsm_sweep.h).
 std::uint64_t dsm_key(const render::Volume& volume, const LightDesc& light, const DsmOptions& options);
 
 /// Rough bytes the DSM of @a light over @a volume holds while a frame

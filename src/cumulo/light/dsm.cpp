@@ -75,15 +75,27 @@ struct Hasher {
     }
 };
 
+/// The dsm_k by which a map of @a light splits optically thick samples
+/// (dsm_sweep.h), 0 where none can be: where dsm_k × the densest value ×
+/// the DSM step is within kMaxStepTau, no sample is split, and the map is
+/// the plain midpoint sum whatever dsm_k (its cache key leaves dsm_k out,
+/// and maps cached before sub-samples existed stay valid).
+float split_k(const render::Volume& v, const LightDesc& light, const DsmOptions& opt)
+{
+    const double densest = std::max(double(v.max_value), double(v.grid->background()));
+    return light.dsm_k * densest * opt.dsm_step * v.voxel_size > double(render::kMaxStepTau) ? float(light.dsm_k) : 0.f;
+}
+
 double box_voxel(const render::Volume& volume, const LightDesc& light)
 {
     return light.box_voxel_size > 0.0 ? light.box_voxel_size : 2.0 * volume.voxel_size;
 }
 
-/// ∫ρ ds from X toward the light (midpoint rule, fixed step); the march may
+/// ∫ρ ds from X toward the light (midpoint rule, fixed step; with
+/// @a dsm_k > 0 optically thick steps split, dsm_sweep.h); the march may
 /// stop once the depth passes @a cap (the result is then ≥ cap).
 float optical_depth(const render::Volume& v, const BrickView& density, const LightDesc& light, Vec3 X, float step,
-                    float cap = std::numeric_limits<float>::infinity())
+                    float cap = std::numeric_limits<float>::infinity(), float dsm_k = 0.f)
 {
     Vec3 u;
     float tmax;
@@ -95,7 +107,7 @@ float optical_depth(const render::Volume& v, const BrickView& density, const Lig
         tmax = cumulo::length(P - X);
         u = cumulo::normalize(P - X);
     }
-    return optical_depth_toward(density, v.world_to_index, v.lo, v.hi, X, u, tmax, step, cap);
+    return optical_depth_toward(density, v.world_to_index, v.lo, v.hi, X, u, tmax, step, cap, dsm_k);
 }
 
 /// The optical depth past which a box DSM stops marching: where the light's
@@ -147,7 +159,8 @@ DeepShadowMap build_frustum(const render::Volume& v, const LightDesc& light, con
                             std::fill(col, col + nz, 0.f);
                             continue;
                         }
-                        const ColumnSpan span = sweep_column(F, density, v.world_to_index, step, i, j, col, seg.data());
+                        const ColumnSpan span = sweep_column(F, density, v.world_to_index, step, i, j, col, seg.data(),
+                                                             split_k(v, light, opt));
                         first[c] = span.first;
                         last[c] = span.last;
                     }
@@ -256,7 +269,8 @@ DeepShadowMap build_box(const render::Volume& v, const LightDesc& light, const D
                 continue;
             }
             const openvdb::Vec3d w = xform->indexToWorld(it.getCoord());
-            it.setValue(optical_depth(v, density, light, Vec3{float(w.x()), float(w.y()), float(w.z())}, step, cap));
+            it.setValue(optical_depth(v, density, light, Vec3{float(w.x()), float(w.y()), float(w.z())}, step, cap,
+                                      split_k(v, light, opt)));
         }
     });
     dsm.grid = grid;  // finish() derives world_to_index from its transform
@@ -300,6 +314,12 @@ std::uint64_t dsm_key(const render::Volume& volume, const LightDesc& light, cons
     if (light.shadow == ShadowGrid::Box) {
         h.add(box_voxel(volume, light));
         h.add(double(box_tau_cap(light)));
+    }
+    // Which samples are split follows dsm_k, where any can be.
+    if (const float k = split_k(volume, light, options); k > 0.f) {
+        const char split[] = "split-0.25";
+        h.bytes(split, sizeof(split));
+        h.add(double(k));
     }
     h.add(options.dsm_step);
     return h.h;

@@ -7,6 +7,7 @@
 #include <openvdb/tree/LeafManager.h>
 #include <tbb/parallel_reduce.h>
 
+#include <algorithm>
 #include <cmath>
 
 namespace cumulo::render {
@@ -32,6 +33,7 @@ DensityView density_view(const Volume& volume)
         dv.lo[a] = float(ib.min()[a]) - 1.f;
         dv.hi[a] = float(ib.max()[a]) + 1.f;
     }
+    dv.max_density = std::max(volume.max_value, volume.grid->background());
     return dv;
 }
 

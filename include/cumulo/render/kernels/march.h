@@ -12,7 +12,11 @@
 /// the gobo and the spot cone and decay. Samples sit at t = t_in + (n + ξ)Δs,
 /// ξ a per-pixel hash of the seed: no banding, and the same image whatever
 /// the tiling or thread count. Empty 8³ cells (no brick) are skipped by a
-/// DDA over the brick map.
+/// DDA over the brick map. A step whose optical depth K·ρ̂·Δs may exceed
+/// max_step_tau (ρ̂ the largest density of the step and its two
+/// neighbours) is split into n equal sub-steps sampled at their centres
+/// (substep.h): a coarse, optically thick grid is marched in steps of
+/// optical depth, a thin one exactly as before.
 ///
 /// The pieces, one concept per header: light_view.h (a light, its cone,
 /// decay and gobo), shadow.h (DSM lookups), phase.h, rng.h (the jitter),
@@ -30,6 +34,7 @@
 #include "cumulo/render/kernels/rng.h"
 #include "cumulo/render/kernels/sampling.h"
 #include "cumulo/render/kernels/shadow.h"
+#include "cumulo/render/kernels/substep.h"
 
 #include <cstdint>
 
@@ -41,6 +46,7 @@ struct MarchParams {
     float density_scale = 1.f;
     float cutoff = 1e-3f;      ///< stop when T < cutoff
     float phase_g = 0.f;
+    float max_step_tau = kMaxStepTau;  ///< a step of larger optical depth is split (substep.h)
     std::uint32_t seed = 1;
     bool jitter = true;
 };
@@ -49,6 +55,9 @@ struct DensityView {
     BrickView bricks;
     Affine world_to_index;
     float lo[3], hi[3];       ///< index-space box to clip rays to
+    /// The largest density a lookup can return: where K·max·Δs is within
+    /// max_step_tau no step is split and the march takes the plain path.
+    float max_density = 3.4e38f;
 };
 
 /// Per-pixel result.
@@ -125,6 +134,14 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
     // the same as one sample at a time.
     float bt[kBatch], brho[kBatch], bdT[kBatch];
     long long bn[kBatch];
+    // A batch's sub-steps where a step is split: positions, densities,
+    // transmittances, lengths, and the index of the step they split.
+    float st[kBatch], srho[kBatch], sdT[kBatch], sh[kBatch];
+    long long sn[kBatch];
+    // The density of the last sample of the previous batch (a neighbour of
+    // this batch's first) and its index.
+    float prev_rho = 0.f;
+    long long prev_n = -2;
     int lit[kBatch];
     float lw[kBatch], lf[kBatch], ltau[kBatch];
     float lx[kBatch], ly[kBatch], lz[kBatch], fx[kBatch], fy[kBatch], fz[kBatch];
@@ -135,29 +152,31 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
     // Local copies: the batch loops store to arrays the compiler cannot
     // prove apart from P, and would reload them every iteration.
     const float dscale = P.density_scale, Kds = P.K * ds;
-    auto flush = [&]() {
-        vol.bricks.along(oi, di, bt, brho, nb);
-        for (int k = 0; k < nb; ++k) {
-            brho[k] *= dscale;
-            bdT[k] = exp_fast(-Kds * brho[k]);
-        }
-        out.samples += std::uint64_t(nb);
+    const float max_tau = P.max_step_tau;
+    // Whether any step of this grid can be split (substep.h); if not, the
+    // march is the plain one, step for step.
+    const bool may_split = Kds * dscale * vol.max_density > max_tau;
+    // Shades @a cnt samples in ray order: positions t_, densities rho_,
+    // step transmittances dT_, step indices n_ and lengths h_ (nullptr: all
+    // ds).
+    auto shade = [&](const float* t_, const float* rho_, const float* dT_, const long long* n_, const float* h_,
+                     int cnt) {
         // Which samples are lit, up to where the ray becomes opaque.
         int m = 0;
         float Tk = T;
-        for (int k = 0; k < nb; ++k) {
-            if (brho[k] <= 0.f) continue;
+        for (int k = 0; k < cnt; ++k) {
+            if (rho_[k] <= 0.f) continue;
             lit[m] = k;
-            lw[m] = Tk * (1.f - bdT[k]);
+            lw[m] = Tk * (1.f - dT_[k]);
             ++m;
-            Tk *= bdT[k];
+            Tk *= dT_[k];
             if (Tk < P.cutoff) {
                 done = true;
                 break;
             }
         }
         for (int j = 0; j < m; ++j) {
-            const float tk = bt[lit[j]];
+            const float tk = t_[lit[j]];
             lx[j] = o.x + d.x * tk;
             ly[j] = o.y + d.y * tk;
             lz[j] = o.z + d.z * tk;
@@ -206,17 +225,94 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
         }
         for (int j = 0; j < m; ++j) {
             const int k = lit[j];
-            if (want_deep)
-                deep_step(*deep, *sink, *open_sample, nlights, bn[k], bdT[k], Lbatch[j], (bt[k] - 0.5f * ds) * cos_fwd,
-                          (bt[k] + 0.5f * ds) * cos_fwd);
+            if (want_deep) {
+                const float hk = h_ ? h_[k] : ds;
+                deep_step(*deep, *sink, *open_sample, nlights, n_[k], dT_[k], Lbatch[j], (t_[k] - 0.5f * hk) * cos_fwd,
+                          (t_[k] + 0.5f * hk) * cos_fwd);
+            }
             wsum += lw[j];
-            zsum += lw[j] * bt[k] * cos_fwd;
-            T *= bdT[k];
+            zsum += lw[j] * t_[k] * cos_fwd;
+            T *= dT_[k];
         }
+    };
+    // Shades the sub-steps gathered so far (their densities looked up in
+    // one batch; a step left whole is looked up where it was, so it is the
+    // same sample).
+    int ns = 0;
+    auto shade_substeps = [&]() {
+        vol.bricks.along(oi, di, st, srho, ns);
+        for (int k = 0; k < ns; ++k) {
+            srho[k] *= dscale;
+            sdT[k] = exp_fast(-P.K * sh[k] * srho[k]);
+        }
+        out.samples += std::uint64_t(ns);
+        shade(st, srho, sdT, sn, sh, ns);
+        ns = 0;
+    };
+    auto flush = [&]() {
+        vol.bricks.along(oi, di, bt, brho, nb);
+        for (int k = 0; k < nb; ++k) {
+            brho[k] *= dscale;
+            bdT[k] = exp_fast(-Kds * brho[k]);
+        }
+        out.samples += std::uint64_t(nb);
+        if (!may_split) {
+            shade(bt, brho, bdT, bn, nullptr, nb);
+            nb = 0;
+            return;
+        }
+        // A step whose sample lies outside [t0, t1) is taken only for the
+        // part of it inside, should it be split: as a whole it is 0.
+        for (int k = 0; k < nb; ++k)
+            if (!(bt[k] >= t0 && bt[k] < t1)) {
+                brho[k] = 0.f;
+                bdT[k] = 1.f;
+            }
+        // The next step's density, a neighbour of this batch's last step,
+        // where the batch is full (otherwise the ray ends here). A step
+        // that is not taken lies in an empty cell: its density is 0 there
+        // as the lookup says.
+        const long long n_last = bn[nb - 1];
+        float next_rho = 0.f;
+        if (nb == kBatch) {
+            const float tn = t0 + (float(n_last + 1) + xi) * ds;
+            next_rho = vol.bricks(oi + di * tn) * dscale;
+        }
+        // Whether any step may be optically thick: a sample's own density
+        // or its neighbours' across the batch's ends (substep.h).
+        const float prev = bn[0] - 1 == prev_n ? prev_rho : 0.f;
+        float rmax = max_of(next_rho, prev);
+        for (int k = 0; k < nb; ++k) rmax = max_of(rmax, brho[k]);
+        prev_rho = brho[nb - 1];
+        prev_n = n_last;
+        if (!(Kds * rmax > max_tau)) {
+            shade(bt, brho, bdT, bn, nullptr, nb);
+            nb = 0;
+            return;
+        }
+        // Steps that follow the optical depth: each step of optical depth
+        // K·ρ̂·Δs above max_tau, ρ̂ the largest of its density and its
+        // neighbours', becomes n equal sub-steps sampled at their centres.
+        for (int k = 0; k < nb && !done; ++k) {
+            const float left = k > 0 ? (bn[k - 1] == bn[k] - 1 ? brho[k - 1] : 0.f) : prev;
+            const float right = k + 1 < nb ? (bn[k + 1] == bn[k] + 1 ? brho[k + 1] : 0.f) : next_rho;
+            const int parts = substeps(Kds * max_of(brho[k], max_of(left, right)), max_tau);
+            const float h = ds / float(parts);
+            for (int i = 0; i < parts && !done; ++i) {
+                st[ns] = parts == 1 ? bt[k] : bt[k] + (float(i) + 0.5f) * h - 0.5f * ds;
+                if (!(st[ns] >= t0 && st[ns] < t1)) continue;  // outside the ray's range: 0
+                sh[ns] = h;
+                sn[ns] = bn[k];
+                if (++ns == kBatch) shade_substeps();
+            }
+        }
+        if (ns > 0 && !done) shade_substeps();
+        ns = 0;
         nb = 0;
     };
     float t = t0;
-    long long n = 0;  // next sample index: t_n = t0 + (n + xi) ds
+    const float reach = may_split ? 0.5f : 0.f;
+    long long n = may_split ? -1 : 0;  // next sample index: t_n = t0 + (n + xi) ds
     // The DDA walks the occupancy bits by a linear cell position (one add
     // per step) and keeps the map-relative cell only for the bounds test.
     const BrickView& B = vol.bricks;
@@ -235,11 +331,17 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
         const bool inside = (unsigned(rc[0]) < unsigned(B.n[0])) & (unsigned(rc[1]) < unsigned(B.n[1])) &
             (unsigned(rc[2]) < unsigned(B.n[2]));
         if (inside && B.occupied_bit(li)) {
-            const float first = ceil_f((t - t0) / ds - xi);
+            // Where steps may be split, every step whose extent
+            // [ts − ½Δs, ts + ½Δs) reaches into the cell, so that split
+            // steps cover the cell's edges, and the ends of [t0, t1), too (a
+            // step's sample in an empty cell reads 0, and one outside
+            // [t0, t1) counts as 0: unsplit, neither adds anything).
+            const float first = ceil_f((t - t0) / ds - xi - reach);
             if (float(n) < first) n = (long long)first;
+            const float tend = tnext + reach * ds;
             for (;;) {
                 const float ts = t0 + (float(n) + xi) * ds;
-                if (ts >= tnext) break;
+                if (ts >= tend) break;
                 bt[nb] = ts;
                 bn[nb] = n;
                 ++n;
