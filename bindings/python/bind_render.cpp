@@ -199,6 +199,8 @@ void bind_render(nb::module_& m)
             });
     m.def("validate_light", &render::validate_light, arg("light"));
     m.def("validate_settings", &render::validate_settings, arg("settings"));
+    m.def("uses_octaves", &render::uses_octaves, arg("light"), arg("settings"),
+          "Whether the light's scattering is computed by multiple-scattering octaves.");
     m.def(
         "mie_fit",
         [](double d) {
@@ -212,7 +214,7 @@ void bind_render(nb::module_& m)
             // The table the light's scattering reads (phase averaged over its disc).
             const render::PhaseDesc p = render::light_phase(L, S);
             render::validate_phase(p, "phase");
-            return render::phase_table(p, L.type == light::LightType::Distant ? L.angle : 0.0);
+            return render::phase_table(p, render::disc_angle(L));
         },
         arg("settings"), arg("light"),
         "The light's phase table (kernels/phase.h): p*4pi at s = i/(N-1), s = ((1 - cos theta)/2)^(1/4).");

@@ -335,10 +335,6 @@ def render(scene: Scene, progress: Optional[Callable[[int, int], None]] = None,
     _core.validate_camera(cam)
     rs = to_core(s)
     _core.validate_settings(rs)
-    if (want_deep or scene.deep) and any((L.multiple_scattering or s.multiple_scattering) == "octaves"
-                                         for L in scene.lights):
-        raise InputError('deep output with multiple_scattering="octaves" is not supported yet (its octaves see '
-                         'through the cloud\'s alpha): render the deep image with multiple_scattering="none"')
     opts = _core.DsmOptions()
     opts.dsm_step = float(s.dsm_step)
     opts.dsm_cache = os.fspath(s.dsm_cache) if s.dsm_cache else ""
@@ -359,6 +355,9 @@ def render(scene: Scene, progress: Optional[Callable[[int, int], None]] = None,
                 raise IoError(f"light '{L.name}' gobo: {e}") from None
         descs.append(desc)
         gobos.append(gobo)
+    if (want_deep or scene.deep) and any(_core.uses_octaves(d, rs) for d in descs):
+        raise InputError('deep output with multiple_scattering="octaves" is not supported yet (its octaves see '
+                         'through the cloud\'s alpha): render the deep image with multiple_scattering="none"')
     _check_frame_memory(vol, cam, scene.lights, descs, opts)
     dsms = _build_dsms(vol, scene.lights, descs, opts)
     core_lights = []

@@ -50,6 +50,12 @@ PhaseKind phase_kind(const std::string& name);
 /// (e.g. "render setting phase_g2 must be in (-1, 1)").
 void validate_phase(const PhaseDesc& p, const std::string& where);
 
+/// The range check of one phase parameter by its setting's name (phase_g,
+/// phase_g2: (−1, 1); phase_w: [0, 1]; droplet_um: [5, 50]), the one
+/// validate_phase and a light's own fields use.
+/// @throw InputError "<where> <field> must be in <range>"
+void validate_phase_field(const std::string& field, double value, const std::string& where);
+
 /// True when the phase is exactly isotropic (isotropic, or HG with g = 0):
 /// the kernels then skip it.
 bool is_isotropic(const PhaseDesc& p);

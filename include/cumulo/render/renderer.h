@@ -88,6 +88,15 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
 /// render's otherwise.
 PhaseDesc light_phase(const light::LightDesc& light, const RenderSettings& settings);
 
+/// The angular diameter (degrees) a light's phase is averaged over: a
+/// distant light's `angle` (a disc in the sky), 0 for a local light (a point).
+double disc_angle(const light::LightDesc& light);
+
+/// Whether the light's scattering is computed by octaves: its own
+/// multiple_scattering, or the render's when it inherits, with more than
+/// one octave.
+bool uses_octaves(const light::LightDesc& light, const RenderSettings& settings);
+
 /// Checks a light description (names the light and the field).
 void validate_light(const light::LightDesc& light);
 

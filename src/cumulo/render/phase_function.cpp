@@ -59,19 +59,29 @@ PhaseKind phase_kind(const std::string& s)
     throw InputError("phase '" + s + "' (use isotropic, hg, dual or mie)");
 }
 
+void validate_phase_field(const std::string& field, double v, const std::string& where)
+{
+    if (field == "phase_g" || field == "phase_g2") {
+        if (!(v > -1.0 && v < 1.0)) throw InputError(range_error(where, field.c_str(), "(-1, 1)"));
+    } else if (field == "phase_w") {
+        if (!(v >= 0.0 && v <= 1.0)) throw InputError(range_error(where, "phase_w", "[0, 1]"));
+    } else if (field == "droplet_um") {
+        if (!(v >= 5.0 && v <= 50.0))
+            throw InputError(range_error(where, "droplet_um", "[5, 50] (the Mie fit's range)"));
+    } else {
+        throw InputError(where + " " + field + " is not a phase parameter");
+    }
+}
+
 void validate_phase(const PhaseDesc& p, const std::string& where)
 {
     if (p.kind == PhaseKind::Inherit) throw InputError(where + " phase is not set");
-    auto open_unit = [&](double v, const char* f) {
-        if (!(v > -1.0 && v < 1.0)) throw InputError(range_error(where, f, "(-1, 1)"));
-    };
-    open_unit(p.g, "phase_g");
+    validate_phase_field("phase_g", p.g, where);
     if (p.kind == PhaseKind::Dual) {
-        open_unit(p.g2, "phase_g2");
-        if (!(p.w >= 0.0 && p.w <= 1.0)) throw InputError(range_error(where, "phase_w", "[0, 1]"));
+        validate_phase_field("phase_g2", p.g2, where);
+        validate_phase_field("phase_w", p.w, where);
     }
-    if (p.kind == PhaseKind::Mie && !(p.droplet_um >= 5.0 && p.droplet_um <= 50.0))
-        throw InputError(range_error(where, "droplet_um", "[5, 50] (the Mie fit's range)"));
+    if (p.kind == PhaseKind::Mie) validate_phase_field("droplet_um", p.droplet_um, where);
 }
 
 bool is_isotropic(const PhaseDesc& p)

@@ -88,16 +88,20 @@ void validate_light(const light::LightDesc& L)
     if (L.shadow == light::ShadowGrid::Box && L.box_voxel_size < 0)
         throw InputError(w + "box_voxel_size must be > 0 (or 0 for automatic)");
     if (!(L.angle >= 0.0 && L.angle <= 20.0)) throw InputError(w + "angle must be in [0, 20] degrees");
-    // The phase fields the light sets (the others are the render's).
-    auto open_unit = [&](double v, const char* f) {
-        if (!std::isnan(v) && !(v > -1.0 && v < 1.0)) throw InputError(w + f + " must be in (-1, 1)");
-    };
-    open_unit(L.phase_g, "phase_g");
-    open_unit(L.phase_g2, "phase_g2");
-    if (!std::isnan(L.phase_w) && !(L.phase_w >= 0.0 && L.phase_w <= 1.0))
-        throw InputError(w + "phase_w must be in [0, 1]");
-    if (!std::isnan(L.droplet_um) && !(L.droplet_um >= 5.0 && L.droplet_um <= 50.0))
-        throw InputError(w + "droplet_um must be in [5, 50] (the Mie fit's range)");
+    // The phase fields the light sets (the others, NaN, are the render's).
+    const std::pair<const char*, double> own[] = {
+        {"phase_g", L.phase_g}, {"phase_g2", L.phase_g2}, {"phase_w", L.phase_w}, {"droplet_um", L.droplet_um}};
+    for (const auto& [field, v] : own)
+        if (!std::isnan(v)) validate_phase_field(field, v, "light '" + L.name + "':");
+}
+
+double disc_angle(const light::LightDesc& D) { return D.type == light::LightType::Distant ? D.angle : 0.0; }
+
+bool uses_octaves(const light::LightDesc& D, const RenderSettings& S)
+{
+    const light::MultipleScattering ms =
+        D.multiple_scattering != light::MultipleScattering::Inherit ? D.multiple_scattering : S.multiple_scattering;
+    return ms == light::MultipleScattering::Octaves && S.octaves > 1;
 }
 
 void validate_settings(const RenderSettings& S)
@@ -160,15 +164,12 @@ LightView light_view(const RenderLight& light, const RenderSettings& S, std::vec
     const light::LightDesc& D = light.desc;
     LightView L;
     const PhaseDesc phase = light_phase(D, S);
-    // Only a distant light is a disc in the sky; a local light is a point.
-    const double angle = D.type == light::LightType::Distant ? D.angle : 0.0;
+    const double angle = disc_angle(D);
     if (!is_isotropic(phase)) {
         tables.push_back(phase_table(phase, angle));
         L.phase.table = tables.back().data();
     }
-    const light::MultipleScattering ms =
-        D.multiple_scattering != light::MultipleScattering::Inherit ? D.multiple_scattering : S.multiple_scattering;
-    if (ms == light::MultipleScattering::Octaves && S.octaves > 1) {
+    if (uses_octaves(D, S)) {
         L.octaves = S.octaves;
         for (int i = 0; i < S.octaves; ++i) {
             L.octave_k[i] = float(std::pow(S.octave_extinction, i) * D.dsm_k);

@@ -203,6 +203,7 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
                     break;
                 }
             }
+            tau_cam = tau;  // the camera's optical depth past the lit samples
             for (int i = 0; i < no; ++i) {
                 const float ai = P.octave_a[i], wi = P.octave_w[i];
                 for (int j = 0; j < m; ++j) lwo[i][j] = exp_fast(-ai * ltc[j]) * (1.f - exp_fast(-ai * lst[j])) * wi;
@@ -306,7 +307,6 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
             wsum += lw[j];
             zsum += lw[j] * t_[k] * cos_fwd;
             T *= dT_[k];
-            tau_cam += (h_ ? P.K * h_[k] : Kds) * rho_[k];
         }
     };
     // Shades the sub-steps gathered so far (their densities looked up in
