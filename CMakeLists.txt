@@ -55,6 +55,7 @@ add_library(cumulo_core STATIC
   src/cumulo/render/camera_exr.cpp
   src/cumulo/render/bricks.cpp
   src/cumulo/render/volume.cpp
+  src/cumulo/render/multiple_scattering.cpp
   src/cumulo/render/phase_function.cpp
   src/cumulo/render/renderer.cpp
 )

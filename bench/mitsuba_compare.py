@@ -262,7 +262,7 @@ def mitsuba_phase(phase: Dict) -> Dict:
 
 def mitsuba_scene(mi, rho: np.ndarray, vs: float, res: Tuple[int, int], K: float, max_depth: int = 2,
                   g: float = 0.0, origin=None, camera=None, light=None, light_color=(1.0, 1.0, 1.0),
-                  phase: Optional[Dict] = None):
+                  phase: Optional[Dict] = None, albedo: float = 1.0):
     """The same scene in Mitsuba: a null-BSDF cube holding a heterogeneous
     medium whose cell-centred grid covers cumulo's voxels exactly. g != 0:
     Henyey–Greenstein phase (g > 0 forward in both renderers). By default
@@ -282,7 +282,7 @@ def mitsuba_scene(mi, rho: np.ndarray, vs: float, res: Tuple[int, int], K: float
     ldir = light_dir() if light is None else np.asarray(light, dtype=np.float64) / np.linalg.norm(light)
     medium = {
         "type": "heterogeneous",
-        "albedo": 1.0,
+        "albedo": float(albedo),
         "sigma_t": {"type": "gridvolume", "grid": mi.VolumeGrid(data), "filter_type": "trilinear",
                     "to_world": grid_to_world},
         "scale": float(K),

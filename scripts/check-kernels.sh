@@ -40,7 +40,7 @@ if grep -n '\.extern' build/kernels.ptx; then
   echo "check-kernels: build/kernels.ptx calls functions it does not define (above)"; exit 1
 fi
 entries=$(grep -c '^\.visible \.entry' build/kernels.ptx || true)
-for e in cumulo_shade_frame cumulo_shade_frame_deep cumulo_sweep_frustum cumulo_box_depths; do
+for e in cumulo_shade_frame cumulo_shade_frame_deep cumulo_sweep_frustum cumulo_box_depths cumulo_walk_photons; do
   grep -q "^\.visible \.entry $e(" build/kernels.ptx || { echo "check-kernels: no entry $e"; exit 1; }
 done
 echo "check-kernels: build/kernels.ptx ($(wc -l < build/kernels.ptx) lines, sm_90), $entries entries:"

@@ -8,6 +8,7 @@
 #include "cumulo/light/dsm.h"
 #include "cumulo/render/camera_desc.h"
 #include "cumulo/render/camera_exr.h"
+#include "cumulo/render/multiple_scattering.h"
 #include "cumulo/render/renderer.h"
 
 #include <nanobind/stl/array.h>
@@ -44,6 +45,7 @@ struct RenderLightPy {
     light::LightDesc desc;
     std::shared_ptr<light::DeepShadowMap> dsm;
     std::shared_ptr<io::Gobo> gobo;
+    std::shared_ptr<render::MsSource> ms;
 };
 
 light::LightType light_type(const std::string& s)
@@ -80,7 +82,8 @@ light::MultipleScattering multiple_scattering(const std::string& s)
 {
     if (s == "none") return light::MultipleScattering::None;
     if (s == "octaves") return light::MultipleScattering::Octaves;
-    throw InputError("multiple_scattering '" + s + "' (use none or octaves)");
+    if (s == "full") return light::MultipleScattering::Full;
+    throw InputError("multiple_scattering '" + s + "' (use none, octaves or full)");
 }
 
 light::GoboChannel gobo_channel(const std::string& s)
@@ -88,6 +91,49 @@ light::GoboChannel gobo_channel(const std::string& s)
     if (s == "alpha") return light::GoboChannel::Alpha;
     if (s == "luminance") return light::GoboChannel::Luminance;
     throw InputError("gobo_channel '" + s + "' (use alpha or luminance)");
+}
+
+/// Runs @a fn on a worker thread without the GIL, polling this thread for
+/// Ctrl-C and SIGTERM every 50 ms: a signal sets @a cancel (which @a fn
+/// polls), and what its handler raised is raised once @a fn has stopped.
+template <class Fn>
+auto run_interruptible(std::atomic<bool>& cancel, Fn&& fn) -> decltype(fn())
+{
+    using R = decltype(fn());
+    std::optional<R> result;
+    std::exception_ptr err;
+    std::mutex mutex;
+    std::condition_variable finished;
+    bool done = false;
+    std::optional<nb::python_error> signal_error;
+    {
+        nb::gil_scoped_release release;
+        std::thread worker([&] {
+            try {
+                result.emplace(fn());
+            } catch (...) {
+                err = std::current_exception();
+            }
+            std::lock_guard<std::mutex> lock(mutex);
+            done = true;
+            finished.notify_one();
+        });
+        for (;;) {
+            {
+                std::unique_lock<std::mutex> lock(mutex);
+                if (finished.wait_for(lock, std::chrono::milliseconds(50), [&] { return done; })) break;
+            }
+            nb::gil_scoped_acquire acquire;
+            if (!signal_error && PyErr_CheckSignals() != 0) {
+                signal_error.emplace();
+                cancel = true;
+            }
+        }
+        worker.join();
+    }
+    if (signal_error) throw std::move(*signal_error);
+    if (err) std::rethrow_exception(err);
+    return std::move(*result);
 }
 
 using ImageArray = nb::ndarray<nb::numpy, float, nb::ndim<3>>;
@@ -210,6 +256,8 @@ void bind_render(nb::module_& m)
     m.def("validate_settings", &render::validate_settings, arg("settings"));
     m.def("uses_octaves", &render::uses_octaves, arg("light"), arg("settings"),
           "Whether the light's scattering is computed by multiple-scattering octaves.");
+    m.def("uses_full", &render::uses_full, arg("light"), arg("settings"),
+          "Whether the light's scattering is computed by full (photon-traced) multiple scattering.");
     m.def(
         "mie_fit",
         [](double d) {
@@ -267,6 +315,9 @@ void bind_render(nb::module_& m)
         .def_rw("octave_extinction", &render::RenderSettings::octave_extinction)
         .def_rw("octave_scattering", &render::RenderSettings::octave_scattering)
         .def_rw("octave_eccentricity", &render::RenderSettings::octave_eccentricity)
+        .def_rw("ms_photons", &render::RenderSettings::ms_photons)
+        .def_rw("ms_voxel", &render::RenderSettings::ms_voxel)
+        .def_rw("ms_max_bounces", &render::RenderSettings::ms_max_bounces)
         .def_rw("deep_per_light", &render::RenderSettings::deep_per_light)
         .def_rw("deep_max_alpha", &render::RenderSettings::deep_max_alpha)
         .def_rw("deep_max_steps", &render::RenderSettings::deep_max_steps)
@@ -465,9 +516,50 @@ void bind_render(nb::module_& m)
         .def(
             "__init__",
             [](RenderLightPy* r, const light::LightDesc& d, std::shared_ptr<light::DeepShadowMap> dsm,
-               std::shared_ptr<io::Gobo> gobo) { new (r) RenderLightPy{d, std::move(dsm), std::move(gobo)}; },
-            arg("light"), arg("dsm").none(), arg("gobo").none())
+               std::shared_ptr<io::Gobo> gobo, std::shared_ptr<render::MsSource> ms) {
+                new (r) RenderLightPy{d, std::move(dsm), std::move(gobo), std::move(ms)};
+            },
+            arg("light"), arg("dsm").none(), arg("gobo").none(), arg("ms").none() = nb::none())
         .def_ro("light", &RenderLightPy::desc);
+
+    nb::class_<render::MsSource>(m, "MsSource")
+        .def_ro("key", &render::MsSource::key)
+        .def_ro("photons", &render::MsSource::photons)
+        .def_ro("mean_bounces", &render::MsSource::mean_bounces)
+        .def_ro("seconds", &render::MsSource::seconds)
+        .def_ro("from_cache", &render::MsSource::from_cache)
+        .def_ro("cache_path", &render::MsSource::cache_path)
+        .def_ro("cache_rejected", &render::MsSource::cache_rejected)
+        .def_ro("cell", &render::MsSource::cell)
+        .def_prop_ro("shape", [](const render::MsSource& s) { return std::array<int, 3>{s.n[0], s.n[1], s.n[2]}; })
+        .def(
+            "values",
+            [](const render::MsSource& s) {
+                // (z, y, x, 3), a copy: M = fluence / (4 pi I) per cell.
+                auto* buf = new std::vector<float>(s.data);
+                nb::capsule owner(buf, [](void* p) noexcept { delete static_cast<std::vector<float>*>(p); });
+                return nb::ndarray<nb::numpy, float, nb::ndim<4>>(
+                    buf->data(), {size_t(s.n[2]), size_t(s.n[1]), size_t(s.n[0]), size_t(3)}, owner);
+            },
+            "The source per cell (z, y, x, RGB): the light's scattered fluence / (4 pi I).")
+        .def(
+            "value_at",
+            [](const render::MsSource& s, std::array<double, 3> X) {
+                const Vec3 v = s.view()(Vec3{float(X[0]), float(X[1]), float(X[2])});
+                return std::array<float, 3>{v.x, v.y, v.z};
+            },
+            arg("world_point"), "M at a world point, as the march reads it (trilinear).");
+    m.def("estimate_ms_bytes", &render::estimate_ms_bytes, arg("volume"), arg("settings"));
+    m.def(
+        "build_ms_source",
+        [](const render::Volume& v, const RenderLightPy& l, const render::RenderSettings& s, const std::string& cache) {
+            const render::RenderLight rl{l.desc, l.dsm.get(), l.gobo.get(), nullptr};
+            std::atomic<bool> cancel{false};
+            return std::make_shared<render::MsSource>(
+                run_interruptible(cancel, [&] { return render::build_ms_source(v, rl, s, cache, &cancel); }));
+        },
+        arg("volume"), arg("light"), arg("settings"), arg("cache") = "",
+        "Traces the light's photons (or reads them from the cache folder): its full multiple-scattering source.");
 
     m.def(
         "render",
@@ -475,7 +567,7 @@ void bind_render(nb::module_& m)
            const render::RenderSettings& s, nb::object progress, bool want_deep) {
             const render::Camera cam = render::make_camera(cd);
             std::vector<render::RenderLight> rl;
-            for (const auto& l : lights) rl.push_back({l.desc, l.dsm.get(), l.gobo.get()});
+            for (const auto& l : lights) rl.push_back({l.desc, l.dsm.get(), l.gobo.get(), l.ms.get()});
             render::RenderControl ctl;
             render::RenderStats stats;
             io::Image img;

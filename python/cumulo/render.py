@@ -102,7 +102,7 @@ class Light:
     phase_g2: Optional[float] = None
     phase_w: Optional[float] = None
     droplet_um: Optional[float] = None
-    multiple_scattering: Optional[str] = None  # none | octaves; None: the render's
+    multiple_scattering: Optional[str] = None  # none | octaves | full; None: the render's
 
 
 @dataclasses.dataclass
@@ -125,12 +125,17 @@ class RenderSettings:
     # thesis) or octaves (Wrenninge et al. 2013): octave i scales the light's
     # optical depth by octave_extinction^i, its weight by octave_scattering^i
     # and the phase's g by octave_eccentricity^i; fitted to Mitsuba's full
-    # multiple scattering (BENCHMARKS.md).
+    # multiple scattering (BENCHMARKS.md); or full: photons traced from each
+    # light through the cloud into a coarse source grid the march reads
+    # (render/multiple_scattering.h), cached beside the DSMs.
     multiple_scattering: str = "none"
     octaves: int = 3
     octave_extinction: float = 0.4
     octave_scattering: float = 0.7
     octave_eccentricity: float = 0.5
+    ms_photons: int = 1 << 20         # full: photons per light
+    ms_voxel: int = 4                 # full: the source grid's cell, density voxels
+    ms_max_bounces: int = 4096        # full: the most scatterings a photon's walk takes
     seed: int = 1
     jitter: bool = True
     dsm_step: float = 1.0             # DSM accumulation step, density voxels
@@ -407,7 +412,18 @@ def render(scene: Scene, progress: Optional[Callable[[int, int], None]] = None,
             how = "read from cache" if dsm.from_cache else "built"
             note(f"light '{L.name}': {L.shadow} DSM {how} in {dsm.seconds:.2f} s "
                  f"({dsm.grid.active_voxel_count:,} voxels{', ' + dsm.cache_path if dsm.cache_path else ''})")
-        core_lights.append(_core.RenderLight(desc, dsm, gobo))
+        ms = None
+        if _core.uses_full(desc, rs):
+            # Full multiple scattering: the light's photon-traced source
+            # (parallel inside; cached by content like the DSMs).
+            ms = _core.build_ms_source(vol, _core.RenderLight(desc, dsm, gobo), rs, opts.dsm_cache)
+            if ms.cache_rejected:
+                note(f"light '{L.name}': cache entry {ms.cache_path} not used ({ms.cache_rejected}): rebuilt")
+            how = "read from cache" if ms.from_cache else (
+                f"traced ({ms.photons:,} photons, {ms.mean_bounces:.0f} scatterings each)")
+            note(f"light '{L.name}': multiple-scattering source {how} in {ms.seconds:.2f} s "
+                 f"({'x'.join(str(n) for n in ms.shape)} cells{', ' + ms.cache_path if ms.cache_path else ''})")
+        core_lights.append(_core.RenderLight(desc, dsm, gobo, ms))
     image, stats, deep = _core.render(vol, cam, core_lights, rs, progress, bool(want_deep or scene.deep))
     note(f"rendered {cam.width}x{cam.height} in {stats.seconds:.2f} s on {stats.threads} threads: "
          f"{stats.density_lookups:,} density + {stats.dsm_lookups:,} DSM lookups "
@@ -578,12 +594,14 @@ LIGHT_ATTRS = {"name": xmlset.str_attr(), "type": xmlset.choice_attr("distant", 
                "gobo_point": _V(), "gobo_normal": _V(), "gobo_up": _V(), "gobo_size": _float2,
                "angle": _F(0, 20), "phase": xmlset.choice_attr("isotropic", "hg", "dual", "mie"),
                "phase_g": _F(-0.99, 0.99), "phase_g2": _F(-0.99, 0.99), "phase_w": _F(0, 1), "droplet_um": _F(5, 50),
-               "multiple_scattering": xmlset.choice_attr("none", "octaves")}
+               "multiple_scattering": xmlset.choice_attr("none", "octaves", "full")}
 SETTINGS_ATTRS = {"step": _F(0, min_exclusive=True), "step_world": _F(0), "K": _F(0, min_exclusive=True),
                   "density_scale": _F(0, min_exclusive=True), "cutoff": _F(0, 0.999), "color": _V(),
                   "phase": xmlset.choice_attr("isotropic", "hg", "dual", "mie"), "phase_g": _F(-0.99, 0.99),
                   "phase_g2": _F(-0.99, 0.99), "phase_w": _F(0, 1), "droplet_um": _F(5, 50),
-                  "multiple_scattering": xmlset.choice_attr("none", "octaves"), "octaves": xmlset.int_attr(1, 8),
+                  "multiple_scattering": xmlset.choice_attr("none", "octaves", "full"),
+                  "octaves": xmlset.int_attr(1, 8), "ms_photons": xmlset.int_attr(1000, 10**10),
+                  "ms_voxel": xmlset.int_attr(1, 32), "ms_max_bounces": xmlset.int_attr(1, 1 << 24),
                   "octave_extinction": _F(0, 1, min_exclusive=True), "octave_scattering": _F(0, 1, min_exclusive=True),
                   "octave_eccentricity": _F(0, 1),
                   "seed": xmlset.int_attr(0, 2**32 - 1), "jitter": xmlset.bool_attr(),

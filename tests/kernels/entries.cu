@@ -6,6 +6,7 @@
 // column, per box voxel, calling the same functions.
 #include "cumulo/hostdev.h"
 #include "cumulo/render/kernels/dsm_sweep.h"
+#include "cumulo/render/kernels/photon_walk.h"
 #include "cumulo/render/kernels/shade.h"
 
 using namespace cumulo;
@@ -77,4 +78,31 @@ extern "C" __global__ void cumulo_box_depths(BrickView density, Affine world_to_
     if (v >= n) return;
     tau[v] =
         light::optical_depth_toward(density, world_to_index, box, box + 3, X[v], toward_light, tmax, step, cap, dsm_k);
+}
+
+/// One thread per photon of a distant light (multiple_scattering.cpp's
+/// photon loop): from its start (index point, world direction: six floats)
+/// a random walk whose scattered track lengths are added to @a tally
+/// (fixed point, 64-bit atomics: 3 channels then kMsBins direction bins
+/// per cell, as the CPU's), the photon's first-collision weight @a weight.
+extern "C" __global__ void cumulo_walk_photons(BrickView density, Affine world_to_index, PhotonGrid grid,
+                                               WalkParams params, const float* starts, int n, unsigned long long seed,
+                                               float weight, double fixed_point, int nbins, long long* tally)
+{
+    const int i = thread_index();
+    if (i >= n) return;
+    Pcg32 rng(seed, static_cast<unsigned long long>(i));
+    const float* s = starts + 6ll * i;
+    auto first = [&](Vec3) { return weight; };
+    auto add = [&](long long cell, const float v[3], int bin) {
+        long long sum = 0;
+        for (int c = 0; c < 3; ++c) {
+            const long long q = static_cast<long long>(double(v[c]) * fixed_point + 0.5);
+            sum += q;
+            __atomic_fetch_add(&tally[cell * (3 + nbins) + c], q, __ATOMIC_RELAXED);
+        }
+        __atomic_fetch_add(&tally[cell * (3 + nbins) + 3 + bin], sum, __ATOMIC_RELAXED);
+    };
+    walk_photon(density, world_to_index, grid, params, Vec3{s[0], s[1], s[2]}, Vec3{s[3], s[4], s[5]}, rng, first,
+                add);
 }

@@ -832,7 +832,7 @@ def test_a_light_can_stay_single_scattered_in_an_octave_render(blob):
 
 
 @pytest.mark.parametrize("settings, want", [
-    (dict(multiple_scattering="twice"), "multiple_scattering 'twice' (use none or octaves)"),
+    (dict(multiple_scattering="twice"), "multiple_scattering 'twice' (use none, octaves or full)"),
     (dict(multiple_scattering="octaves", octaves=9), "render setting octaves must be 1..8"),
     (dict(multiple_scattering="octaves", octave_extinction=0.0), "octave_extinction must be in (0, 1]"),
     (dict(multiple_scattering="octaves", octave_scattering=1.5), "octave_scattering must be in (0, 1]"),

@@ -13,8 +13,9 @@ enum class Decay { None, Linear, Quadratic };
 /// What of a gobo image attenuates the light: its alpha or its luminance.
 enum class GoboChannel { Alpha, Luminance };
 /// How the light's scattering is computed: single scattering (the thesis),
-/// or multiple scattering by octaves (render/renderer.h); Inherit: a light
-/// that takes the render's.
-enum class MultipleScattering { Inherit, None, Octaves };
+/// multiple scattering by octaves (render/renderer.h), or full multiple
+/// scattering from a photon-traced source (render/multiple_scattering.h);
+/// Inherit: a light that takes the render's.
+enum class MultipleScattering { Inherit, None, Octaves, Full };
 
 } // namespace cumulo::light

@@ -40,6 +40,12 @@ struct RenderSettings {
     double octave_extinction = 0.4;
     double octave_scattering = 0.7;
     double octave_eccentricity = 0.5;
+    /// Full multiple scattering (multiple_scattering.h): photons traced per
+    /// light, the coarse grid's cell in density voxels, and the most real
+    /// collisions a photon's walk takes.
+    double ms_photons = 1 << 20;
+    int ms_voxel = 4;
+    int ms_max_bounces = 4096;
     std::uint32_t seed = 1;
     bool jitter = true;
     int tile = 16;
@@ -51,10 +57,15 @@ struct RenderSettings {
 };
 
 /// A light with what it needs at render time.
+struct MsSource;
+
 struct RenderLight {
     light::LightDesc desc;
     const light::DeepShadowMap* dsm = nullptr;  ///< null when shadow == None
     const io::Gobo* gobo = nullptr;             ///< null: no gobo
+    /// Its multiple-scattering source (multiple_scattering.h): needed when
+    /// the light uses full multiple scattering, null otherwise.
+    const MsSource* ms = nullptr;
 };
 
 struct RenderStats {
@@ -96,6 +107,13 @@ double disc_angle(const light::LightDesc& light);
 /// multiple_scattering, or the render's when it inherits, with more than
 /// one octave.
 bool uses_octaves(const light::LightDesc& light, const RenderSettings& settings);
+
+/// One light as the kernels read it: radiance (colour × intensity ×
+/// material), geometry, its shadow map's view, its gobo, its phase tables
+/// (appended to @a tables, which must outlive the view and not reallocate)
+/// and its multiple-scattering source.
+/// @throw InputError a light whose shadow map or source was not built
+LightView light_view(const RenderLight& light, const RenderSettings& settings, std::vector<std::vector<float>>& tables);
 
 /// Checks a light description (names the light and the field).
 void validate_light(const light::LightDesc& light);

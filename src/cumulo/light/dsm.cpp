@@ -62,28 +62,14 @@ const char* to_string(MultipleScattering m)
     switch (m) {
     case MultipleScattering::None: return "none";
     case MultipleScattering::Octaves: return "octaves";
+    case MultipleScattering::Full: return "full";
     default: return "inherit";
     }
 }
 
 namespace {
 
-struct Hasher {
-    std::uint64_t h = 1469598103934665603ull;
-    void bytes(const void* p, size_t n)
-    {
-        const auto* c = static_cast<const unsigned char*>(p);
-        for (size_t i = 0; i < n; ++i) {
-            h ^= c[i];
-            h *= 1099511628211ull;
-        }
-    }
-    template <typename T>
-    void add(const T& v)
-    {
-        bytes(&v, sizeof(T));
-    }
-};
+using Hasher = Fnv1a;
 
 /// The dsm_k by which a map of @a light splits optically thick samples
 /// (dsm_sweep.h), 0 where none can be: where dsm_k × the densest value ×

@@ -1,6 +1,7 @@
 /// @file renderer.cpp
 /// @brief The frame loop: density and light views, TBB over tiles.
 #include "cumulo/render/renderer.h"
+#include "cumulo/render/multiple_scattering.h"
 #include "cumulo/error.h"
 #include "cumulo/memory.h"
 #include "cumulo/render/kernels/shade.h"
@@ -115,7 +116,12 @@ void validate_settings(const RenderSettings& S)
     if (!(S.cutoff >= 0.0 && S.cutoff < 1.0)) throw InputError("render setting cutoff must be in [0, 1)");
     validate_phase(scene_phase(S), "render setting");
     if (S.multiple_scattering == light::MultipleScattering::Inherit)
-        throw InputError("render setting multiple_scattering must be none or octaves");
+        throw InputError("render setting multiple_scattering must be none, octaves or full");
+    if (!(S.ms_photons >= 1000.0 && S.ms_photons <= 1e10) || S.ms_photons != std::floor(S.ms_photons))
+        throw InputError("render setting ms_photons must be a whole number in [1000, 1e10]");
+    if (S.ms_voxel < 1 || S.ms_voxel > 32) throw InputError("render setting ms_voxel must be 1..32 (density voxels)");
+    if (S.ms_max_bounces < 1 || S.ms_max_bounces > (1 << 24))
+        throw InputError("render setting ms_max_bounces must be 1..16777216");
     if (S.octaves < 1 || S.octaves > kMaxOctaves) throw InputError("render setting octaves must be 1..8");
     if (!(S.octave_extinction > 0.0 && S.octave_extinction <= 1.0))
         throw InputError("render setting octave_extinction must be in (0, 1]");
@@ -126,35 +132,6 @@ void validate_settings(const RenderSettings& S)
     for (int c = 0; c < 3; ++c)
         if (!(S.color[c] >= 0.0) || !std::isfinite(S.color[c])) throw InputError("render setting color must be >= 0");
     if (S.tile < 1 || S.tile > 1024) throw InputError("render setting tile must be 1..1024");
-}
-
-namespace {
-
-/// The march step in world units, after every render setting is checked.
-double checked_step(const Volume& volume, const std::vector<RenderLight>& lights, const RenderSettings& S)
-{
-    if (lights.size() > size_t(PixelResult::kMaxLights)) throw InputError("at most 32 lights per render");
-    std::set<std::string> names;
-    for (const auto& l : lights) {
-        validate_light(l.desc);
-        if (!names.insert(l.desc.name).second) throw InputError("two lights are named '" + l.desc.name + "'");
-    }
-    const double step = S.step_world > 0.0 ? S.step_world : S.step * volume.voxel_size;
-    if (!(step > 0.0) || !std::isfinite(step)) throw InputError("render setting step must be > 0");
-    if (step < 0.01 * volume.voxel_size) throw InputError("render setting step is below 1/100 voxel");
-    validate_settings(S);
-    for (const auto& l : lights) validate_phase(light_phase(l.desc, S), "light '" + l.desc.name + "':");
-    return step;
-}
-
-/// R G B A, then <light>.R/.G/.B per light, then Z (the EXR's layout).
-std::vector<std::string> image_channels(const std::vector<RenderLight>& lights)
-{
-    std::vector<std::string> channels = {"R", "G", "B", "A"};
-    for (const auto& l : lights)
-        for (const char* c : {".R", ".G", ".B"}) channels.push_back(l.desc.name + c);
-    channels.push_back("Z");
-    return channels;
 }
 
 /// One light as the kernel reads it: radiance (colour × intensity ×
@@ -183,6 +160,7 @@ LightView light_view(const RenderLight& light, const RenderSettings& S, std::vec
             }
         }
     }
+    if (uses_full(D, S) && light.ms) L.ms = light.ms->view();
     L.type = D.type;
     const float I = float(D.intensity);
     L.radiance = {I * float(D.color[0] * S.color[0]), I * float(D.color[1] * S.color[1]),
@@ -230,6 +208,35 @@ LightView light_view(const RenderLight& light, const RenderSettings& S, std::vec
         }
     }
     return L;
+}
+
+namespace {
+
+/// The march step in world units, after every render setting is checked.
+double checked_step(const Volume& volume, const std::vector<RenderLight>& lights, const RenderSettings& S)
+{
+    if (lights.size() > size_t(PixelResult::kMaxLights)) throw InputError("at most 32 lights per render");
+    std::set<std::string> names;
+    for (const auto& l : lights) {
+        validate_light(l.desc);
+        if (!names.insert(l.desc.name).second) throw InputError("two lights are named '" + l.desc.name + "'");
+    }
+    const double step = S.step_world > 0.0 ? S.step_world : S.step * volume.voxel_size;
+    if (!(step > 0.0) || !std::isfinite(step)) throw InputError("render setting step must be > 0");
+    if (step < 0.01 * volume.voxel_size) throw InputError("render setting step is below 1/100 voxel");
+    validate_settings(S);
+    for (const auto& l : lights) validate_phase(light_phase(l.desc, S), "light '" + l.desc.name + "':");
+    return step;
+}
+
+/// R G B A, then <light>.R/.G/.B per light, then Z (the EXR's layout).
+std::vector<std::string> image_channels(const std::vector<RenderLight>& lights)
+{
+    std::vector<std::string> channels = {"R", "G", "B", "A"};
+    for (const auto& l : lights)
+        for (const char* c : {".R", ".G", ".B"}) channels.push_back(l.desc.name + c);
+    channels.push_back("Z");
+    return channels;
 }
 
 /// The interleaved maps of packed box lights; the views point into them,
@@ -280,7 +287,7 @@ void pack_box_lights(const std::vector<RenderLight>& lights, std::vector<LightVi
         for (size_t g = 0; g < members.size(); ++g) {
             const LightView& V = views[members[g]];
             plain = plain && V.type != light::LightType::Spot && V.decay == light::Decay::None &&
-                V.gobo_mode == LightView::GoboMode::None && !V.phase.table && V.octaves <= 1;
+                V.gobo_mode == LightView::GoboMode::None && !V.phase.table && V.octaves <= 1 && !V.ms.data;
             ks[g] = V.dsm_k;
         }
         packs.ks.push_back(std::move(ks));
@@ -455,7 +462,19 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
     views.reserve(lights.size());
     std::vector<std::vector<float>> phase_tables;  // the views point into them
     phase_tables.reserve(lights.size() * (kMaxOctaves + 1));  // no reallocation: views point into it
-    for (const RenderLight& l : lights) views.push_back(light_view(l, S, phase_tables));
+    // Each full multiple-scattering source as this camera sees it through
+    // its light's phase (multiple_scattering.h); the views point into them.
+    std::vector<std::vector<float>> ms_views;
+    ms_views.reserve(lights.size());
+    for (const RenderLight& l : lights) {
+        if (uses_full(l.desc, S) && !l.ms)
+            throw InputError("light '" + l.desc.name + "': its multiple-scattering source was not built");
+        views.push_back(light_view(l, S, phase_tables));
+        if (views.back().ms.data && !is_isotropic(light_phase(l.desc, S))) {
+            ms_views.push_back(resolve_ms_view(*l.ms, light_phase(l.desc, S), camera.position));
+            views.back().ms.data = ms_views.back().data();
+        }
+    }
     Packs packs;
     pack_box_lights(lights, views, S, packs);
     FrameView F;

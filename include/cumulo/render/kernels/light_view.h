@@ -8,6 +8,7 @@
 #include "cumulo/math.h"
 #include "cumulo/render/kernels/bricks.h"
 #include "cumulo/render/kernels/frustum_map.h"
+#include "cumulo/render/kernels/ms_source.h"
 #include "cumulo/render/kernels/phase.h"
 #include "cumulo/render/kernels/sampling.h"
 
@@ -61,6 +62,8 @@ struct LightView {
     int octaves = 1;
     float octave_k[kMaxOctaves] = {};
     PhaseView octave_phase[kMaxOctaves];
+    /// Full multiple scattering: the light's source (data null: none).
+    MsView ms;
 };
 
 CUMULO_HOSTDEV inline float bilinear(const float* img, int w, int h, float u, float v)

@@ -1,6 +1,8 @@
 /// @file march.h
 /// @brief The ray-marching kernel (thesis eqs. 3.5–3.8 with the light term
-///        of eq. 3.10), as plain structs.
+///        of eq. 3.10), as plain structs; with full multiple scattering a
+///        light adds T (1 − ΔT) I C_l C^S M(X), its photon-traced source
+///        (ms_source.h).
 ///
 /// Per step Δs along a camera ray, with σ = K·ρ(X):
 ///   ΔT = exp(−σ Δs)                                            (3.6)
@@ -296,6 +298,22 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
                     Lbatch[j][3 * l + 1] = rad.y * lf[j];
                     Lbatch[j][3 * l + 2] = rad.z * lf[j];
                 }
+            if (L.ms.data) {
+                // Full multiple scattering: the light's already-scattered
+                // fluence, seen as isotropic in-scattering (ms_source.h).
+                Vec3 macc{};
+                const Vec3 R = L.radiance;
+                for (int j = 0; j < m; ++j) {
+                    const Vec3 M = L.ms(Vec3{lx[j], ly[j], lz[j]});
+                    macc = macc + M * lw[j];
+                    if (want_deep) {
+                        Lbatch[j][3 * l] += R.x * M.x;
+                        Lbatch[j][3 * l + 1] += R.y * M.y;
+                        Lbatch[j][3 * l + 2] += R.z * M.z;
+                    }
+                }
+                out.light[l] = out.light[l] + Vec3{R.x * macc.x, R.y * macc.y, R.z * macc.z};
+            }
         }
         for (int j = 0; j < m; ++j) {
             const int k = lit[j];

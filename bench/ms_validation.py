@@ -1,0 +1,191 @@
+"""Full multiple scattering against Mitsuba 3 (issue 15, items 2 and 3): the
+validation set.
+
+    .venv/bin/python bench/ms_validation.py [--cases all|default] [--refs-only]
+        [--res W H] [--spp N] [--json out.json]
+
+Two clouds: the demo cloud (out/demo.vdb, `make demo`) and a cloud modelled
+from a mesh proxy of ../shared/data (the kitten, made here once into
+bench/results/kitten_cloud.vdb with the thesis preset). Five lightings (the
+way the light travels): front (from behind the camera), side, top, back
+(toward the camera, low) and below (a low sun under the cloud's base).
+Phases: isotropic, dual HG (0.8 / −0.4, w 0.3) and Mie (20 µm droplets);
+albedo 1 and 0.95 (cumulo's material colour, Mitsuba's medium albedo).
+
+Mitsuba references: ``volpath`` with ``max_depth=-1`` (every order), the same
+dense grid, camera and light (a point in the sky: cumulo's light has angle 0),
+rendered once per case in 4 independent passes and cached in bench/results/
+(× 4π: cumulo's units). "Mitsuba noise" is one half of the passes against the
+other (≈ the error of their mean), on the same 4×-downsampled images the
+errors are taken on. cumulo renders each case with
+``multiple_scattering="full"`` (cold: its source traced, no cache) and, for
+reference, single scattering; the table has the mean ratio over covered
+pixels and the per-pixel L1 over the mean (box-downsampled 4×: fair to
+Mitsuba's noise).
+
+Equal error: the spp at which Mitsuba's own error would equal cumulo's (its
+error falls as 1/√spp from the measured noise at the reference's spp; cumulo's
+error is its L1 with Mitsuba's noise taken out in quadrature), and that many
+samples' time against cumulo's whole cold frame.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+RESULTS = HERE / "results"
+SHARED = ROOT.parent / "shared"
+sys.path.insert(0, str(HERE))
+import mitsuba_compare as mc  # noqa: E402
+import octave_fit as of  # noqa: E402
+
+LIGHTINGS = dict(of.LIGHTINGS, below=(-0.75, 0.35, -0.55))
+PHASES = {"iso": {}, "dual": {"phase": "dual", "phase_g": 0.8, "phase_g2": -0.4, "phase_w": 0.3},
+          "mie": {"phase": "mie", "droplet_um": 20.0}}
+
+#: The default set: every lighting on the demo cloud, each phase and the
+#: lower albedo on some, the mesh cloud front-, side- and back-lit.
+DEFAULT_CASES = (
+    [("demo", l, "iso", 1.0) for l in ("front", "side", "top", "back", "below")]
+    + [("demo", l, p, 1.0) for p in ("dual", "mie") for l in ("front", "back")]
+    + [("demo", l, "iso", 0.95) for l in ("front", "side")]
+    + [("kitten", l, "iso", 1.0) for l in ("front", "side", "back")]
+    + [("kitten", "front", "mie", 0.95)]
+)
+ALL_CASES = [(c, l, p, a) for c in ("demo", "kitten") for l in LIGHTINGS for p in PHASES for a in (1.0, 0.95)]
+
+
+def kitten_vdb() -> Path:
+    p = RESULTS / "kitten_cloud.vdb"
+    if not p.exists():
+        RESULTS.mkdir(parents=True, exist_ok=True)
+        subprocess.run([str(ROOT / ".venv" / "bin" / "cumulo"), "model", str(SHARED / "data/meshes/kitten_genus1.ply"),
+                        "-o", str(p)], check=True)
+    return p
+
+
+def cloud(name: str):
+    """(vdb path, camera (position, aim, hfov), K): K gives each cloud an
+    optical thickness of a real cumulus (the demo's K = 8 over its ~13
+    units: ~50 to 100 through its body)."""
+    if name == "demo":
+        return of.demo_vdb(), of.CAMERA, of.K
+    vdb = kitten_vdb()
+    rho, vs, origin = of.dense(vdb)
+    lo = origin
+    hi = origin + vs * (np.array(rho.shape) - 1)
+    c, r = 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))
+    cam = (tuple(c + np.array([0.0, 0.5 * r, 4.4 * r])), tuple(c), 40.0)
+    return vdb, cam, 60.0 / float(np.max(hi - lo))
+
+
+def ref_path(c, l, p, a, res, spp) -> Path:
+    w, h = res
+    if (c, p, a) == ("demo", "iso", 1.0) and l != "below":
+        return RESULTS / f"ms_ref_{l}_{w}x{h}_{spp}.npy"   # octave_fit.py's
+    return RESULTS / f"ms_ref_{c}_{l}_{p}_a{a:g}_{w}x{h}_{spp}.npy"
+
+
+def reference(case, res, spp, passes=4):
+    """(passes, H, W, 3) Mitsuba full multiple scattering × 4π, and its
+    seconds (None when cached)."""
+    c, l, p, a = case
+    path = ref_path(c, l, p, a, res, spp)
+    if path.exists():
+        return np.load(path), None
+    mc.prepare_env()
+    mi, _ = mc.setup_mitsuba()
+    vdb, cam, K = cloud(c)
+    rho, vs, origin = of.dense(vdb)
+    scene = mc.mitsuba_scene(mi, rho, vs, tuple(res), K, -1, origin=origin, camera=cam, light=LIGHTINGS[l],
+                             phase=PHASES[p], albedo=a)
+    t0 = time.perf_counter()
+    r = mc.render_mitsuba(mi, scene, spp, passes)
+    secs = time.perf_counter() - t0
+    print(f"# Mitsuba {case}: {spp} spp in {secs:.1f} s", file=sys.stderr, flush=True)
+    out = mc.FOUR_PI * r["passes"]
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    np.save(path, out)
+    path.with_suffix(".json").write_text(json.dumps({"seconds": secs, "spp": spp}))
+    return out, secs
+
+
+def mitsuba_seconds(case, res, spp):
+    p = ref_path(*case, res, spp).with_suffix(".json")
+    return json.loads(p.read_text())["seconds"] if p.exists() else None
+
+
+def cumulo_frame(case, res, mode: str, **extra):
+    from cumulo import render as rn
+    c, l, p, a = case
+    vdb, (pos, aim, fov), K = cloud(c)
+    w, h = res
+    st = dict(K=K, color=(a, a, a), multiple_scattering=mode, **PHASES[p], **extra)
+    scene = rn.Scene(volume=str(vdb), camera=rn.Camera(position=pos, aim=aim, fov=fov, width=w, height=h),
+                     lights=[rn.Light("sun", direction=LIGHTINGS[l], angle=0.0)], settings=rn.RenderSettings(**st))
+    t0 = time.perf_counter()
+    r = rn.render(scene)
+    secs = time.perf_counter() - t0
+    ch = r.channels
+    arr = r.array.astype(np.float64)
+    return arr[..., [ch.index("R"), ch.index("G"), ch.index("B")]], arr[..., ch.index("A")], secs
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--res", type=int, nargs=2, default=[80, 45])
+    ap.add_argument("--spp", type=int, default=256)
+    ap.add_argument("--cases", choices=("default", "all"), default="default")
+    ap.add_argument("--only", nargs="*", help="cases as cloud:lighting:phase:albedo")
+    ap.add_argument("--refs-only", action="store_true")
+    ap.add_argument("--photons", type=int, default=None)
+    ap.add_argument("--voxel", type=int, default=None)
+    ap.add_argument("--json")
+    a = ap.parse_args(argv)
+    res = tuple(a.res)
+    cases = DEFAULT_CASES if a.cases == "default" else ALL_CASES
+    if a.only:
+        cases = [(s.split(":")[0], s.split(":")[1], s.split(":")[2], float(s.split(":")[3])) for s in a.only]
+    extra = {}
+    if a.photons:
+        extra["ms_photons"] = a.photons
+    if a.voxel:
+        extra["ms_voxel"] = a.voxel
+    rows = []
+    if not a.refs_only:
+        print("| cloud | lighting | phase | albedo | single: mean | full: mean cumulo / Mitsuba | full: L1 (4× down) "
+              "| Mitsuba noise L1 | cumulo full s | Mitsuba s (spp) | Mitsuba at equal error |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for case in cases:
+        ref, _ = reference(case, res, a.spp)
+        if a.refs_only:
+            continue
+        rgb1, al1, _ = cumulo_frame(case, res, "none")
+        r1, _, _ = of.errors(rgb1, al1, ref)
+        rgb, al, secs = cumulo_frame(case, res, "full", **extra)
+        ratio, l1, noise = of.errors(rgb, al, ref)
+        ms = mitsuba_seconds(case, res, a.spp)
+        # Mitsuba's error falls as 1/sqrt(spp) from `noise` at a.spp; cumulo's
+        # own error is its L1 with the reference's noise taken out.
+        own = float(np.sqrt(max(l1 ** 2 - noise ** 2, (0.25 * l1) ** 2)))
+        spp_eq = a.spp * (noise / own) ** 2
+        eq = f"{spp_eq:.0f} spp, {ms * spp_eq / a.spp:.1f} s ({ms * spp_eq / a.spp / secs:.0f}×)" if ms else "–"
+        rows.append(dict(case=list(case), single_ratio=r1, ratio=ratio, l1=l1, noise=noise, seconds=secs,
+                         mitsuba_seconds=ms, spp_equal=spp_eq))
+        print(f"| {case[0]} | {case[1]} | {case[2]} | {case[3]:g} | {r1:.3f} | {ratio:.3f} | {100 * l1:.1f} % | "
+              f"{100 * noise:.1f} % | {secs:.2f} | {f'{ms:.0f}' if ms else '–'} ({a.spp}) | {eq} |", flush=True)
+    if a.json and rows:
+        Path(a.json).write_text(json.dumps(rows, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,127 @@
+/// @file multiple_scattering.h
+/// @brief `multiple_scattering="full"`: a light's view-independent
+///        multiple-scattering source, built by tracing photons from the light
+///        through the cloud (kernels/photon_walk.h) and read by the march
+///        (kernels/ms_source.h).
+///
+/// Photons leave the light (a distant light: uniformly over the cloud's box
+/// seen from the light, a low-discrepancy R2 sequence; a local light:
+/// uniformly over the cone holding the cloud's bounding sphere), fly to their
+/// first real collision unscattered — the march's single scattering, with
+/// its DSM, is that light — and from there on random-walk through the
+/// density with the light's phase function and the material's albedo until
+/// they leave. The track length of every scattered flight is tallied into a
+/// coarse grid (`ms_voxel` density voxels per cell): the cell's fluence
+/// φ_{≥1}, stored per unit of the light's radiance as M = φ/(4π I), so that
+/// the march adds T (1 − ΔT) I C_l C^S M(X). A photon's weight at its first
+/// collision carries what the march's single scattering sees there apart
+/// from the shadow: the gobo, the spot cone and decay (light_factor), so
+/// a gobo's shadow stays a shadow in the multiple scattering too.
+///
+/// Units: a distant light of radiance I gives the march I·p·4π of single
+/// scattering, i.e. an irradiance E = 4π I; N photons over a projected area
+/// A each carry E·A/N, so M = (A / (N V)) Σ w ℓ per cell of volume V. A local
+/// light's photon along ω (pdf q) that first collides at distance r carries
+/// 4π I f r² / (q N) (the intensity that gives the march's E = 4π I f there).
+///
+/// The camera's phase: each flight's tally is also binned by the direction
+/// it travels (kMsBins directions of a Fibonacci sphere, ~4π/kMsBins sr
+/// each; luminance only, the colour is the cell's). A frame resolves the
+/// source for its camera (resolve_ms_view): per cell, the light from each
+/// bin scattered toward the camera by the light's phase averaged over the
+/// bin (a cap of its solid angle, phase_table's disc average), M_view =
+/// M · Σ_b M_b p̄(d_b·ω_cam) / Σ_b M_b, exact as the bins shrink and for an
+/// isotropic phase whatever the bins (then the march reads M itself).
+///
+/// Tallies are 64-bit fixed point added atomically: integer sums do not
+/// depend on their order, so the grid is the same whatever the thread count;
+/// each photon has its own random stream (seed, index).
+#pragma once
+#include "cumulo/render/kernels/ms_source.h"
+#include "cumulo/render/renderer.h"
+
+#include <openvdb/openvdb.h>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace cumulo::render {
+
+/// Direction bins of the source (photon_walk.h WalkParams::bins).
+constexpr int kMsBins = 48;
+static_assert(kMsBins <= 256, "bins are stored as bytes in the bin map");
+
+/// The bins' directions: a Fibonacci sphere of kMsBins points.
+const Vec3* ms_bin_directions();
+
+/// The bins as a direction belongs to them (WalkParams::bin_map): a cube
+/// map of kMsBinMapRes² texels per face, each the bin nearest its centre.
+constexpr int kMsBinMapRes = 64;
+const std::uint8_t* ms_bin_map();
+
+struct MsSource {
+    std::vector<float> data;  ///< n cells × 3 (MsView's layout)
+    /// n cells × kMsBins: the luminance of M by the direction the light
+    /// travels (Σ over the bins = the mean of data's three channels).
+    std::vector<float> dirs;
+    int n[3] = {0, 0, 0};
+    int cell = 4;             ///< density voxels per cell
+    int o[3] = {0, 0, 0};     ///< the density index of cell 0's first voxel
+    Affine world_to_grid;
+    openvdb::math::Transform::Ptr grid_transform;  ///< cell index → world (cell centres)
+    std::uint64_t key = 0;
+    std::uint64_t photons = 0;
+    double mean_bounces = 0.0;  ///< real collisions per photon that reached the cloud
+    double seconds = 0.0;
+    bool from_cache = false;
+    std::string cache_path;
+    std::string cache_rejected;  ///< why a cache entry was not used ("" when used or none)
+
+    MsView view() const
+    {
+        MsView v;
+        v.data = data.data();
+        for (int a = 0; a < 3; ++a) v.n[a] = n[a];
+        v.world_to_grid = world_to_grid;
+        return v;
+    }
+
+    /// The source as float grids (ms.R, ms.G, ms.B, then ms.d00 ... one
+    /// per direction bin; cell centres as voxels), for the cache and for a
+    /// look in Houdini.
+    openvdb::GridPtrVec grids() const;
+};
+
+/// The source as a camera at @a eye sees it through @a phase (n cells × 3,
+/// MsView's layout): see the bins above. An isotropic phase gives data.
+std::vector<float> resolve_ms_view(const MsSource& source, const PhaseDesc& phase, Vec3 eye);
+
+/// Whether the light's scattering is computed by `full` multiple
+/// scattering (its own multiple_scattering, or the render's when it
+/// inherits).
+bool uses_full(const light::LightDesc& light, const RenderSettings& settings);
+
+/// The cache key: the density's hash, the light's geometry, gobo and
+/// phase, K, density_scale, the material colour, the photons, cell, seed
+/// and bounce limit (not the light's colour or intensity: M is per unit).
+std::uint64_t ms_key(const Volume& volume, const RenderLight& light, const RenderSettings& settings);
+
+/// The CDF a photon's scatterings sample @a phase by (kernels/photon_walk.h
+/// PhaseSampler): over the table coordinate s, whose density is p(s)·8 s³,
+/// trapezoids between the table's entries; empty for an isotropic phase.
+std::vector<float> phase_cdf(const PhaseDesc& phase);
+
+/// Rough bytes the build holds (tallies, majorants, the source).
+double estimate_ms_bytes(const Volume& volume, const RenderSettings& settings);
+
+/// Builds (or reads from @a cache, a folder; "" = none) light @a light's
+/// source. The light's DSM must be built when it has one (the gobo of a
+/// frustum light is projected through it). Polls @a cancel between photon
+/// batches.
+/// @throw InputError bad ms_* settings, the light not using full
+/// @throw Error("cancelled")
+MsSource build_ms_source(const Volume& volume, const RenderLight& light, const RenderSettings& settings,
+                         const std::string& cache = "", const std::atomic<bool>* cancel = nullptr);
+
+} // namespace cumulo::render

@@ -1,0 +1,684 @@
+/// @file multiple_scattering.cpp
+/// @brief Full multiple scattering: the photon-traced source of one light
+///        (the photons, the majorant grid, the cache); the walk itself is
+///        kernels/photon_walk.h.
+#include "cumulo/render/multiple_scattering.h"
+#include "cumulo/error.h"
+#include "cumulo/grid_hash.h"
+#include "cumulo/io/vdb_file.h"
+#include "cumulo/memory.h"
+#include "cumulo/render/kernels/photon_walk.h"
+#include "cumulo/render/kernels/rng.h"
+#include "cumulo/threads.h"
+
+#include <openvdb/tools/Dense.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <chrono>
+#include <cstdio>
+#include <cmath>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <sstream>
+
+namespace fs = std::filesystem;
+
+namespace cumulo::render {
+
+namespace {
+
+Vec3 v3(const double d[3]) { return {float(d[0]), float(d[1]), float(d[2])}; }
+
+std::string hex(std::uint64_t v)
+{
+    std::ostringstream os;
+    os << std::hex << v;
+    return os.str();
+}
+
+/// The coarse grid over the density: cells of @a cell voxels, from one cell
+/// below the active voxels' index box (one voxel around them) to one above,
+/// so the grid's edge cells are empty space.
+void grid_geometry(const Volume& volume, int cell, int o[3], int n[3])
+{
+    const DensityView dv = density_view(volume);
+    for (int a = 0; a < 3; ++a) {
+        o[a] = int(std::floor(dv.lo[a])) - cell;
+        n[a] = int(std::ceil((double(dv.hi[a]) - o[a]) / cell)) + 1;
+    }
+}
+
+/// Per cell the largest density a trilinear lookup with its floor in the
+/// cell reads: voxels o + cell·c ... o + cell·(c + 1) along each axis.
+std::vector<float> majorants(const Volume& volume, const int o[3], const int n[3], int cell)
+{
+    const BrickView& B = volume.view();
+    const size_t cells = size_t(n[0]) * n[1] * n[2];
+    std::vector<float> maj(cells, 0.f);
+    tbb::parallel_for(tbb::blocked_range<int>(0, n[2]), [&](const tbb::blocked_range<int>& r) {
+        for (int k = r.begin(); k != r.end(); ++k)
+            for (int j = 0; j < n[1]; ++j)
+                for (int i = 0; i < n[0]; ++i) {
+                    const int x0 = o[0] + cell * i, y0 = o[1] + cell * j, z0 = o[2] + cell * k;
+                    // No brick under the cell's voxels: the background.
+                    bool any = false;
+                    for (int cz = z0 >> 3; cz <= (z0 + cell) >> 3 && !any; ++cz)
+                        for (int cy = y0 >> 3; cy <= (y0 + cell) >> 3 && !any; ++cy)
+                            for (int cx = x0 >> 3; cx <= (x0 + cell) >> 3 && !any; ++cx) any = B.occupied(cx, cy, cz);
+                    float m = B.background;
+                    if (any)
+                        for (int z = z0; z <= z0 + cell; ++z)
+                            for (int y = y0; y <= y0 + cell; ++y)
+                                for (int x = x0; x <= x0 + cell; ++x)
+                                    m = std::max(m, B(Vec3{float(x), float(y), float(z)}));
+                    maj[(size_t(k) * n[1] + j) * n[0] + i] = m;
+                }
+    });
+    return maj;
+}
+
+PhaseDesc walk_phase(const RenderLight& light, const RenderSettings& S) { return light_phase(light.desc, S); }
+
+/// Index → world of the density, as a kernel Affine.
+Affine index_to_world(const Volume& volume)
+{
+    const openvdb::Mat4d M = volume.grid->transform().baseMap()->getAffineMap()->getMat4();
+    Affine a;
+    for (int r = 0; r < 3; ++r) {
+        for (int c = 0; c < 3; ++c) a.m[r][c] = float(M(c, r));
+        a.m[r][3] = float(M(3, r));
+    }
+    return a;
+}
+
+std::string string_meta(const openvdb::GridBase& g, const char* name)
+{
+    const auto m = g.getMetadata<openvdb::StringMetadata>(name);
+    return m ? m->value() : std::string();
+}
+
+/// The source's values as one hash: FNV-1a over 64-bit words of the dense
+/// arrays (what the cache entry is checked by after it is read back).
+std::uint64_t values_hash(const MsSource& ms)
+{
+    std::uint64_t h = 1469598103934665603ull;
+    for (const std::vector<float>* v : {&ms.data, &ms.dirs}) {
+        const size_t n = v->size() / 2;
+        const auto* w = reinterpret_cast<const std::uint32_t*>(v->data());
+        for (size_t i = 0; i < n; ++i) {
+            h ^= (std::uint64_t(w[2 * i + 1]) << 32) | w[2 * i];
+            h *= 1099511628211ull;
+        }
+        if (v->size() % 2) {
+            h ^= w[v->size() - 1];
+            h *= 1099511628211ull;
+        }
+    }
+    return h;
+}
+
+using DenseXYZ = openvdb::tools::Dense<float, openvdb::tools::LayoutXYZ>;
+
+/// The grid names of a source: ms.R, ms.G, ms.B, ms.d00 ...
+std::vector<std::string> grid_names()
+{
+    std::vector<std::string> names = {"ms.R", "ms.G", "ms.B"};
+    for (int b = 0; b < kMsBins; ++b) {
+        char name[16];
+        std::snprintf(name, sizeof(name), "ms.d%02d", b);
+        names.push_back(name);
+    }
+    return names;
+}
+
+/// The cache entry at @a path as a source, or "" in @a problem when it is
+/// one; why not otherwise (it is then rebuilt and rewritten).
+bool read_entry(const std::string& path, std::uint64_t key, MsSource& ms, std::string& problem)
+{
+    openvdb::GridPtrVec grids;
+    try {
+        openvdb::GridPtrVec all = io::read_vdb(path);
+        for (const std::string& name : grid_names()) {
+            openvdb::GridBase::Ptr found;
+            for (const auto& g : all)
+                if (g->getName() == name) found = g;
+            if (!found || !openvdb::gridPtrCast<openvdb::FloatGrid>(found)) {
+                problem = "no float grid '" + name + "'";
+                return false;
+            }
+            grids.push_back(found);
+        }
+    } catch (const std::exception& e) {
+        problem = std::string("unreadable: ") + e.what();
+        return false;
+    }
+    const openvdb::GridBase& g0 = *grids[0];
+    const std::string k = string_meta(g0, "cumulo_ms_key"), h = string_meta(g0, "cumulo_ms_hash");
+    if (k.empty() || h.empty()) {
+        problem = "no key or content hash";
+        return false;
+    }
+    if (k != hex(key)) {
+        problem = "written for another key (" + k + ")";
+        return false;
+    }
+    const size_t cells = size_t(ms.n[0]) * ms.n[1] * ms.n[2];
+    ms.data.assign(cells * 3, 0.f);
+    ms.dirs.assign(cells * kMsBins, 0.f);
+    const openvdb::CoordBBox box(openvdb::Coord(0), openvdb::Coord(ms.n[0] - 1, ms.n[1] - 1, ms.n[2] - 1));
+    std::vector<float> tmp(cells);
+    for (int ch = 0; ch < 3 + kMsBins; ++ch) {
+        const auto g = openvdb::gridPtrCast<openvdb::FloatGrid>(grids[ch]);
+        std::fill(tmp.begin(), tmp.end(), 0.f);
+        DenseXYZ dense(box, tmp.data());
+        openvdb::tools::copyToDense(*g, dense);
+        float* dst = ch < 3 ? ms.data.data() + ch : ms.dirs.data() + (ch - 3);
+        const size_t stride = ch < 3 ? 3 : kMsBins;
+        for (size_t c = 0; c < cells; ++c) dst[c * stride] = tmp[c];
+    }
+    if (h != hex(values_hash(ms))) {
+        problem = "its content is not what was written (a damaged file)";
+        return false;
+    }
+    if (const auto m = g0.getMetadata<openvdb::Int64Metadata>("cumulo_ms_photons"))
+        ms.photons = std::uint64_t(m->value());
+    if (const auto m = g0.getMetadata<openvdb::DoubleMetadata>("cumulo_ms_mean_bounces")) ms.mean_bounces = m->value();
+    return true;
+}
+
+} // namespace
+
+const Vec3* ms_bin_directions()
+{
+    static const std::vector<Vec3> dirs = [] {
+        std::vector<Vec3> d(kMsBins);
+        const double golden = M_PI * (3.0 - std::sqrt(5.0));
+        for (int i = 0; i < kMsBins; ++i) {
+            const double z = 1.0 - (2.0 * i + 1.0) / kMsBins, r = std::sqrt(1.0 - z * z), phi = golden * i;
+            d[i] = Vec3{float(r * std::cos(phi)), float(z), float(r * std::sin(phi))};
+        }
+        return d;
+    }();
+    return dirs.data();
+}
+
+const std::uint8_t* ms_bin_map()
+{
+    static const std::vector<std::uint8_t> map = [] {
+        const int R = kMsBinMapRes;
+        std::vector<std::uint8_t> m(size_t(6) * R * R);
+        WalkParams W;
+        W.bins = ms_bin_directions();
+        W.nbins = kMsBins;
+        for (int f = 0; f < 6; ++f)
+            for (int v = 0; v < R; ++v)
+                for (int u = 0; u < R; ++u) {
+                    const float a = (u + 0.5f) / R * 2.f - 1.f, b = (v + 0.5f) / R * 2.f - 1.f;
+                    const float s = (f & 1) ? -1.f : 1.f;
+                    const Vec3 w = f < 2 ? Vec3{s, a, b} : (f < 4 ? Vec3{a, s, b} : Vec3{a, b, s});
+                    const int t = cube_texel(normalize(w), R);
+                    m[size_t(t)] = std::uint8_t(direction_bin(W, normalize(w)));
+                }
+        return m;
+    }();
+    return map.data();
+}
+
+namespace {
+
+constexpr int kKernelNT = 48, kKernelNP = 96, kKernelNS = 1024;
+
+/// K_b(ω_o) = ∫_{bin b} p(ω'·ω_o) dω' on resolve_ms_view's grid of ω_o:
+/// the share of 1024 stratified directions drawn from the phase around
+/// ω_o that fall in bin b (Σ_b K_b = 1, so light the same from every
+/// direction is seen as M whatever the phase). It depends on the phase
+/// alone: computed once per phase and process (~0.5 s), then shared by
+/// every frame of a shot.
+std::shared_ptr<const std::vector<float>> phase_bin_kernel(const PhaseDesc& phase)
+{
+    static std::mutex mutex;
+    static std::map<std::uint64_t, std::shared_ptr<const std::vector<float>>> memo;
+    Fnv1a h;
+    h.add(int(phase.kind));
+    h.add(phase.g);
+    h.add(phase.g2);
+    h.add(phase.w);
+    h.add(phase.droplet_um);
+    h.add(phase.eccentricity);
+    {
+        std::lock_guard<std::mutex> lock(mutex);
+        if (auto it = memo.find(h.h); it != memo.end()) return it->second;
+    }
+    constexpr int NT = kKernelNT, NP = kKernelNP, NS = kKernelNS;
+    WalkParams nearest;
+    nearest.bins = ms_bin_directions();
+    nearest.nbins = kMsBins;
+    nearest.bin_map = ms_bin_map();
+    nearest.bin_map_res = kMsBinMapRes;
+    // K_b(ω_o) = ∫_{bin b} p(ω'·ω_o) dω': the share of directions drawn
+    // from the phase around ω_o that fall in bin b (so Σ_b K_b = 1: light
+    // the same from every direction is M whatever the phase), on a grid of
+    // ω_o (cos θ and φ about y), bilinear between its entries.
+    const std::vector<float> cdf = phase_cdf(phase);
+    const PhaseSampler ps{cdf.data()};
+    auto Kv = std::make_shared<std::vector<float>>(size_t(NT) * NP * kMsBins, 0.f);
+    std::vector<float>& K = *Kv;
+    tbb::parallel_for(tbb::blocked_range<int>(0, NT), [&](const tbb::blocked_range<int>& r) {
+        for (int it = r.begin(); it != r.end(); ++it)
+            for (int ip = 0; ip < NP; ++ip) {
+                const double y = -1.0 + (it + 0.5) * 2.0 / NT, ph = (ip + 0.5) * 2.0 * M_PI / NP;
+                const double st = std::sqrt(std::max(0.0, 1.0 - y * y));
+                const Vec3 wo{float(st * std::cos(ph)), float(y), float(st * std::sin(ph))};
+                Pcg32 rng(777, std::uint64_t(it) * NP + ip);
+                float* k = &K[(size_t(it) * NP + ip) * kMsBins];
+                for (int s = 0; s < NS; ++s) {
+                    const float mu = ps.sample_cos((float(s) + rng.uniform()) / NS);
+                    k[direction_bin(nearest, scatter_dir(wo, mu, rng))] += 1.f / NS;
+                }
+            }
+    });
+    std::lock_guard<std::mutex> lock(mutex);
+    memo[h.h] = Kv;
+    return Kv;
+}
+
+} // namespace
+
+std::vector<float> resolve_ms_view(const MsSource& ms, const PhaseDesc& phase, Vec3 eye)
+{
+    if (is_isotropic(phase)) return ms.data;
+    // Each bin's solid angle Ω_b: its texels' (a cube-map texel at face
+    // coordinates (a, b) spans (2/R)² / (1 + a² + b²)^{3/2} sr).
+    double omega[kMsBins] = {};
+    {
+        const int R = kMsBinMapRes;
+        const std::uint8_t* map = ms_bin_map();
+        for (int f = 0; f < 6; ++f)
+            for (int v = 0; v < R; ++v)
+                for (int u = 0; u < R; ++u) {
+                    const double a = (u + 0.5) / R * 2.0 - 1.0, b = (v + 0.5) / R * 2.0 - 1.0;
+                    omega[map[(size_t(f) * R + v) * R + u]] += (4.0 / (R * R)) / std::pow(1.0 + a * a + b * b, 1.5);
+                }
+    }
+    constexpr int NT = kKernelNT, NP = kKernelNP;
+    const std::shared_ptr<const std::vector<float>> Kp = phase_bin_kernel(phase);
+    const std::vector<float>& K = *Kp;
+    double scale[kMsBins];
+    for (int b = 0; b < kMsBins; ++b) scale[b] = omega[b] > 0.0 ? 4.0 * M_PI / omega[b] : 0.0;
+    const size_t cells = size_t(ms.n[0]) * ms.n[1] * ms.n[2];
+    std::vector<float> out(cells * 3, 0.f);
+    const openvdb::math::Transform& xf = *ms.grid_transform;
+    tbb::parallel_for(tbb::blocked_range<int>(0, ms.n[2]), [&](const tbb::blocked_range<int>& rk) {
+        for (int k = rk.begin(); k != rk.end(); ++k)
+            for (int j = 0; j < ms.n[1]; ++j)
+                for (int i = 0; i < ms.n[0]; ++i) {
+                    const size_t c = (size_t(k) * ms.n[1] + j) * ms.n[0] + i;
+                    const float* s = &ms.dirs[c * kMsBins];
+                    double tot = 0.0;
+                    for (int b = 0; b < kMsBins; ++b) tot += s[b];
+                    if (!(tot > 0.0)) continue;
+                    const openvdb::Vec3d X = xf.indexToWorld(openvdb::Vec3d(i, j, k));
+                    const Vec3 wo = normalize(eye - Vec3{float(X[0]), float(X[1]), float(X[2])});
+                    // Bilinear in (cos θ, φ) of ω_o; φ wraps.
+                    const double ft = std::min(std::max((wo.y + 1.0) * 0.5 * NT - 0.5, 0.0), NT - 1.0);
+                    double fp = std::atan2(double(wo.z), double(wo.x));
+                    if (fp < 0) fp += 2.0 * M_PI;
+                    fp = fp / (2.0 * M_PI) * NP - 0.5;
+                    const int t0 = std::min(int(ft), NT - 1), t1 = std::min(t0 + 1, NT - 1);
+                    const int p0 = int(std::floor(fp)), p1 = p0 + 1;
+                    const double at = ft - t0, ap = fp - p0;
+                    const int q0 = (p0 % NP + NP) % NP, q1 = (p1 % NP + NP) % NP;
+                    const float* k00 = &K[(size_t(t0) * NP + q0) * kMsBins];
+                    const float* k01 = &K[(size_t(t0) * NP + q1) * kMsBins];
+                    const float* k10 = &K[(size_t(t1) * NP + q0) * kMsBins];
+                    const float* k11 = &K[(size_t(t1) * NP + q1) * kMsBins];
+                    double seen = 0.0;
+                    for (int b = 0; b < kMsBins; ++b) {
+                        const double kb =
+                            (1 - at) * ((1 - ap) * k00[b] + ap * k01[b]) + at * ((1 - ap) * k10[b] + ap * k11[b]);
+                        seen += s[b] * scale[b] * kb;
+                    }
+                    const float f = float(seen / tot);
+                    for (int ch = 0; ch < 3; ++ch) out[c * 3 + ch] = ms.data[c * 3 + ch] * f;
+                }
+    });
+    return out;
+}
+
+std::vector<float> phase_cdf(const PhaseDesc& phase)
+{
+    if (is_isotropic(phase)) return {};
+    const std::vector<float> table = phase_table(phase, 0.0);
+    const int N = kPhaseTableSize;
+    std::vector<double> c(N, 0.0);
+    auto f = [&](int i) {
+        const double s = double(i) / (N - 1);
+        return double(table[i]) * s * s * s;
+    };
+    for (int i = 1; i < N; ++i) c[i] = c[i - 1] + 0.5 * (f(i - 1) + f(i)) / (N - 1);
+    std::vector<float> out(N);
+    for (int i = 0; i < N; ++i) out[i] = float(c[i] / c[N - 1]);
+    out[N - 1] = 1.f;
+    return out;
+}
+
+bool uses_full(const light::LightDesc& D, const RenderSettings& S)
+{
+    const light::MultipleScattering ms =
+        D.multiple_scattering != light::MultipleScattering::Inherit ? D.multiple_scattering : S.multiple_scattering;
+    return ms == light::MultipleScattering::Full;
+}
+
+std::uint64_t ms_key(const Volume& volume, const RenderLight& light, const RenderSettings& S)
+{
+    const light::LightDesc& D = light.desc;
+    Fnv1a h;
+    const char tag[] = "cumulo-ms-2";
+    h.bytes(tag, sizeof(tag));
+    h.add(volume.hash);
+    h.add(int(D.type));
+    h.add(int(D.decay));
+    for (int a = 0; a < 3; ++a) {
+        h.add(D.position[a]);
+        h.add(D.direction[a]);
+    }
+    if (D.type == light::LightType::Spot) {
+        h.add(D.cone);
+        h.add(D.penumbra);
+    }
+    if (light.gobo) {
+        // Where the gobo is projected from (a frustum map's near plane, or a
+        // plane in the world) and what it holds.
+        h.add(int(D.shadow));
+        for (int a = 0; a < 3; ++a) {
+            h.add(D.resolution[a]);
+            h.add(D.gobo_point[a]);
+            h.add(D.gobo_normal[a]);
+            h.add(D.gobo_up[a]);
+        }
+        h.add(D.gobo_size[0]);
+        h.add(D.gobo_size[1]);
+        h.add(light.gobo->width);
+        h.add(light.gobo->height);
+        h.bytes(light.gobo->data.data(), light.gobo->data.size() * sizeof(float));
+    }
+    const PhaseDesc p = walk_phase(light, S);
+    h.add(int(p.kind));
+    h.add(p.g);
+    h.add(p.g2);
+    h.add(p.w);
+    h.add(p.droplet_um);
+    h.add(S.K);
+    h.add(S.density_scale);
+    for (int c = 0; c < 3; ++c) h.add(S.color[c]);
+    h.add(S.ms_photons);
+    h.add(S.ms_voxel);
+    h.add(S.ms_max_bounces);
+    h.add(S.seed);
+    return h.h;
+}
+
+double estimate_ms_bytes(const Volume& volume, const RenderSettings& S)
+{
+    int o[3], n[3];
+    grid_geometry(volume, std::max(1, S.ms_voxel), o, n);
+    const double cells = double(n[0]) * n[1] * n[2];
+    return cells * ((3 + kMsBins) * (8 + 4) + 4);  // tallies, the source, majorants
+}
+
+openvdb::GridPtrVec MsSource::grids() const
+{
+    openvdb::GridPtrVec out;
+    const size_t cells = size_t(n[0]) * n[1] * n[2];
+    const openvdb::CoordBBox box(openvdb::Coord(0), openvdb::Coord(n[0] - 1, n[1] - 1, n[2] - 1));
+    std::vector<float> tmp(cells);
+    const std::vector<std::string> names = grid_names();
+    for (int ch = 0; ch < 3 + kMsBins; ++ch) {
+        const float* src = ch < 3 ? data.data() + ch : dirs.data() + (ch - 3);
+        const size_t stride = ch < 3 ? 3 : kMsBins;
+        for (size_t c = 0; c < cells; ++c) tmp[c] = src[c * stride];
+        auto g = openvdb::FloatGrid::create(0.f);
+        g->setName(names[ch]);
+        g->setGridClass(openvdb::GRID_FOG_VOLUME);
+        g->setTransform(grid_transform->copy());
+        const DenseXYZ dense(box, tmp.data());
+        openvdb::tools::copyFromDense(dense, *g, 0.f);
+        out.push_back(g);
+    }
+    return out;
+}
+
+MsSource build_ms_source(const Volume& volume, const RenderLight& light, const RenderSettings& S,
+                         const std::string& cache, const std::atomic<bool>* cancel)
+{
+    const auto t_start = std::chrono::steady_clock::now();
+    validate_settings(S);
+    validate_light(light.desc);
+    const light::LightDesc& D = light.desc;
+    if (!uses_full(D, S))
+        throw InputError("light '" + D.name + "' does not use multiple_scattering=\"full\": it has no source to build");
+    MsSource ms;
+    ms.cell = S.ms_voxel;
+    grid_geometry(volume, ms.cell, ms.o, ms.n);
+    const size_t cells = size_t(ms.n[0]) * ms.n[1] * ms.n[2];
+    check_memory(estimate_ms_bytes(volume, S),
+                 "the multiple-scattering source of light '" + D.name + "' (" + std::to_string(ms.n[0]) + "x" +
+                     std::to_string(ms.n[1]) + "x" + std::to_string(ms.n[2]) + " cells)",
+                 "raise ms_voxel");
+    // world → grid (cell centres at integers) and cell → world.
+    const double cell = ms.cell;
+    for (int r = 0; r < 3; ++r) {
+        for (int c = 0; c < 3; ++c) ms.world_to_grid.m[r][c] = float(volume.world_to_index.m[r][c] / cell);
+        ms.world_to_grid.m[r][3] = float((volume.world_to_index.m[r][3] - ms.o[r]) / cell - 0.5);
+    }
+    {
+        openvdb::Mat4d Sg = openvdb::Mat4d::identity();
+        for (int a = 0; a < 3; ++a) {
+            Sg(a, a) = cell;
+            Sg(3, a) = ms.o[a] + 0.5 * cell;
+        }
+        const openvdb::Mat4d M = volume.grid->transform().baseMap()->getAffineMap()->getMat4();
+        ms.grid_transform = openvdb::math::Transform::createLinearTransform(Sg * M);
+    }
+    ms.key = ms_key(volume, light, S);
+    std::string path;
+    if (!cache.empty()) {
+        std::ostringstream name;
+        name << "ms_" << std::hex << ms.key << ".vdb";
+        path = (fs::path(cache) / name.str()).string();
+        std::error_code ec;
+        if (fs::exists(path, ec)) {
+            std::string problem;
+            if (read_entry(path, ms.key, ms, problem)) {
+                ms.from_cache = true;
+                ms.cache_path = path;
+                ms.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+                return ms;
+            }
+            ms.cache_rejected = problem;
+        }
+    }
+
+    // The kernels' views of the light (its gobo, cone and decay) and medium.
+    std::vector<std::vector<float>> tables;
+    tables.reserve(kMaxOctaves + 2);
+    RenderLight plain = light;
+    plain.ms = nullptr;
+    const LightView L = light_view(plain, S, tables);
+    const std::vector<float> maj = majorants(volume, ms.o, ms.n, ms.cell);
+    PhotonGrid G;
+    for (int a = 0; a < 3; ++a) {
+        G.n[a] = ms.n[a];
+        G.o[a] = ms.o[a];
+    }
+    G.cell = ms.cell;
+    G.majorant = maj.data();
+    const std::vector<float> cdf = phase_cdf(walk_phase(light, S));
+    WalkParams W;
+    W.K = float(S.K);
+    W.density_scale = float(S.density_scale);
+    for (int c = 0; c < 3; ++c) W.albedo[c] = float(S.color[c]);
+    W.max_bounces = S.ms_max_bounces;
+    W.phase.cdf = cdf.empty() ? nullptr : cdf.data();
+    W.bins = ms_bin_directions();
+    W.nbins = kMsBins;
+    W.bin_map = ms_bin_map();
+    W.bin_map_res = kMsBinMapRes;
+    const BrickView& rho = volume.view();
+    const Affine w2i = volume.world_to_index, i2w = index_to_world(volume);
+    // The grid's index box, what a photon is clipped to before its walk.
+    float glo[3], ghi[3];
+    for (int a = 0; a < 3; ++a) {
+        glo[a] = float(ms.o[a]);
+        ghi[a] = float(ms.o[a] + ms.n[a] * ms.cell);
+    }
+
+    // The light's emission: a distant light's photons start on a plane
+    // before the cloud's world box, over the box's projection; a local
+    // light's leave its position into the cone that holds the box's
+    // bounding sphere (all directions when it is inside).
+    const Vec3 wlo = v3(volume.lo), whi = v3(volume.hi);
+    const Vec3 C = (wlo + whi) * 0.5f;
+    const float R = 0.5f * length(whi - wlo);
+    const bool distant = D.type == light::LightType::Distant;
+    Vec3 dir = normalize(v3(D.direction)), e1, e2;
+    float u0 = 3.4e38f, u1 = -3.4e38f, v0 = 3.4e38f, v1 = -3.4e38f;
+    double gref = 1.0;  // the weights' reference: A, or 4π R²
+    // The cone's 1 − cos θ_max (2: the whole sphere) and the directions'
+    // pdf, in double: for a light far away the cone is a few 10⁻⁶ sr.
+    double one_minus_cos = 2.0, q = 1.0 / (4.0 * M_PI);
+    Vec3 axis{0, 0, 1};
+    const Vec3 P = v3(D.position);
+    if (distant) {
+        const Vec3 helper = std::fabs(dir.y) < 0.9f ? Vec3{0, 1, 0} : Vec3{1, 0, 0};
+        e1 = normalize(cross(helper, dir));
+        e2 = cross(dir, e1);
+        for (int c = 0; c < 8; ++c) {
+            const Vec3 X{c & 1 ? whi.x : wlo.x, c & 2 ? whi.y : wlo.y, c & 4 ? whi.z : wlo.z};
+            const float u = dot(X - C, e1), v = dot(X - C, e2);
+            u0 = std::min(u0, u);
+            u1 = std::max(u1, u);
+            v0 = std::min(v0, v);
+            v1 = std::max(v1, v);
+        }
+        gref = double(u1 - u0) * double(v1 - v0);
+    } else {
+        const float d = length(C - P);
+        if (d > 1.0001f * R) {
+            axis = (C - P) * (1.f / d);
+            const double x = (double(R) / d) * (double(R) / d);
+            one_minus_cos = x / (1.0 + std::sqrt(1.0 - x));
+            q = 1.0 / (2.0 * M_PI * one_minus_cos);
+        }
+        gref = 4.0 * M_PI * double(R) * double(R);
+        const Vec3 helper = std::fabs(axis.y) < 0.9f ? Vec3{0, 1, 0} : Vec3{1, 0, 0};
+        e1 = normalize(cross(helper, axis));
+        e2 = cross(axis, e1);
+    }
+    const std::uint64_t N = std::uint64_t(S.ms_photons);
+    // Fixed point: 2^28 per cell crossing of weight 1 (a cell's integer sum
+    // holds ~3·10¹⁰ of them).
+    const double cell_world = cell * volume.voxel_size;
+    const double fp = double(1 << 28) / cell_world;
+    std::vector<std::int64_t> acc(cells * 3, 0), acc_dir(cells * kMsBins, 0);
+    std::atomic<std::uint64_t> collisions{0}, reached{0};
+    const std::uint64_t seed = (std::uint64_t(S.seed) + 1) * 0x9E3779B97F4A7C15ull;
+    // The R2 sequence (Roberts 2018) with a shift from the seed: photons
+    // spread evenly over the distant light's plane.
+    const double a1 = 0.7548776662466927, a2 = 0.5698402909980532;
+    const double s1 = hash01(std::uint32_t(S.seed), 17u, 0x51u), s2 = hash01(std::uint32_t(S.seed), 29u, 0x93u);
+    std::atomic<bool> stop{false};
+    tbb::parallel_for(tbb::blocked_range<std::uint64_t>(0, N, 2048), [&](const tbb::blocked_range<std::uint64_t>& r) {
+        if (stop.load(std::memory_order_relaxed)) return;
+        if (cancel && cancel->load(std::memory_order_relaxed)) {
+            stop = true;
+            return;
+        }
+        std::uint64_t col = 0, hit = 0;
+        auto tally = [&](std::int64_t li, const float v[3], int bin) {
+            std::int64_t sum = 0;
+            for (int ch = 0; ch < 3; ++ch) {
+                const std::int64_t q = std::llround(double(v[ch]) * fp);
+                sum += q;
+                __atomic_fetch_add(&acc[size_t(li) * 3 + ch], q, __ATOMIC_RELAXED);
+            }
+            __atomic_fetch_add(&acc_dir[size_t(li) * kMsBins + bin], sum, __ATOMIC_RELAXED);
+        };
+        for (std::uint64_t i = r.begin(); i != r.end(); ++i) {
+            Pcg32 rng(seed, i);
+            Vec3 X, w;
+            if (distant) {
+                const double fu = std::fmod(s1 + a1 * double(i), 1.0), fv = std::fmod(s2 + a2 * double(i), 1.0);
+                X = C - dir * (2.f * R + 1.f) + e1 * (u0 + float(fu) * (u1 - u0)) + e2 * (v0 + float(fv) * (v1 - v0));
+                w = dir;
+            } else {
+                X = P;
+                // 1 − cos θ uniform in [0, one_minus_cos]; sin θ from it
+                // without cancellation.
+                const double omc = double(rng.uniform()) * one_minus_cos;
+                const double cz = 1.0 - omc, sz = std::sqrt(std::max(0.0, omc * (2.0 - omc)));
+                const double phi = 2.0 * M_PI * double(rng.uniform());
+                w = normalize(axis * float(cz) + e1 * float(sz * std::cos(phi)) + e2 * float(sz * std::sin(phi)));
+            }
+            Vec3 p = w2i.point(X);
+            const Vec3 di = w2i.vector(w);
+            const float ov[3] = {p.x, p.y, p.z}, dv[3] = {di.x, di.y, di.z};
+            float t0 = 0.f, t1 = 3.4e38f;
+            if (!clip_box(ov, dv, glo, ghi, t0, t1)) continue;
+            // Just inside the grid's box (its first cell, not on its face:
+            // far from the cloud a nudge along t is below t's precision).
+            p = p + di * t0;
+            p.x = std::min(std::max(p.x, glo[0] + 1e-3f), ghi[0] - 1e-3f);
+            p.y = std::min(std::max(p.y, glo[1] + 1e-3f), ghi[1] - 1e-3f);
+            p.z = std::min(std::max(p.z, glo[2] + 1e-3f), ghi[2] - 1e-3f);
+            auto first = [&](Vec3 pi) {
+                const Vec3 Xw = i2w.point(pi);
+                const Vec3 fi = L.shadow == light::ShadowGrid::Frustum ? L.frustum_lookup.to_index(Xw) : Vec3{};
+                Vec3 wi;
+                float f = light_factor(L, Xw, fi, wi);
+                if (!distant) {
+                    const Vec3 d = Xw - P;
+                    f *= float(double(dot(d, d)) / (q * gref));
+                }
+                return f;
+            };
+            const int b = walk_photon(rho, w2i, G, W, p, w, rng, first, tally);
+            if (b > 0) {
+                ++hit;
+                col += std::uint64_t(b);
+            }
+        }
+        collisions.fetch_add(col, std::memory_order_relaxed);
+        reached.fetch_add(hit, std::memory_order_relaxed);
+    });
+    if (stop.load()) throw Error("cancelled");
+    // M = φ / (4π I) = (gref / (N V)) Σ w ℓ.
+    const double V = volume.grid->transform().voxelVolume() * cell * cell * cell;
+    const double norm = gref / (double(N) * V) / fp;
+    ms.data.resize(cells * 3);
+    for (size_t i = 0; i < cells * 3; ++i) ms.data[i] = float(double(acc[i]) * norm);
+    ms.dirs.resize(cells * kMsBins);
+    for (size_t i = 0; i < cells * kMsBins; ++i) ms.dirs[i] = float(double(acc_dir[i]) * norm / 3.0);
+    ms.photons = N;
+    ms.mean_bounces = reached.load() ? double(collisions.load()) / double(reached.load()) : 0.0;
+    if (!path.empty()) {
+        std::error_code ec;
+        fs::create_directories(cache, ec);
+        openvdb::GridPtrVec grids = ms.grids();
+        grids[0]->insertMeta("cumulo_ms_key", openvdb::StringMetadata(hex(ms.key)));
+        grids[0]->insertMeta("cumulo_ms_hash", openvdb::StringMetadata(hex(values_hash(ms))));
+        grids[0]->insertMeta("cumulo_light", openvdb::StringMetadata(D.name));
+        grids[0]->insertMeta("cumulo_ms_photons", openvdb::Int64Metadata(std::int64_t(N)));
+        grids[0]->insertMeta("cumulo_ms_mean_bounces", openvdb::DoubleMetadata(ms.mean_bounces));
+        openvdb::GridCPtrVec out(grids.begin(), grids.end());
+        io::write_vdb(path, out);
+        ms.cache_path = path;
+    }
+    ms.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+    return ms;
+}
+
+} // namespace cumulo::render

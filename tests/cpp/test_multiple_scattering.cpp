@@ -1,0 +1,257 @@
+/// @file test_multiple_scattering.cpp
+/// @brief Full multiple scattering (render/multiple_scattering.h): the
+///        photon-traced source against the analytic once-scattered fluence
+///        of a homogeneous cube, a point light against a distant one, the
+///        phase sampler's mean cosine, albedo 0, and the same grid whatever
+///        the thread count.
+
+#include "cumulo/error.h"
+#include "cumulo/render/kernels/photon_walk.h"
+#include "cumulo/render/multiple_scattering.h"
+
+#include <gtest/gtest.h>
+#include <openvdb/tools/Dense.h>
+#include <tbb/global_control.h>
+
+#include <cmath>
+#include <vector>
+
+using namespace cumulo;
+using namespace cumulo::render;
+
+namespace {
+
+constexpr double kSide = 2.0;     // world units
+constexpr double kVoxel = 0.025;  // 80 voxels across
+constexpr double kK = 1.0;        // τ = 2 across
+
+/// A homogeneous cube of density 1, voxels 0..79: its trilinear density is
+/// 1 on [0, 79] and ramps to 0 over the next voxel, i.e. on average a cube
+/// from index −0.5 to 79.5 (world 0 … 2 after the half-voxel shift).
+Volume cube()
+{
+    openvdb::initialize();
+    auto g = openvdb::FloatGrid::create(0.f);
+    const int n = int(std::lround(kSide / kVoxel));
+    g->tree().fill(openvdb::CoordBBox(openvdb::Coord(0), openvdb::Coord(n - 1)), 1.f, true);
+    g->tree().voxelizeActiveTiles();
+    auto xf = openvdb::math::Transform::createLinearTransform(kVoxel);
+    xf->postTranslate(openvdb::Vec3d(0.5 * kVoxel));  // voxel i's centre at (i + 0.5)·voxel
+    g->setTransform(xf);
+    g->setName("density");
+    return make_volume(g);
+}
+
+RenderSettings settings(int max_bounces, double photons = 1 << 20)
+{
+    RenderSettings S;
+    S.K = kK;
+    S.multiple_scattering = light::MultipleScattering::Full;
+    S.ms_photons = photons;
+    S.ms_voxel = 4;  // cells of 0.1
+    S.ms_max_bounces = max_bounces;
+    return S;
+}
+
+RenderLight sun()
+{
+    RenderLight L;
+    L.desc.name = "sun";
+    L.desc.type = light::LightType::Distant;
+    L.desc.direction[0] = 0;
+    L.desc.direction[1] = -1;
+    L.desc.direction[2] = 0;
+    L.desc.shadow = light::ShadowGrid::None;
+    return L;
+}
+
+/// M(x) = φ₁(x) / (4π I) for the sun along −y over the cube [0, 2]³, albedo
+/// 1, isotropic: once-scattered light reaching x from every y in the cube,
+/// φ₁(x) = ∫ σ E e^{−K (top − y_y)} e^{−K |x − y|} / (4π |x − y|²) dy with
+/// E = 4π I. In spherical coordinates around x the r² cancels and the
+/// radial integral is exact: M = (1/4π) ∫ dω e^{−K d} (1 − e^{−K R (1 − ω_y)})
+/// / (1 − ω_y), d = top − x_y, R(ω) the distance to the cube's face.
+double analytic_once(const double x[3])
+{
+    const int nt = 400, np = 400;
+    double sum = 0.0;
+    for (int i = 0; i < nt; ++i) {
+        const double mu = -1.0 + (i + 0.5) * 2.0 / nt;  // ω_y
+        const double st = std::sqrt(1.0 - mu * mu);
+        for (int j = 0; j < np; ++j) {
+            const double phi = (j + 0.5) * 2.0 * M_PI / np;
+            const double w[3] = {st * std::cos(phi), mu, st * std::sin(phi)};
+            double R = 1e30;
+            for (int a = 0; a < 3; ++a) {
+                if (w[a] > 1e-12) R = std::min(R, (kSide - x[a]) / w[a]);
+                if (w[a] < -1e-12) R = std::min(R, -x[a] / w[a]);
+            }
+            const double k = kK * (1.0 - mu);
+            const double radial = k > 1e-12 ? (1.0 - std::exp(-k * R)) / (1.0 - mu) : kK * R;
+            sum += std::exp(-kK * (kSide - x[1])) * radial;
+        }
+    }
+    return sum * (2.0 / nt) * (2.0 * M_PI / np) / (4.0 * M_PI);
+}
+
+/// The mean of the source over the 3×3×3 cells around world point x (the
+/// cell-average noise averaged down), and the analytic value the same way.
+void block_means(const MsSource& ms, const double x[3], double& got, double& want)
+{
+    const MsView v = ms.view();
+    const double h = ms.cell * kVoxel;
+    got = want = 0.0;
+    for (int dz = -1; dz <= 1; ++dz)
+        for (int dy = -1; dy <= 1; ++dy)
+            for (int dx = -1; dx <= 1; ++dx) {
+                const double p[3] = {x[0] + dx * h, x[1] + dy * h, x[2] + dz * h};
+                got += v(Vec3{float(p[0]), float(p[1]), float(p[2])}).x / 27.0;
+                want += analytic_once(p) / 27.0;
+            }
+}
+
+} // namespace
+
+TEST(MultipleScattering, OnceScatteredFluenceOfACubeIsTheAnalyticIntegral)
+{
+    const Volume vol = cube();
+    const MsSource ms = build_ms_source(vol, sun(), settings(1));
+    ASSERT_GT(ms.data.size(), 0u);
+    // Near the top (lit) face, the middle and the bottom, on the axis.
+    for (const double y : {0.45, 1.05, 1.65}) {
+        const double x[3] = {1.0, y, 1.0};
+        double got = 0.0, want = 0.0;
+        block_means(ms, x, got, want);
+        EXPECT_NEAR(got / want, 1.0, 0.03) << "y " << y << ": " << got << " vs " << want;
+    }
+}
+
+TEST(MultipleScattering, PointLightFarAwayIsTheDistantLight)
+{
+    const Volume vol = cube();
+    RenderLight far = sun();
+    far.desc.type = light::LightType::Point;
+    far.desc.position[0] = 1.0;
+    far.desc.position[1] = 201.0;  // 200 above the cube's centre
+    far.desc.position[2] = 1.0;
+    far.desc.decay = light::Decay::Quadratic;
+    const RenderSettings S = settings(1);
+    const MsSource a = build_ms_source(vol, sun(), S), b = build_ms_source(vol, far, S);
+    // The fluence over the whole grid, × d² for the point light's 1/r² at
+    // the cube (which varies by ±1 % over it).
+    double sa = 0.0, sb = 0.0;
+    for (size_t i = 0; i < a.data.size(); i += 3) {
+        sa += a.data[i];
+        sb += b.data[i] * 200.0 * 200.0;
+    }
+    EXPECT_NEAR(sb / sa, 1.0, 0.02);
+}
+
+TEST(MultipleScattering, AlbedoZeroHasNoScatteredLight)
+{
+    const Volume vol = cube();
+    RenderSettings S = settings(4096, 20000);
+    S.color[0] = S.color[1] = S.color[2] = 0.0;
+    const MsSource ms = build_ms_source(vol, sun(), S);
+    for (float v : ms.data) ASSERT_EQ(v, 0.f);
+    // Colour per channel: a red material scatters only red.
+    S.color[0] = 1.0;
+    const MsSource red = build_ms_source(vol, sun(), S);
+    double r = 0.0, g = 0.0;
+    for (size_t i = 0; i < red.data.size(); i += 3) {
+        r += red.data[i];
+        g += red.data[i + 1];
+    }
+    EXPECT_GT(r, 0.0);
+    EXPECT_EQ(g, 0.0);
+}
+
+TEST(MultipleScattering, SameGridWhateverTheThreadCount)
+{
+    const Volume vol = cube();
+    const RenderSettings S = settings(4096, 50000);
+    MsSource one;
+    {
+        tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
+        one = build_ms_source(vol, sun(), S);
+    }
+    const MsSource many = build_ms_source(vol, sun(), S);
+    ASSERT_EQ(one.data.size(), many.data.size());
+    EXPECT_TRUE(one.data == many.data);
+    EXPECT_GT(one.mean_bounces, 1.0);
+}
+
+TEST(MultipleScattering, RefusesBadSettingsAndSingleScatteredLights)
+{
+    const Volume vol = cube();
+    RenderSettings S = settings(1);
+    S.ms_voxel = 0;
+    EXPECT_THROW(build_ms_source(vol, sun(), S), InputError);
+    S = settings(1, 10.0);
+    EXPECT_THROW(build_ms_source(vol, sun(), S), InputError);
+    S = settings(1);
+    S.multiple_scattering = light::MultipleScattering::None;
+    EXPECT_THROW(build_ms_source(vol, sun(), S), InputError);
+}
+
+TEST(PhaseSampler, MeanCosineIsTheLobes)
+{
+    // HG's mean cosine is g; the dual lobe's (1 − w) g + w g2.
+    for (const auto& [kind, want] : {std::pair<PhaseKind, double>{PhaseKind::HG, 0.8},
+                                     std::pair<PhaseKind, double>{PhaseKind::Dual, 0.7 * 0.8 + 0.3 * -0.4}}) {
+        PhaseDesc p;
+        p.kind = kind;
+        p.g = 0.8;
+        p.g2 = -0.4;
+        p.w = 0.3;
+        const std::vector<float> cdf = phase_cdf(p);
+        PhaseSampler S{cdf.data()};
+        Pcg32 rng(7, 3);
+        double mean = 0.0;
+        const int n = 200000;
+        for (int i = 0; i < n; ++i) mean += S.sample_cos(rng.uniform());
+        EXPECT_NEAR(mean / n, want, 0.01) << to_string(kind);
+    }
+}
+
+TEST(MultipleScattering, CameraPhaseKeepsLightFromEveryDirectionAndFollowsALobe)
+{
+    // A source whose light comes equally from every direction (each bin's
+    // share its solid angle, measured as the resolve measures it) is seen
+    // as M through any phase; all of it in the bin around +x is brighter
+    // seen from +x through a forward HG and darker from −x.
+    MsSource ms;
+    ms.n[0] = ms.n[1] = ms.n[2] = 1;
+    ms.data = {1.f, 1.f, 1.f};
+    ms.grid_transform = openvdb::math::Transform::createLinearTransform(1.0);
+    const Vec3* bins = ms_bin_directions();
+    WalkParams W;
+    W.bins = bins;
+    W.nbins = kMsBins;
+    std::vector<double> share(kMsBins, 0.0);
+    Pcg32 rng(99, 5);
+    const int n = 1 << 18;
+    for (int i = 0; i < n; ++i)
+        share[direction_bin(W, scatter_dir(Vec3{0, 0, 1}, 1.f - 2.f * rng.uniform(), rng))] += 1.0 / n;
+    ms.dirs.assign(kMsBins, 0.f);
+    for (int b = 0; b < kMsBins; ++b) ms.dirs[b] = float(share[b]);
+    PhaseDesc mie;
+    mie.kind = PhaseKind::Mie;
+    PhaseDesc dual;
+    dual.kind = PhaseKind::Dual;
+    dual.g = 0.8;
+    for (const PhaseDesc& p : {mie, dual})
+        for (const Vec3 eye : {Vec3{5, 0, 0}, Vec3{2, 3, -4}})
+            EXPECT_NEAR(resolve_ms_view(ms, p, eye)[0], 1.f, 0.02) << to_string(p.kind);
+    int bx = 0;
+    for (int b = 0; b < kMsBins; ++b)
+        if (bins[b].x > bins[bx].x) bx = b;
+    ms.dirs.assign(kMsBins, 0.f);
+    ms.dirs[bx] = 1.f;
+    const Vec3 d = bins[bx];
+    PhaseDesc hg;
+    hg.g = 0.8;
+    const float ahead = resolve_ms_view(ms, hg, d * 5.f)[0], behind = resolve_ms_view(ms, hg, d * -5.f)[0];
+    EXPECT_GT(ahead, 3.f);
+    EXPECT_LT(behind, 1.f);
+}

@@ -1,0 +1,168 @@
+"""Full multiple scattering (``multiple_scattering="full"``): the renderer's
+invariants with a photon-traced source.
+
+* A thin wisp stays single-scattered; a dense cloud is brightened, with the
+  same alpha (the source adds light, not density); the passes sum to the
+  beauty; a light set to ``none`` keeps its single-scattered pass.
+* A black gobo darkens the multiple scattering too (the photons carry it).
+* The source is cached beside the DSMs, read back on the next frame, and a
+  damaged entry is rebuilt, with a log line.
+* Deep output flattens to the flat image; one and two threads give the same
+  pixels.
+* Bad settings fail before any work, naming the field.
+
+The physics (against the analytic once-scattered fluence of a cube, and a
+point light against a distant one) is tests/cpp/test_multiple_scattering.cpp;
+against Mitsuba's full multiple scattering, bench/ms_validation.py.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import cumulo
+from cumulo import io
+from cumulo import render as rn
+
+N, VS = 40, 0.1
+CAMERA = dict(position=(0.0, 0.4, 9.0), aim=(0.0, 0.0, 0.0), fov=35.0, width=64, height=48)
+FULL = dict(multiple_scattering="full", ms_photons=60000, ms_voxel=2)
+
+
+@pytest.fixture(scope="module")
+def blob():
+    """A soft ball of radius ~1.6 (peak density 1)."""
+    idx = (np.indices((N, N, N), dtype=np.float64) - (N - 1) / 2) * VS
+    r = np.sqrt((idx ** 2).sum(axis=0))
+    a = np.clip((1.6 - r) / 0.4, 0.0, 1.0).astype(np.float32)
+    return io.dense_to_grid(a, voxel_size=VS, origin=(-N // 2, -N // 2, -N // 2))
+
+
+def sun(name="sun", **kw):
+    kw.setdefault("resolution", (64, 64, 64))
+    return rn.Light(name, direction=(-0.5, -1.0, -0.3), **kw)
+
+
+def render(blob, lights, want_deep=False, **settings):
+    scene = rn.Scene(volume=blob, camera=rn.Camera(**CAMERA), lights=list(lights),
+                     settings=rn.RenderSettings(**settings))
+    return rn.render(scene, want_deep=want_deep)
+
+
+def test_thin_wisp_stays_single_dense_cloud_brightens_with_the_same_alpha(blob):
+    thin = dict(K=0.02, cutoff=0.0)
+    single = render(blob, [sun()], **thin).array.astype(np.float64)
+    full = render(blob, [sun()], **thin, **FULL).array.astype(np.float64)
+    lit = single[..., 3] > 1e-4
+    # Scattered light is a fraction ~τ of the single scattering (τ ≤ 0.06).
+    np.testing.assert_allclose(full[..., 0][lit], single[..., 0][lit], rtol=0.06)
+    assert full[..., 0][lit].mean() > single[..., 0][lit].mean()
+    s1 = render(blob, [sun()], K=8.0)
+    s2 = render(blob, [sun()], K=8.0, **FULL)
+    a1, a2 = s1.array.astype(np.float64), s2.array.astype(np.float64)
+    assert a2[..., 0].mean() > 2.0 * a1[..., 0].mean()
+    np.testing.assert_array_equal(a2[..., 3], a1[..., 3])   # the same march, the same alpha
+    np.testing.assert_allclose(a2[..., 4:7], a2[..., 0:3], rtol=1e-6)  # the pass is the beauty
+    assert any("multiple-scattering source traced" in line for line in s2.log)
+
+
+def test_passes_sum_to_beauty_and_a_light_can_stay_single(blob):
+    fill = rn.Light("fill", type="spot", position=(4.0, 1.0, 4.0), direction=(-4.0, -1.0, -4.0), cone=25.0,
+                    color=(0.5, 0.6, 1.0), resolution=(64, 64, 64))
+    bulb = rn.Light("bulb", type="point", position=(0.2, 0.1, 0.0), shadow="box", decay="quadratic",
+                    intensity=0.3, multiple_scattering="none")
+    single = render(blob, [sun(), fill, bulb], K=6.0).array.astype(np.float64)
+    full = render(blob, [sun(), fill, bulb], K=6.0, **FULL).array.astype(np.float64)
+    beauty = full[..., 0:3]
+    passes = full[..., 4:7] + full[..., 7:10] + full[..., 10:13]
+    np.testing.assert_allclose(beauty, passes, rtol=1e-5, atol=1e-7)
+    np.testing.assert_array_equal(full[..., 10:13], single[..., 10:13])  # bulb: single-scattered
+    for sl in (slice(4, 7), slice(7, 10)):   # sun and spot: brighter
+        assert full[..., sl].mean() > 1.5 * single[..., sl].mean()
+    # The spot's scattered light stays inside its cone's reach: where its
+    # single scattering is 0 far from the cone, so is most of its source.
+    dark = single[..., 7] == 0
+    assert full[..., 7][dark].mean() < 0.2 * full[..., 7][~dark].mean()
+
+
+def test_a_black_gobo_takes_the_scattered_light_too(blob, tmp_path):
+    from cumulo import _core
+    arr = np.zeros((8, 8, 4), np.float32)
+    o = _core.ExrOptions()
+    o.half = False
+    _core.write_exr(str(tmp_path / "black.exr"), _core.Image(arr, ["R", "G", "B", "A"]), o)
+    open_ = render(blob, [sun()], K=6.0, **FULL).array
+    shut = render(blob, [sun(gobo=str(tmp_path / "black.exr"))], K=6.0, **FULL).array
+    assert open_[..., 0].max() > 0.05
+    assert shut[..., 0].max() == 0.0
+
+
+def test_source_is_cached_read_back_and_a_damaged_entry_rebuilt(blob, tmp_path):
+    cache = tmp_path / "cache"
+    a = render(blob, [sun()], K=6.0, dsm_cache=str(cache), **FULL)
+    entries = sorted(cache.glob("ms_*.vdb"))
+    assert len(entries) == 1
+    b = render(blob, [sun()], K=6.0, dsm_cache=str(cache), **FULL)
+    assert any("multiple-scattering source read from cache" in line for line in b.log), b.log
+    np.testing.assert_array_equal(a.array, b.array)
+    # A different albedo is another source.
+    render(blob, [sun()], K=6.0, dsm_cache=str(cache), color=(0.9, 0.9, 0.9), **FULL)
+    assert len(sorted(cache.glob("ms_*.vdb"))) == 2
+    # A flipped byte in the middle of the entry: never rendered from.
+    data = bytearray(entries[0].read_bytes())
+    data[len(data) // 2] ^= 0x5A
+    entries[0].write_bytes(bytes(data))
+    c = render(blob, [sun()], K=6.0, dsm_cache=str(cache), **FULL)
+    assert any("not used" in line and "rebuilt" in line for line in c.log), c.log
+    np.testing.assert_array_equal(a.array, c.array)
+
+
+def test_deep_output_flattens_to_the_flat_image(blob):
+    r = render(blob, [sun()], want_deep=True, K=6.0, half=False, **FULL)
+    d = r.deep
+    ch = list(d.channels)
+    S = np.asarray(d.samples, dtype=np.float64)
+    cnt, off = np.asarray(d.counts).ravel(), np.asarray(d.offsets).ravel()
+    comp = np.zeros((cnt.size, 4))
+    for p in np.nonzero(cnt)[0]:
+        T = 1.0
+        for s in S[off[p]:off[p] + cnt[p]]:
+            comp[p] += T * s[[ch.index(c) for c in "RGBA"]]
+            T *= 1.0 - s[ch.index("A")]
+        comp[p, 3] = 1.0 - T
+    flat = r.array.reshape(-1, r.array.shape[-1])
+    for i, c in enumerate("RGBA"):
+        np.testing.assert_allclose(comp[:, i], flat[:, r.channels.index(c)], atol=3e-5)
+
+
+def test_one_and_two_threads_identical(blob, reset_threads):
+    out = []
+    for n in (1, 2):
+        reset_threads(n)
+        out.append(render(blob, [sun()], K=6.0, **FULL).array)
+    np.testing.assert_array_equal(out[0], out[1])
+
+
+@pytest.mark.parametrize("settings, want", [
+    (dict(multiple_scattering="twice"), "multiple_scattering 'twice' (use none, octaves or full)"),
+    (dict(multiple_scattering="full", ms_photons=10), "ms_photons must be a whole number in [1000, 1e10]"),
+    (dict(multiple_scattering="full", ms_voxel=0), "ms_voxel must be 1..32"),
+    (dict(multiple_scattering="full", ms_max_bounces=0), "ms_max_bounces must be 1..16777216"),
+])
+def test_bad_settings_fail_before_any_work(blob, settings, want, tmp_path):
+    scene = rn.Scene(volume=blob, camera=rn.Camera(**CAMERA), lights=[sun()],
+                     settings=rn.RenderSettings(dsm_cache=str(tmp_path / "cache"), **settings),
+                     exr=str(tmp_path / "x.exr"))
+    with pytest.raises(cumulo.InputError) as e:
+        rn.render(scene)
+    assert want in str(e.value)
+    assert not (tmp_path / "cache").exists() and not (tmp_path / "x.exr").exists()
+
+
+def test_a_light_may_ask_for_full_in_a_single_scattered_render(blob):
+    single = render(blob, [sun()], K=6.0).array
+    own = render(blob, [dataclasses.replace(sun(), multiple_scattering="full")], K=6.0,
+                 ms_photons=60000, ms_voxel=2).array
+    assert own[..., 0].mean() > 1.5 * single[..., 0].mean()
