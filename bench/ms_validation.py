@@ -48,7 +48,7 @@ import mitsuba_compare as mc  # noqa: E402
 import octave_fit as of  # noqa: E402
 
 LIGHTINGS = dict(of.LIGHTINGS, below=(-0.75, 0.35, -0.55))
-PHASES = {"iso": {}, "dual": {"phase": "dual", "phase_g": 0.8, "phase_g2": -0.4, "phase_w": 0.3},
+PHASES = {"iso": {"phase": "isotropic"}, "dual": {"phase": "dual", "phase_g": 0.8, "phase_g2": -0.4, "phase_w": 0.3},
           "mie": {"phase": "mie", "droplet_um": 20.0}}
 
 #: The default set: every lighting on the demo cloud, each phase and the

@@ -35,7 +35,8 @@ def main(argv=None) -> int:
     for _ in range(a.repeat):
         for mode in times:
             r = rn.render(rn.Scene(volume=vdb, camera=cam, lights=[sun],
-                                   settings=rn.RenderSettings(K=rb.K, multiple_scattering=mode)))
+                                   settings=rn.RenderSettings(K=rb.K, multiple_scattering=mode,
+                                                              phase="isotropic")))
             times[mode].append(r.stats.seconds)
             means[mode] = float(r.array[..., 0].mean())
     t0, t1 = statistics.median(times["none"]), statistics.median(times["octaves"])

@@ -93,7 +93,7 @@ def cumulo_frame(name: str, res, settings: dict):
     pos, aim, fov = CAMERA
     scene = rn.Scene(volume=str(demo_vdb()), camera=rn.Camera(position=pos, aim=aim, fov=fov, width=w, height=h),
                      lights=[rn.Light("sun", direction=LIGHTINGS[name], angle=0.0)],
-                     settings=rn.RenderSettings(K=K, **settings))
+                     settings=rn.RenderSettings(K=K, **{**rn.THESIS_LOOK, **settings}))
     t0 = time.perf_counter()
     r = rn.render(scene)
     secs = time.perf_counter() - t0

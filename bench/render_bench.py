@@ -112,11 +112,13 @@ def vec(v, sep=" "):
 
 
 def scene_xml(path, vdb, out, w, h, lights, settings=""):
+    # Single scattering, isotropic (the thesis's look, what vdb_render
+    # computes): the renders this bench times and hashes.
     body = "\n".join(lights)
     with open(path, "w") as f:
         f.write(f"""<render>
   <volume file="{vdb}" grid="density"/>
-  <settings K="{K:g}" {settings}/>
+  <settings K="{K:g}" multiple_scattering="none" phase="isotropic" {settings}/>
   <camera position="{vec(CAMERA['position'])}" aim="{vec(CAMERA['aim'])}" fov="{CAMERA['fov']:g}" width="{w}" height="{h}"/>
 {body}
   <output exr="{out}"/>

@@ -37,7 +37,7 @@ def main() -> int:
     base = rn.Scene(volume=a.vdb, camera=rn.Camera(aim=(0.0, 2.2, 0.0), fov=40.0, width=w, height=h),
                     lights=[rn.Light("key", direction=(-0.5, -0.7, -0.4)),
                             rn.Light("fill", direction=(0.6, -0.2, -0.5), intensity=0.3)],
-                    settings=rn.RenderSettings(K=8.0))
+                    settings=rn.RenderSettings(K=8.0, **rn.THESIS_LOOK))
     rows = []
     for workers in (1, 2):
         tmp = tempfile.mkdtemp(prefix="cumulo_shot_")
@@ -54,7 +54,7 @@ def main() -> int:
     tmp = tempfile.mkdtemp(prefix="cumulo_shot_")
     try:
         s = rn.Scene(**{**base.__dict__})
-        s.settings = rn.RenderSettings(K=8.0, dsm_cache=os.path.join(tmp, "cache"))
+        s.settings = rn.RenderSettings(K=8.0, dsm_cache=os.path.join(tmp, "cache"), **rn.THESIS_LOOK)
         t = time.perf_counter()
         rn.render(orbit(s, 1))
         first = time.perf_counter() - t

@@ -45,7 +45,7 @@ def scene(grid, width, step=1.0, dsm_step=1.0, half=True, K_=K):
     return rn.Scene(volume=grid,
                     camera=rn.Camera(position=(0.0, 24.0, 30.0), aim=(0.0, 0.0, 0.0), fov=48.0, width=width, height=h),
                     lights=[rn.Light("key", direction=(-0.5, -0.7, -0.4))],
-                    settings=rn.RenderSettings(K=K_, step=step, dsm_step=dsm_step, half=half))
+                    settings=rn.RenderSettings(K=K_, step=step, dsm_step=dsm_step, half=half, **rn.THESIS_LOOK))
 
 
 def render(grid, width, **kw):

@@ -85,7 +85,7 @@ def main() -> int:
                dict(phase="dual", phase_g=0.8, phase_g2=-0.4, phase_w=0.3), dict(phase="mie", droplet_um=20.0)):
         sc = rn.Scene(volume=vdb, camera=rn.Camera(position=(0, 3.5, 24), aim=(0, 2.2, 0), fov=40, width=w // 2,
                                                    height=h // 2),
-                      lights=[sun], settings=rn.RenderSettings(K=8.0, **ph))
+                      lights=[sun], settings=rn.RenderSettings(K=8.0, multiple_scattering="none", **ph))
         r = rn.render(sc)
         ch = r.channels
         tiles.append(r.array[..., [ch.index("R"), ch.index("G"), ch.index("B"), ch.index("A")]])

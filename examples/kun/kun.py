@@ -119,17 +119,22 @@ def sky_plate(path: str, w: int, h: int) -> str:
 # ---- the shot ------------------------------------------------------------------------
 
 def kun_scene(vdb: str, gobo: str, w: int, h: int, frustum: int) -> rn.Scene:
+    # Full multiple scattering (the defaults): the key's photons carry the
+    # fish's gobo, so its shadow stays dark in the scattered light too. The
+    # lights are ~1/3 of the thesis's single-scattering intensities, and
+    # the thesis's interior lights stay single-scattered and dim (they stood
+    # in for the multiple scattering the render now computes).
     lights = [
-        rn.Light("key", direction=(-0.25, -1.0, -0.15), color=(1, 1, 1), intensity=1.0,
+        rn.Light("key", direction=(-0.25, -1.0, -0.15), color=(1, 1, 1), intensity=0.35,
                  resolution=(frustum, frustum, frustum), gobo=gobo, gobo_channel="alpha"),
-        rn.Light("fill", direction=(0.5, -0.35, -0.6), color=(1, 1, 1), intensity=0.35,
+        rn.Light("fill", direction=(0.5, -0.35, -0.6), color=(1, 1, 1), intensity=0.12,
                  resolution=(frustum, frustum, frustum)),
-        rn.Light("rim", direction=(0.1, -0.25, 1.0), color=(1, 1, 1), intensity=0.5,
+        rn.Light("rim", direction=(0.1, -0.25, 1.0), color=(1, 1, 1), intensity=0.17,
                  resolution=(frustum, frustum, frustum)),
     ]
     for i, p in enumerate([(-4.0, 2.0, -2.0), (7.0, 1.8, -8.0), (-14.0, 1.8, -6.0)]):
-        lights.append(rn.Light(f"interior{i + 1}", type="point", position=p, intensity=0.12, dsm_k=24.0,
-                               shadow="box", box_voxel_size=0.6))
+        lights.append(rn.Light(f"interior{i + 1}", type="point", position=p, intensity=0.04, dsm_k=24.0,
+                               shadow="box", box_voxel_size=0.6, multiple_scattering="none"))
     return rn.Scene(volume=vdb,
                     camera=rn.Camera(position=(0.0, 42.0, 40.0), aim=(1.0, 0.0, -3.0), fov=50.0, width=w, height=h),
                     lights=lights,

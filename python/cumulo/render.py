@@ -113,11 +113,12 @@ class RenderSettings:
     density_scale: float = 1.0
     cutoff: float = 1e-3
     color: Vec3 = (1.0, 1.0, 1.0)     # material colour C^S
-    # The phase function (docs/rendering.md): hg with g = 0 is isotropic,
-    # the thesis's model; dual = (1 - w) HG(g) + w HG(g2); mie: water
-    # droplets of droplet_um (Jendersie & d'Eon 2023, 5-50 um).
-    phase: str = "hg"                 # isotropic | hg | dual | mie
-    phase_g: float = 0.0
+    # The phase function (docs/rendering.md): dual = (1 - w) HG(g) + w HG(g2),
+    # a cloud's forward lobe and back-scatter (the default); hg; isotropic,
+    # the thesis's model; mie: water droplets of droplet_um (Jendersie &
+    # d'Eon 2023, 5-50 um).
+    phase: str = "dual"               # isotropic | hg | dual | mie
+    phase_g: float = 0.8
     phase_g2: float = -0.4
     phase_w: float = 0.3
     droplet_um: float = 20.0
@@ -125,10 +126,11 @@ class RenderSettings:
     # thesis) or octaves (Wrenninge et al. 2013): octave i scales the light's
     # optical depth by octave_extinction^i, its weight by octave_scattering^i
     # and the phase's g by octave_eccentricity^i; fitted to Mitsuba's full
-    # multiple scattering (BENCHMARKS.md); or full: photons traced from each
-    # light through the cloud into a coarse source grid the march reads
-    # (render/multiple_scattering.h), cached beside the DSMs.
-    multiple_scattering: str = "none"
+    # multiple scattering (BENCHMARKS.md); or full (the default): photons
+    # traced from each light through the cloud into a coarse source grid the
+    # march reads (render/multiple_scattering.h), cached beside the DSMs.
+    # The thesis's look: multiple_scattering="none", phase="isotropic".
+    multiple_scattering: str = "full"
     octaves: int = 3
     octave_extinction: float = 0.4
     octave_scattering: float = 0.7
@@ -158,6 +160,11 @@ class RenderSettings:
     deep_max_alpha: float = 0.6       # merge steps into a sample up to this alpha
     deep_max_steps: int = 24          # ... or this many steps
 
+
+#: The thesis's look, one setting away from the defaults (single
+#: scattering, isotropic phase): ``RenderSettings(**THESIS_LOOK)``, or in a
+#: scene file ``<settings multiple_scattering="none" phase="isotropic"/>``.
+THESIS_LOOK = {"multiple_scattering": "none", "phase": "isotropic"}
 
 #: The C++ struct of each settings class: the same fields under the same
 #: names (bindings/python/bind_render.cpp binds the structs' fields).
@@ -847,5 +854,7 @@ def quick_look(path: Union[str, os.PathLike], grid: Optional[str] = None, width:
                     resolution=(192, 192, 192)),
               Light("sky", direction=(0.4, -0.9, 0.3), color=(0.45, 0.6, 0.95), intensity=0.35,
                     resolution=(96, 96, 96))]
+    # Single scattering: a look at the grid in about 2 s (full multiple
+    # scattering would trace each light's photons first).
     return Scene(volume=density, grid=chosen["name"], camera=camera, lights=lights,
-                 settings=RenderSettings(K=K, background=(0.32, 0.45, 0.62)))
+                 settings=RenderSettings(K=K, background=(0.32, 0.45, 0.62), **THESIS_LOOK))

@@ -46,7 +46,8 @@ def scene(working_space="lin_rec709", key=(1.0, 0.8, 0.6), fill=(0.2, 0.4, 1.0),
                     lights=[rn.Light("key", direction=(-0.5, -0.7, -0.4), color=tuple(key), resolution=(48, 48, 48)),
                             rn.Light("fill", direction=(0.6, -0.2, -0.5), color=tuple(fill), intensity=0.5,
                                      resolution=(48, 48, 48))],
-                    settings=rn.RenderSettings(K=5.0, half=False, working_space=working_space, **settings))
+                    settings=rn.RenderSettings(**{**rn.THESIS_LOOK, "K": 5.0, "half": False,
+                                                  "working_space": working_space, **settings}))
 
 
 def image(arr, names=("R", "G", "B")):

@@ -57,7 +57,7 @@ LIGHTS = [rn.Light("key", direction=(0.35, -1, 0), resolution=(64, 64, 64), inte
 
 
 def render(density: np.ndarray, folder: Path, name: str, **settings) -> rn.RenderResult:
-    s = rn.RenderSettings(K=4, half=False, **settings)
+    s = rn.RenderSettings(**{**rn.THESIS_LOOK, "K": 4, "half": False, **settings})
     r = rn.render(rn.Scene(volume=io.dense_to_grid(density, voxel_size=VS), camera=CAMERA, lights=LIGHTS,
                            settings=s), want_deep=True)
     rn.write_outputs(r, exr=folder / f"{name}.exr", deep=folder / f"{name}.deep.exr")

@@ -29,7 +29,7 @@ def rendered(tmp_path_factory):
                      lights=[rn.Light("key", direction=(-0.5, -0.7, -0.4), resolution=(96, 96, 96)),
                              rn.Light("fill", direction=(0.6, -0.2, -0.5), color=(0.5, 0.6, 1.0), intensity=0.4,
                                       resolution=(96, 96, 96))],
-                     settings=rn.RenderSettings(K=6.0, half=False, deep_per_light=True))
+                     settings=rn.RenderSettings(K=6.0, half=False, deep_per_light=True, **rn.THESIS_LOOK))
     r = rn.render(scene, want_deep=True)
     flat, deep = tmp / "flat.exr", tmp / "deep.exr"
     rn.write_outputs(r, exr=str(flat), deep=str(deep))

@@ -52,7 +52,7 @@ def rendered(tmp_path_factory):
     d = tmp_path_factory.mktemp("exr_meta")
     scene = rn.Scene(volume=ball_grid(), camera=CAMERA,
                      lights=[rn.Light("key", direction=(-0.4, -1, -0.3), shadow="none")],
-                     settings=rn.RenderSettings(K=4, half=False))
+                     settings=rn.RenderSettings(K=4, half=False, **rn.THESIS_LOOK))
     r = rn.render(scene, want_deep=True)
     rn.write_outputs(r, exr=d / "ball.exr", deep=d / "ball.deep.exr")
     return {"dir": d, "result": r, "flat": d / "ball.exr", "deep": d / "ball.deep.exr"}

@@ -49,7 +49,7 @@ def make_shot(vdb, out: Path, frames="1-6", width=48, height=32, step=1.0) -> sh
                      lights=[rn.Light("key", direction=(-0.5, -1, -0.3), resolution=(32, 32, 32)),
                              rn.Light("fill", type="spot", position=(4, 1, 4), direction=(-4, -1, -4), cone=25,
                                       resolution=(32, 32, 32))],
-                     settings=rn.RenderSettings(K=4.0, step=step))
+                     settings=rn.RenderSettings(K=4.0, step=step, **rn.THESIS_LOOK))
     return sh.Shot(scene, frames=frames, exr=out / "f.####.exr", png=out / "f.####.png", per_frame=orbit)
 
 

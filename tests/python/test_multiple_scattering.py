@@ -46,8 +46,9 @@ def sun(name="sun", **kw):
 
 
 def render(blob, lights, want_deep=False, **settings):
+    """Single-scattered and isotropic unless the test says otherwise."""
     scene = rn.Scene(volume=blob, camera=rn.Camera(**CAMERA), lights=list(lights),
-                     settings=rn.RenderSettings(**settings))
+                     settings=rn.RenderSettings(**{**rn.THESIS_LOOK, **settings}))
     return rn.render(scene, want_deep=want_deep)
 
 
@@ -145,6 +146,13 @@ def test_one_and_two_threads_identical(blob, reset_threads):
     np.testing.assert_array_equal(out[0], out[1])
 
 
+def test_the_defaults_are_the_cloud_look_and_the_thesis_one_setting_away():
+    s = rn.RenderSettings()
+    assert (s.multiple_scattering, s.phase, s.phase_g, s.phase_g2, s.phase_w) == ("full", "dual", 0.8, -0.4, 0.3)
+    t = rn.RenderSettings(**rn.THESIS_LOOK)
+    assert (t.multiple_scattering, t.phase) == ("none", "isotropic")
+
+
 @pytest.mark.parametrize("settings, want", [
     (dict(multiple_scattering="twice"), "multiple_scattering 'twice' (use none, octaves or full)"),
     (dict(multiple_scattering="full", ms_photons=10), "ms_photons must be a whole number in [1000, 1e10]"),
@@ -153,7 +161,7 @@ def test_one_and_two_threads_identical(blob, reset_threads):
 ])
 def test_bad_settings_fail_before_any_work(blob, settings, want, tmp_path):
     scene = rn.Scene(volume=blob, camera=rn.Camera(**CAMERA), lights=[sun()],
-                     settings=rn.RenderSettings(dsm_cache=str(tmp_path / "cache"), **settings),
+                     settings=rn.RenderSettings(**{"dsm_cache": str(tmp_path / "cache"), **settings}),
                      exr=str(tmp_path / "x.exr"))
     with pytest.raises(cumulo.InputError) as e:
         rn.render(scene)

@@ -28,7 +28,7 @@ def per_frame(scene, frame):
 
 scene = Scene(volume={vdb!r}, camera=Camera(position=(0, 0.3, 6), fov=35, width=24, height=16),
               lights=[Light("key", direction=(-0.5, -1, -0.3), resolution=(24, 24, 24))],
-              settings=RenderSettings(K=4))
+              settings=RenderSettings(K=4, multiple_scattering="none", phase="isotropic"))
 shot = Shot(scene, frames={frames!r}, exr="out/q.####.exr", per_frame=per_frame)
 '''
 

@@ -60,9 +60,15 @@ def light(name, **kw) -> rn.Light:
     return rn.Light(name, **kw)
 
 
+def thesis(**settings) -> rn.RenderSettings:
+    """Render settings of the thesis's model (single scattering, isotropic)
+    unless the test sets its own: what these invariants are stated for
+    (full multiple scattering has its own, test_multiple_scattering.py)."""
+    return rn.RenderSettings(**{**rn.THESIS_LOOK, **settings})
+
+
 def do_render(volume, camera, lights, **settings) -> rn.RenderResult:
-    return rn.render(rn.Scene(volume=volume, camera=camera, lights=list(lights),
-                              settings=rn.RenderSettings(**settings)))
+    return rn.render(rn.Scene(volume=volume, camera=camera, lights=list(lights), settings=thesis(**settings)))
 
 
 def write_gobo(path, alpha: np.ndarray, rgb: float = 1.0) -> str:
@@ -357,7 +363,7 @@ def test_shadow_maps_too_large_together_are_refused_before_any_is_built(blob, bl
     cache = tmp_path / "cache"
     cam = rn.Camera(position=(0, 0, 12), aim=(0, 0, 0), fov=30, width=16, height=9)
     with pytest.raises(cumulo.InputError, match=f"{n} shadow maps .*sun0.*{r}x{r}x{r}.*GiB.*shadow resolution"):
-        rn.render(rn.Scene(volume=blob, camera=cam, lights=lights, settings=rn.RenderSettings(dsm_cache=cache)))
+        rn.render(rn.Scene(volume=blob, camera=cam, lights=lights, settings=thesis(dsm_cache=cache)))
     assert not cache.exists()  # nothing was built
 
 
@@ -631,7 +637,7 @@ def test_rgb_pack_written_with_exr(blob, tmp_path):
               light("fill", direction=(0.7, -0.3, -0.6), color=(0.3, 0.4, 1.0), intensity=0.5),
               light("rim", direction=(0.1, -0.2, 1.0), color=(1.0, 0.5, 0.2), intensity=2.0)]
     scene = rn.Scene(volume=blob, camera=cam, lights=lights,
-                     settings=rn.RenderSettings(rgb_pack=("rim", "key", "fill"), half=False))
+                     settings=thesis(rgb_pack=("rim", "key", "fill"), half=False))
     res = rn.render(scene)
     exr = tmp_path / "cloud.exr"
     written = rn.write_outputs(res, exr=str(exr))
@@ -658,7 +664,7 @@ def test_rgb_pack_written_with_exr(blob, tmp_path):
 
 def test_rgb_pack_unknown_light_rejected(blob):
     scene = rn.Scene(volume=blob, camera=rn.Camera(**BLOB_CAMERA), lights=[light("key", shadow="none")],
-                     settings=rn.RenderSettings(rgb_pack=("key", "nope", "key")))
+                     settings=thesis(rgb_pack=("key", "nope", "key")))
     with pytest.raises(cumulo.InputError, match="nope"):
         rn.render(scene)
 
@@ -730,7 +736,7 @@ def test_to_core_light_takes_the_renders_K_only_when_dsm_k_is_none():
 
 def _blob_render(blob, lights, **settings):
     scene = rn.Scene(volume=blob, camera=rn.Camera(**BLOB_CAMERA), lights=lights,
-                     settings=rn.RenderSettings(K=4.0, **settings))
+                     settings=thesis(K=4.0, **settings))
     return rn.render(scene).array.astype(np.float64)
 
 
@@ -783,7 +789,7 @@ def test_a_light_can_override_the_phase(blob):
 ])
 def test_bad_phase_settings_fail_before_any_work(blob, settings, lt, want, tmp_path):
     scene = rn.Scene(volume=blob, camera=rn.Camera(**BLOB_CAMERA), lights=[light("sun", **lt)],
-                     settings=rn.RenderSettings(dsm_cache=str(tmp_path / "cache"), **settings),
+                     settings=thesis(dsm_cache=str(tmp_path / "cache"), **settings),
                      exr=str(tmp_path / "x.exr"))
     with pytest.raises(cumulo.InputError) as e:
         rn.render(scene)
@@ -802,14 +808,14 @@ def test_octaves_leave_a_thin_wisp_single_scattered(blob):
     (every octave sees T ≈ 1 toward the camera and the light)."""
     scene = dict(volume=blob, camera=rn.Camera(**BLOB_CAMERA), lights=[light("sun", direction=(-0.5, -1.0, -0.3))])
     thin = dict(K=0.02, cutoff=0.0)
-    single = rn.render(rn.Scene(**scene, settings=rn.RenderSettings(**thin))).array.astype(np.float64)
-    octaves = rn.render(rn.Scene(**scene, settings=rn.RenderSettings(**thin, **OCTAVES))).array.astype(np.float64)
+    single = rn.render(rn.Scene(**scene, settings=thesis(**thin))).array.astype(np.float64)
+    octaves = rn.render(rn.Scene(**scene, settings=thesis(**thin, **OCTAVES))).array.astype(np.float64)
     lit = single[..., 3] > 1e-4
     np.testing.assert_allclose(octaves[..., 0][lit], single[..., 0][lit], rtol=0.02)
     # ... and brighten a dense cloud, where light is scattered more than once.
     dense = dict(K=8.0)
-    s1 = rn.render(rn.Scene(**scene, settings=rn.RenderSettings(**dense))).array
-    s2 = rn.render(rn.Scene(**scene, settings=rn.RenderSettings(**dense, **OCTAVES))).array
+    s1 = rn.render(rn.Scene(**scene, settings=thesis(**dense))).array
+    s2 = rn.render(rn.Scene(**scene, settings=thesis(**dense, **OCTAVES))).array
     assert s2[..., 0].mean() > 1.5 * s1[..., 0].mean()
     # The same alpha (light moves, not density), but for the octaves' march
     # going on past the cutoff (1e-3) where the camera's T ends.
@@ -822,9 +828,9 @@ def test_a_light_can_stay_single_scattered_in_an_octave_render(blob):
     sun = light("sun", direction=(-0.5, -1.0, -0.3))
     inner = light("inner", type="point", position=(0.2, 0.1, 0.0), shadow="box", box_voxel_size=0.2, dsm_k=4.0)
     scene = dict(volume=blob, camera=rn.Camera(**BLOB_CAMERA))
-    single = rn.render(rn.Scene(**scene, lights=[sun, inner], settings=rn.RenderSettings(K=4.0))).array
+    single = rn.render(rn.Scene(**scene, lights=[sun, inner], settings=thesis(K=4.0))).array
     mixed = rn.render(rn.Scene(**scene, lights=[sun, dataclasses.replace(inner, multiple_scattering="none")],
-                               settings=rn.RenderSettings(K=4.0, **OCTAVES))).array
+                               settings=thesis(K=4.0, **OCTAVES))).array
     # The interior light's pass is its single scattering (the octave render
     # marches on past the cutoff for the octaves: within 0.2 % of the peak).
     np.testing.assert_allclose(mixed[..., 7:10], single[..., 7:10], atol=2e-3 * single[..., 7:10].max())
@@ -840,7 +846,7 @@ def test_a_light_can_stay_single_scattered_in_an_octave_render(blob):
 ])
 def test_bad_octave_settings_fail_before_any_work(blob, settings, want, tmp_path):
     scene = rn.Scene(volume=blob, camera=rn.Camera(**BLOB_CAMERA), lights=[light("sun")],
-                     settings=rn.RenderSettings(dsm_cache=str(tmp_path / "cache"), **settings),
+                     settings=thesis(dsm_cache=str(tmp_path / "cache"), **settings),
                      exr=str(tmp_path / "x.exr"))
     with pytest.raises(cumulo.InputError) as e:
         rn.render(scene)
@@ -850,7 +856,7 @@ def test_bad_octave_settings_fail_before_any_work(blob, settings, want, tmp_path
 
 def test_deep_output_with_octaves_is_refused_before_any_work(blob, tmp_path):
     scene = rn.Scene(volume=blob, camera=rn.Camera(**BLOB_CAMERA), lights=[light("sun")],
-                     settings=rn.RenderSettings(dsm_cache=str(tmp_path / "cache"), **OCTAVES),
+                     settings=thesis(dsm_cache=str(tmp_path / "cache"), **OCTAVES),
                      deep=str(tmp_path / "d.exr"))
     with pytest.raises(cumulo.InputError, match="deep output with multiple_scattering"):
         rn.render(scene)

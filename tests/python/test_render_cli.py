@@ -52,6 +52,11 @@ def attrs(d: dict) -> str:
     return " ".join(f'{k}="{v}"' for k, v in d.items())
 
 
+#: The scenes here are single-scattered and isotropic (the thesis's look)
+#: unless a test sets its own: they test the command, not the light.
+THESIS_XML = {"multiple_scattering": "none", "phase": "isotropic"}
+
+
 def write_settings(folder: Path, volume, *, grid="density", camera=None, lights=None, settings=None,
                    output=None, extra_lines=()) -> Path:
     """A render settings XML in ``folder``; one element per line:
@@ -59,7 +64,7 @@ def write_settings(folder: Path, volume, *, grid="density", camera=None, lights=
     then <output>."""
     lines = ["<render>",
              f'  <volume file="{volume}" grid="{grid}"/>',
-             f"  <settings {attrs(settings or {})}/>",
+             f"  <settings {attrs({**THESIS_XML, **(settings or {})})}/>",
              f"  <camera {attrs(CAMERA if camera is None else camera)}/>"]
     for L in (lights if lights is not None else [KEY, FILL]):
         lines.append(f"  <light {attrs(L)}/>")

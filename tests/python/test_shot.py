@@ -51,7 +51,7 @@ def make_scene(vdb, width=W, height=H, res=32, step=1.0, lights=2) -> rn.Scene:
                    color=(0.5, 0.6, 1.0), resolution=(res, res, res))][:lights]
     return rn.Scene(volume=str(vdb), camera=rn.Camera(position=(0, 0.3, 6), aim=(0, 0, 0), fov=35,
                                                       width=width, height=height),
-                    lights=ls, settings=rn.RenderSettings(K=4.0, step=step))
+                    lights=ls, settings=rn.RenderSettings(K=4.0, step=step, **rn.THESIS_LOOK))
 
 
 def orbit(scene: rn.Scene, frame: int) -> None:
@@ -377,7 +377,7 @@ def orbit(scene, frame):
 scene = Scene(volume={vdb!r},
               camera=Camera(position=(0, 0.3, 6), fov=35, width={w}, height={h}),
               lights=[Light("key", direction=(-0.5, -1, -0.3), resolution=(32, 32, 32))],
-              settings=RenderSettings(K=4, step={step}))
+              settings=RenderSettings(K=4, step={step}, multiple_scattering="none", phase="isotropic"))
 {define}
 '''
 

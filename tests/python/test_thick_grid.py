@@ -33,7 +33,8 @@ def render(grid, step=1.0, dsm_step=1.0):
     scene = rn.Scene(volume=grid,
                      camera=rn.Camera(position=(0.0, 24.0, 30.0), aim=(0.0, 0.0, 0.0), fov=48.0, width=128, height=72),
                      lights=[rn.Light("key", direction=(-0.5, -0.7, -0.4), resolution=(128, 128, 128))],
-                     settings=rn.RenderSettings(K=K, step=step, dsm_step=dsm_step, half=False))
+                     settings=rn.RenderSettings(K=K, step=step, dsm_step=dsm_step, half=False,
+                                                 **rn.THESIS_LOOK))
     return rn.render(scene).array.astype(np.float64)
 
 
@@ -59,7 +60,7 @@ def test_a_coarse_thick_grid_at_default_settings_is_within_1_percent_of_converge
     res = rn.render(rn.Scene(volume=grid, camera=rn.Camera(position=(0.0, 24.0, 30.0), width=32, height=18),
                              lights=[rn.Light("key", direction=(-0.5, -0.7, -0.4)),
                                      rn.Light("fill", direction=(0.6, -0.2, -0.5), intensity=0.3)],
-                             settings=rn.RenderSettings(K=K, half=False)))
+                             settings=rn.RenderSettings(K=K, half=False, **rn.THESIS_LOOK)))
     ch = res.channels
     img = res.array
     passes = sum(img[..., ch.index(f"{n}.R")] for n in ("key", "fill"))

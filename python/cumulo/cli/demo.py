@@ -23,14 +23,17 @@ def add_parser(sub):
 def demo_scene(vdb: str, width: int, height: int) -> rn.Scene:
     """The demo cloud (about 13 × 8 × 10 units, base near y = −2) with the
     thesis's three exterior lights: a warm sun key, a dim blue sky fill and a
-    peach rim light behind the cloud."""
+    peach rim light behind the cloud. Rendered with the defaults, full
+    multiple scattering and a dual-lobe cloud phase: a real cloud scatters
+    its light ~5 times over, so the lights are ~1/3 of the thesis's
+    single-scattering intensities (0.85, 0.25, 0.45)."""
     return rn.Scene(
         volume=vdb,
         camera=rn.Camera(position=(0.0, 3.5, 24.0), aim=(0.0, 2.2, 0.0), fov=40.0, width=width, height=height),
         lights=[
-            rn.Light("key", direction=(-0.5, -0.7, -0.4), color=(1.0, 0.95, 0.82), intensity=0.85),
-            rn.Light("fill", direction=(0.6, -0.2, -0.5), color=(0.55, 0.65, 1.0), intensity=0.25),
-            rn.Light("rim", direction=(0.2, -0.3, 1.0), color=(1.0, 0.82, 0.68), intensity=0.45),
+            rn.Light("key", direction=(-0.5, -0.7, -0.4), color=(1.0, 0.95, 0.82), intensity=0.3),
+            rn.Light("fill", direction=(0.6, -0.2, -0.5), color=(0.55, 0.65, 1.0), intensity=0.07),
+            rn.Light("rim", direction=(0.2, -0.3, 1.0), color=(1.0, 0.82, 0.68), intensity=0.12),
         ],
         settings=rn.RenderSettings(K=8.0, step=1.0, background=(0.22, 0.38, 0.65)),
     )
