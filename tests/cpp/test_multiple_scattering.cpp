@@ -222,6 +222,7 @@ TEST(MultipleScattering, CameraPhaseKeepsLightFromEveryDirectionAndFollowsALobe)
     // seen from +x through a forward HG and darker from −x.
     MsSource ms;
     ms.n[0] = ms.n[1] = ms.n[2] = 1;
+    ms.nd[0] = ms.nd[1] = ms.nd[2] = 1;
     ms.data = {1.f, 1.f, 1.f};
     ms.grid_transform = openvdb::math::Transform::createLinearTransform(1.0);
     const Vec3* bins = ms_bin_directions();

@@ -94,7 +94,7 @@ extern "C" __global__ void cumulo_walk_photons(BrickView density, Affine world_t
     Pcg32 rng(seed, static_cast<unsigned long long>(i));
     const float* s = starts + 6ll * i;
     auto first = [&](Vec3) { return weight; };
-    auto add = [&](long long cell, const float v[3], int bin) {
+    auto add = [&](long long cell, const int*, const float v[3], int bin) {
         long long sum = 0;
         for (int c = 0; c < 3; ++c) {
             const long long q = static_cast<long long>(double(v[c]) * fixed_point + 0.5);

@@ -62,9 +62,15 @@ const std::uint8_t* ms_bin_map();
 
 struct MsSource {
     std::vector<float> data;  ///< n cells × 3 (MsView's layout)
-    /// n cells × kMsBins: the luminance of M by the direction the light
-    /// travels (Σ over the bins = the mean of data's three channels).
+    /// The direction bins, on a grid of twice the cell (nd = ⌈n/2⌉ cells;
+    /// direction grid cell (i, j, k) holds cells 2i … 2i+1, ...): nd cells ×
+    /// kMsBins, the luminance of M by the direction the light travels (Σ
+    /// over the bins = the mean of data's channels over those cells). Twice
+    /// coarser: 8× less memory to tally into (the walk's tallies stay in
+    /// cache) and to read back, for a direction distribution that changes
+    /// more slowly than the fluence.
     std::vector<float> dirs;
+    int nd[3] = {0, 0, 0};
     int n[3] = {0, 0, 0};
     int cell = 4;             ///< density voxels per cell
     int o[3] = {0, 0, 0};     ///< the density index of cell 0's first voxel
@@ -88,8 +94,8 @@ struct MsSource {
     }
 
     /// The source as float grids (ms.R, ms.G, ms.B, then ms.d00 ... one
-    /// per direction bin; cell centres as voxels), for the cache and for a
-    /// look in Houdini.
+    /// per direction bin on the direction grid; cell centres as voxels), for
+    /// the cache and for a look in Houdini.
     openvdb::GridPtrVec grids() const;
 };
 

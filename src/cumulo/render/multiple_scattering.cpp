@@ -165,19 +165,21 @@ bool read_entry(const std::string& path, std::uint64_t key, MsSource& ms, std::s
         problem = "written for another key (" + k + ")";
         return false;
     }
-    const size_t cells = size_t(ms.n[0]) * ms.n[1] * ms.n[2];
+    const size_t cells = size_t(ms.n[0]) * ms.n[1] * ms.n[2], dcells = size_t(ms.nd[0]) * ms.nd[1] * ms.nd[2];
     ms.data.assign(cells * 3, 0.f);
-    ms.dirs.assign(cells * kMsBins, 0.f);
-    const openvdb::CoordBBox box(openvdb::Coord(0), openvdb::Coord(ms.n[0] - 1, ms.n[1] - 1, ms.n[2] - 1));
+    ms.dirs.assign(dcells * kMsBins, 0.f);
     std::vector<float> tmp(cells);
     for (int ch = 0; ch < 3 + kMsBins; ++ch) {
+        const int* dims = ch < 3 ? ms.n : ms.nd;
+        const size_t count = ch < 3 ? cells : dcells;
+        const openvdb::CoordBBox box(openvdb::Coord(0), openvdb::Coord(dims[0] - 1, dims[1] - 1, dims[2] - 1));
         const auto g = openvdb::gridPtrCast<openvdb::FloatGrid>(grids[ch]);
-        std::fill(tmp.begin(), tmp.end(), 0.f);
+        std::fill(tmp.begin(), tmp.begin() + std::ptrdiff_t(count), 0.f);
         DenseXYZ dense(box, tmp.data());
         openvdb::tools::copyToDense(*g, dense);
         float* dst = ch < 3 ? ms.data.data() + ch : ms.dirs.data() + (ch - 3);
         const size_t stride = ch < 3 ? 3 : kMsBins;
-        for (size_t c = 0; c < cells; ++c) dst[c * stride] = tmp[c];
+        for (size_t c = 0; c < count; ++c) dst[c * stride] = tmp[c];
     }
     if (h != hex(values_hash(ms))) {
         problem = "its content is not what was written (a damaged file)";
@@ -308,19 +310,24 @@ std::vector<float> resolve_ms_view(const MsSource& ms, const PhaseDesc& phase, V
     const std::vector<float>& K = *Kp;
     double scale[kMsBins];
     for (int b = 0; b < kMsBins; ++b) scale[b] = omega[b] > 0.0 ? 4.0 * M_PI / omega[b] : 0.0;
-    const size_t cells = size_t(ms.n[0]) * ms.n[1] * ms.n[2];
-    std::vector<float> out(cells * 3, 0.f);
+    // The factor f = Σ_b M_b p̄_b / Σ_b M_b per direction-grid cell (its
+    // centre's direction to the eye), then per cell trilinear between the
+    // direction cells' centres.
+    const int* nd = ms.nd;
+    const size_t dcells = size_t(nd[0]) * nd[1] * nd[2];
+    std::vector<float> factor(dcells, 1.f);
     const openvdb::math::Transform& xf = *ms.grid_transform;
-    tbb::parallel_for(tbb::blocked_range<int>(0, ms.n[2]), [&](const tbb::blocked_range<int>& rk) {
+    tbb::parallel_for(tbb::blocked_range<int>(0, nd[2]), [&](const tbb::blocked_range<int>& rk) {
         for (int k = rk.begin(); k != rk.end(); ++k)
-            for (int j = 0; j < ms.n[1]; ++j)
-                for (int i = 0; i < ms.n[0]; ++i) {
-                    const size_t c = (size_t(k) * ms.n[1] + j) * ms.n[0] + i;
+            for (int j = 0; j < nd[1]; ++j)
+                for (int i = 0; i < nd[0]; ++i) {
+                    const size_t c = (size_t(k) * nd[1] + j) * nd[0] + i;
                     const float* s = &ms.dirs[c * kMsBins];
                     double tot = 0.0;
                     for (int b = 0; b < kMsBins; ++b) tot += s[b];
                     if (!(tot > 0.0)) continue;
-                    const openvdb::Vec3d X = xf.indexToWorld(openvdb::Vec3d(i, j, k));
+                    // Its centre: between cells 2i and 2i + 1.
+                    const openvdb::Vec3d X = xf.indexToWorld(openvdb::Vec3d(2 * i + 0.5, 2 * j + 0.5, 2 * k + 0.5));
                     const Vec3 wo = normalize(eye - Vec3{float(X[0]), float(X[1]), float(X[2])});
                     // Bilinear in (cos θ, φ) of ω_o; φ wraps.
                     const double ft = std::min(std::max((wo.y + 1.0) * 0.5 * NT - 0.5, 0.0), NT - 1.0);
@@ -341,7 +348,32 @@ std::vector<float> resolve_ms_view(const MsSource& ms, const PhaseDesc& phase, V
                             (1 - at) * ((1 - ap) * k00[b] + ap * k01[b]) + at * ((1 - ap) * k10[b] + ap * k11[b]);
                         seen += s[b] * scale[b] * kb;
                     }
-                    const float f = float(seen / tot);
+                    factor[c] = float(seen / tot);
+                }
+    });
+    const size_t cells = size_t(ms.n[0]) * ms.n[1] * ms.n[2];
+    std::vector<float> out(cells * 3, 0.f);
+    tbb::parallel_for(tbb::blocked_range<int>(0, ms.n[2]), [&](const tbb::blocked_range<int>& rk) {
+        for (int k = rk.begin(); k != rk.end(); ++k)
+            for (int j = 0; j < ms.n[1]; ++j)
+                for (int i = 0; i < ms.n[0]; ++i) {
+                    // Cell i's centre in direction-grid coordinates: i/2 − ¼.
+                    const int q[3] = {i, j, k};
+                    int a0[3], a1[3];
+                    float w[3];
+                    for (int a = 0; a < 3; ++a) {
+                        const float g = std::min(std::max(0.5f * q[a] - 0.25f, 0.f), float(nd[a] - 1));
+                        a0[a] = int(g);
+                        a1[a] = std::min(a0[a] + 1, nd[a] - 1);
+                        w[a] = g - float(a0[a]);
+                    }
+                    auto F = [&](int x, int y, int z) { return factor[(size_t(z) * nd[1] + y) * nd[0] + x]; };
+                    const float fx00 = lerp(F(a0[0], a0[1], a0[2]), F(a1[0], a0[1], a0[2]), w[0]);
+                    const float fx10 = lerp(F(a0[0], a1[1], a0[2]), F(a1[0], a1[1], a0[2]), w[0]);
+                    const float fx01 = lerp(F(a0[0], a0[1], a1[2]), F(a1[0], a0[1], a1[2]), w[0]);
+                    const float fx11 = lerp(F(a0[0], a1[1], a1[2]), F(a1[0], a1[1], a1[2]), w[0]);
+                    const float f = lerp(lerp(fx00, fx10, w[1]), lerp(fx01, fx11, w[1]), w[2]);
+                    const size_t c = (size_t(k) * ms.n[1] + j) * ms.n[0] + i;
                     for (int ch = 0; ch < 3; ++ch) out[c * 3 + ch] = ms.data[c * 3 + ch] * f;
                 }
     });
@@ -376,7 +408,7 @@ std::uint64_t ms_key(const Volume& volume, const RenderLight& light, const Rende
 {
     const light::LightDesc& D = light.desc;
     Fnv1a h;
-    const char tag[] = "cumulo-ms-2";
+    const char tag[] = "cumulo-ms-3";
     h.bytes(tag, sizeof(tag));
     h.add(volume.hash);
     h.add(int(D.type));
@@ -426,24 +458,32 @@ double estimate_ms_bytes(const Volume& volume, const RenderSettings& S)
     int o[3], n[3];
     grid_geometry(volume, std::max(1, S.ms_voxel), o, n);
     const double cells = double(n[0]) * n[1] * n[2];
-    return cells * ((3 + kMsBins) * (8 + 4) + 4);  // tallies, the source, majorants
+    // Tallies and the source (3 channels per cell, kMsBins per direction
+    // cell: an eighth as many), majorants.
+    return cells * (3 * (8 + 4) + kMsBins * (8 + 4) / 8.0 + 4);
 }
 
 openvdb::GridPtrVec MsSource::grids() const
 {
     openvdb::GridPtrVec out;
-    const size_t cells = size_t(n[0]) * n[1] * n[2];
-    const openvdb::CoordBBox box(openvdb::Coord(0), openvdb::Coord(n[0] - 1, n[1] - 1, n[2] - 1));
+    const size_t cells = size_t(n[0]) * n[1] * n[2], dcells = size_t(nd[0]) * nd[1] * nd[2];
     std::vector<float> tmp(cells);
     const std::vector<std::string> names = grid_names();
+    // The direction grid's cells are twice the size, centred between two.
+    openvdb::math::Transform::Ptr dxf = grid_transform->copy();
+    dxf->preScale(2.0);
+    dxf->preTranslate(openvdb::Vec3d(0.25));
     for (int ch = 0; ch < 3 + kMsBins; ++ch) {
+        const int* dims = ch < 3 ? n : nd;
+        const size_t count = ch < 3 ? cells : dcells;
+        const openvdb::CoordBBox box(openvdb::Coord(0), openvdb::Coord(dims[0] - 1, dims[1] - 1, dims[2] - 1));
         const float* src = ch < 3 ? data.data() + ch : dirs.data() + (ch - 3);
         const size_t stride = ch < 3 ? 3 : kMsBins;
-        for (size_t c = 0; c < cells; ++c) tmp[c] = src[c * stride];
+        for (size_t c = 0; c < count; ++c) tmp[c] = src[c * stride];
         auto g = openvdb::FloatGrid::create(0.f);
         g->setName(names[ch]);
         g->setGridClass(openvdb::GRID_FOG_VOLUME);
-        g->setTransform(grid_transform->copy());
+        g->setTransform(ch < 3 ? grid_transform->copy() : dxf->copy());
         const DenseXYZ dense(box, tmp.data());
         openvdb::tools::copyFromDense(dense, *g, 0.f);
         out.push_back(g);
@@ -463,6 +503,7 @@ MsSource build_ms_source(const Volume& volume, const RenderLight& light, const R
     MsSource ms;
     ms.cell = S.ms_voxel;
     grid_geometry(volume, ms.cell, ms.o, ms.n);
+    for (int a = 0; a < 3; ++a) ms.nd[a] = (ms.n[a] + 1) / 2;
     const size_t cells = size_t(ms.n[0]) * ms.n[1] * ms.n[2];
     check_memory(estimate_ms_bytes(volume, S),
                  "the multiple-scattering source of light '" + D.name + "' (" + std::to_string(ms.n[0]) + "x" +
@@ -583,7 +624,8 @@ MsSource build_ms_source(const Volume& volume, const RenderLight& light, const R
     // holds ~3·10¹⁰ of them).
     const double cell_world = cell * volume.voxel_size;
     const double fp = double(1 << 28) / cell_world;
-    std::vector<std::int64_t> acc(cells * 3, 0), acc_dir(cells * kMsBins, 0);
+    const size_t dcells = size_t(ms.nd[0]) * ms.nd[1] * ms.nd[2];
+    std::vector<std::int64_t> acc(cells * 3, 0), acc_dir(dcells * kMsBins, 0);
     std::atomic<std::uint64_t> collisions{0}, reached{0};
     const std::uint64_t seed = (std::uint64_t(S.seed) + 1) * 0x9E3779B97F4A7C15ull;
     // The R2 sequence (Roberts 2018) with a shift from the seed: photons
@@ -598,14 +640,15 @@ MsSource build_ms_source(const Volume& volume, const RenderLight& light, const R
             return;
         }
         std::uint64_t col = 0, hit = 0;
-        auto tally = [&](std::int64_t li, const float v[3], int bin) {
+        auto tally = [&](std::int64_t li, const int c[3], const float v[3], int bin) {
             std::int64_t sum = 0;
             for (int ch = 0; ch < 3; ++ch) {
                 const std::int64_t q = std::llround(double(v[ch]) * fp);
                 sum += q;
                 __atomic_fetch_add(&acc[size_t(li) * 3 + ch], q, __ATOMIC_RELAXED);
             }
-            __atomic_fetch_add(&acc_dir[size_t(li) * kMsBins + bin], sum, __ATOMIC_RELAXED);
+            const size_t d = (size_t(c[2] >> 1) * ms.nd[1] + size_t(c[1] >> 1)) * ms.nd[0] + size_t(c[0] >> 1);
+            __atomic_fetch_add(&acc_dir[d * kMsBins + bin], sum, __ATOMIC_RELAXED);
         };
         for (std::uint64_t i = r.begin(); i != r.end(); ++i) {
             Pcg32 rng(seed, i);
@@ -660,8 +703,8 @@ MsSource build_ms_source(const Volume& volume, const RenderLight& light, const R
     const double norm = gref / (double(N) * V) / fp;
     ms.data.resize(cells * 3);
     for (size_t i = 0; i < cells * 3; ++i) ms.data[i] = float(double(acc[i]) * norm);
-    ms.dirs.resize(cells * kMsBins);
-    for (size_t i = 0; i < cells * kMsBins; ++i) ms.dirs[i] = float(double(acc_dir[i]) * norm / 3.0);
+    ms.dirs.resize(dcells * kMsBins);
+    for (size_t i = 0; i < dcells * kMsBins; ++i) ms.dirs[i] = float(double(acc_dir[i]) * norm / 3.0);
     ms.photons = N;
     ms.mean_bounces = reached.load() ? double(collisions.load()) / double(reached.load()) : 0.0;
     if (!path.empty()) {

@@ -181,8 +181,9 @@ CUMULO_HOSTDEV inline int direction_bin(const WalkParams& W, Vec3 w)
 /// times. @a first(p) is called at its first real collision with the index
 /// point and returns the photon's weight from there on (the light's
 /// factor: gobo, cone, decay, emission geometry; 0 ends the walk).
-/// @a tally(cell, v, bin) adds v[3] to a cell, for light travelling in
-/// direction bin @a bin. Returns the real collisions.
+/// @a tally(cell, c, v, bin) adds v[3] to a cell (its linear index and its
+/// coordinates c[3]), for light travelling in direction bin @a bin.
+/// Returns the real collisions.
 template <class First, class Tally>
 CUMULO_HOSTDEV int walk_photon(const BrickView& rho, const Affine& world_to_index, const PhotonGrid& G,
                                const WalkParams& W, Vec3 p, Vec3 w, Pcg32& rng, First&& first, Tally&& tally)
@@ -236,7 +237,7 @@ CUMULO_HOSTDEV int walk_photon(const BrickView& rho, const Affine& world_to_inde
                     tau -= sig * seg;
                     if (scattered && seg > 0.f) {
                         const float v[3] = {wt[0] * seg, wt[1] * seg, wt[2] * seg};
-                        tally(li, v, bin);
+                        tally(li, c, v, bin);
                     }
                     t = tn;
                     break;
@@ -244,7 +245,7 @@ CUMULO_HOSTDEV int walk_photon(const BrickView& rho, const Affine& world_to_inde
                 const float dt = tau / sig;
                 if (scattered) {
                     const float v[3] = {wt[0] * dt, wt[1] * dt, wt[2] * dt};
-                    tally(li, v, bin);
+                    tally(li, c, v, bin);
                 }
                 t += dt;
                 if (rng.uniform() * rbar < rho(p + di * t)) {
