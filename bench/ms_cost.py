@@ -45,7 +45,7 @@ def main(argv=None) -> int:
     ap.add_argument("--cloud", choices=("bench", "demo"), default="bench")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--width", type=int, default=1920)
-    ap.add_argument("--phase", default="hg")
+    ap.add_argument("--phase", default="dual", help="the phase of both (default: the default, dual)")
     a = ap.parse_args(argv)
     from cumulo import render as rn
     vdb, cam, sun, K = scene_parts(a.cloud, a.width)

@@ -25,8 +25,9 @@ Mitsuba's noise).
 
 Equal error: the spp at which Mitsuba's own error would equal cumulo's (its
 error falls as 1/√spp from the measured noise at the reference's spp; cumulo's
-error is its L1 with Mitsuba's noise taken out in quadrature), and that many
-samples' time against cumulo's whole cold frame.
+error is its L1 with Mitsuba's noise taken out in quadrature). What that many
+samples cost is bench/ms_equal_error.py's (at a real frame size, without
+Mitsuba's JIT compilation, which is most of the references' seconds here).
 """
 from __future__ import annotations
 
@@ -118,11 +119,6 @@ def reference(case, res, spp, passes=4):
     return out, secs
 
 
-def mitsuba_seconds(case, res, spp):
-    p = ref_path(*case, res, spp).with_suffix(".json")
-    return json.loads(p.read_text())["seconds"] if p.exists() else None
-
-
 def cumulo_frame(case, res, mode: str, **extra):
     from cumulo import render as rn
     c, l, p, a = case
@@ -162,8 +158,8 @@ def main(argv=None) -> int:
     rows = []
     if not a.refs_only:
         print("| cloud | lighting | phase | albedo | single: mean | full: mean cumulo / Mitsuba | full: L1 (4× down) "
-              "| Mitsuba noise L1 | cumulo full s | Mitsuba s (spp) | Mitsuba at equal error |")
-        print("|---|---|---|---|---|---|---|---|---|---|---|")
+              "| Mitsuba noise L1 | cumulo's own error | Mitsuba spp at that error |")
+        print("|---|---|---|---|---|---|---|---|---|---|")
     for case in cases:
         ref, _ = reference(case, res, a.spp)
         if a.refs_only:
@@ -172,16 +168,15 @@ def main(argv=None) -> int:
         r1, _, _ = of.errors(rgb1, al1, ref)
         rgb, al, secs = cumulo_frame(case, res, "full", **extra)
         ratio, l1, noise = of.errors(rgb, al, ref)
-        ms = mitsuba_seconds(case, res, a.spp)
         # Mitsuba's error falls as 1/sqrt(spp) from `noise` at a.spp; cumulo's
-        # own error is its L1 with the reference's noise taken out.
+        # own error is its L1 with the reference's noise taken out (at least
+        # a quarter of its L1: not below what the reference can tell).
         own = float(np.sqrt(max(l1 ** 2 - noise ** 2, (0.25 * l1) ** 2)))
         spp_eq = a.spp * (noise / own) ** 2
-        eq = f"{spp_eq:.0f} spp, {ms * spp_eq / a.spp:.1f} s ({ms * spp_eq / a.spp / secs:.0f}×)" if ms else "–"
-        rows.append(dict(case=list(case), single_ratio=r1, ratio=ratio, l1=l1, noise=noise, seconds=secs,
-                         mitsuba_seconds=ms, spp_equal=spp_eq))
+        rows.append(dict(case=list(case), single_ratio=r1, ratio=ratio, l1=l1, noise=noise, own_error=own,
+                         seconds=secs, spp_equal=spp_eq))
         print(f"| {case[0]} | {case[1]} | {case[2]} | {case[3]:g} | {r1:.3f} | {ratio:.3f} | {100 * l1:.1f} % | "
-              f"{100 * noise:.1f} % | {secs:.2f} | {f'{ms:.0f}' if ms else '–'} ({a.spp}) | {eq} |", flush=True)
+              f"{100 * noise:.1f} % | {100 * own:.1f} % | {spp_eq:.0f} |", flush=True)
     if a.json and rows:
         Path(a.json).write_text(json.dumps(rows, indent=2))
     return 0

@@ -73,8 +73,8 @@ def main() -> int:
     # 3. Houdini smoke (half-float fog, density up to 5.7)
     smoke = rn.Scene(volume=os.path.join(ROOT, "..", "shared", "data", "vdb", "gaffer_smoke.vdb"),
                      camera=rn.Camera(position=(-8.0, 20.0, 95.0), aim=(-8.0, 17.0, 0.0), fov=45.0, width=w, height=h),
-                     lights=[rn.Light("key", direction=(-0.4, -0.8, -0.45), color=(1.0, 0.96, 0.9), intensity=1.0),
-                             rn.Light("fill", direction=(0.7, -0.1, -0.7), color=(0.5, 0.6, 0.9), intensity=0.3)],
+                     lights=[rn.Light("key", direction=(-0.4, -0.8, -0.45), color=(1.0, 0.96, 0.9), intensity=0.5),
+                             rn.Light("fill", direction=(0.7, -0.1, -0.7), color=(0.5, 0.6, 0.9), intensity=0.15)],
                      settings=rn.RenderSettings(K=0.6, background=(0.05, 0.05, 0.07)))
     rn.write_outputs(rn.render(smoke), png=os.path.join(a.out, "gaffer_smoke.png"))
     # 4. phase functions, the demo cloud back-lit by a low sun (single
