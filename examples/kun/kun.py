@@ -125,11 +125,11 @@ def kun_scene(vdb: str, gobo: str, w: int, h: int, frustum: int) -> rn.Scene:
     # the thesis's interior lights stay single-scattered and dim (they stood
     # in for the multiple scattering the render now computes).
     lights = [
-        rn.Light("key", direction=(-0.25, -1.0, -0.15), color=(1, 1, 1), intensity=0.35,
+        rn.Light("key", direction=(-0.25, -1.0, -0.15), color=(1, 1, 1), intensity=0.25,
                  resolution=(frustum, frustum, frustum), gobo=gobo, gobo_channel="alpha"),
-        rn.Light("fill", direction=(0.5, -0.35, -0.6), color=(1, 1, 1), intensity=0.12,
+        rn.Light("fill", direction=(0.5, -0.35, -0.6), color=(1, 1, 1), intensity=0.08,
                  resolution=(frustum, frustum, frustum)),
-        rn.Light("rim", direction=(0.1, -0.25, 1.0), color=(1, 1, 1), intensity=0.17,
+        rn.Light("rim", direction=(0.1, -0.25, 1.0), color=(1, 1, 1), intensity=0.12,
                  resolution=(frustum, frustum, frustum)),
     ]
     for i, p in enumerate([(-4.0, 2.0, -2.0), (7.0, 1.8, -8.0), (-14.0, 1.8, -6.0)]):
