@@ -93,11 +93,15 @@ light::GoboChannel gobo_channel(const std::string& s)
     throw InputError("gobo_channel '" + s + "' (use alpha or luminance)");
 }
 
-/// Runs @a fn on a worker thread without the GIL, polling this thread for
-/// Ctrl-C and SIGTERM every 50 ms: a signal sets @a cancel (which @a fn
-/// polls), and what its handler raised is raised once @a fn has stopped.
-template <class Fn>
-auto run_interruptible(std::atomic<bool>& cancel, Fn&& fn) -> decltype(fn())
+/// Runs @a fn on a worker thread without the GIL, this thread polling for
+/// Ctrl-C and SIGTERM every 50 ms and waking as soon as it is done (a plain
+/// sleep cost up to 50 ms at the end): a signal sets @a cancel (which @a fn
+/// polls), and what its handler raised (KeyboardInterrupt for Ctrl-C,
+/// cumulo.signals.Terminated for SIGTERM) is raised once @a fn has stopped.
+/// @a poll (with the GIL) runs at each wake until a signal: a progress
+/// report; if it raises, @a fn is cancelled and that is raised.
+template <class Fn, class Poll>
+auto run_interruptible(std::atomic<bool>& cancel, Fn&& fn, Poll&& poll) -> decltype(fn())
 {
     using R = decltype(fn());
     std::optional<R> result;
@@ -128,12 +132,27 @@ auto run_interruptible(std::atomic<bool>& cancel, Fn&& fn) -> decltype(fn())
                 signal_error.emplace();
                 cancel = true;
             }
+            if (!signal_error) {
+                try {
+                    poll();
+                } catch (...) {
+                    cancel = true;
+                    worker.join();
+                    throw;
+                }
+            }
         }
         worker.join();
     }
     if (signal_error) throw std::move(*signal_error);
     if (err) std::rethrow_exception(err);
     return std::move(*result);
+}
+
+template <class Fn>
+auto run_interruptible(std::atomic<bool>& cancel, Fn&& fn) -> decltype(fn())
+{
+    return run_interruptible(cancel, std::forward<Fn>(fn), [] {});
 }
 
 using ImageArray = nb::ndarray<nb::numpy, float, nb::ndim<3>>;
@@ -570,60 +589,14 @@ void bind_render(nb::module_& m)
             for (const auto& l : lights) rl.push_back({l.desc, l.dsm.get(), l.gobo.get(), l.ms.get()});
             render::RenderControl ctl;
             render::RenderStats stats;
-            io::Image img;
             io::DeepImage deep;
-            std::exception_ptr err;
-            std::mutex mutex;
-            std::condition_variable finished;
-            bool done = false;
-            bool interrupted = false;
-            std::optional<nb::python_error> signal_error;
-            {
-                nb::gil_scoped_release release;
-            // The frame renders on a worker thread; this one polls for
-            // Ctrl-C and reports progress every 50 ms, so an interrupt stops
-            // it cleanly, and wakes as soon as the frame is done (a plain
-            // sleep cost every render up to 50 ms at the end).
-                std::thread worker([&] {
-                    try {
-                        img = render::render(v, cam, rl, s, &ctl, &stats, want_deep ? &deep : nullptr);
-                    } catch (...) {
-                        err = std::current_exception();
-                    }
-                    std::lock_guard<std::mutex> lock(mutex);
-                    done = true;
-                    finished.notify_one();
-                });
-                for (;;) {
-                    {
-                        std::unique_lock<std::mutex> lock(mutex);
-                        if (finished.wait_for(lock, std::chrono::milliseconds(50), [&] { return done; })) break;
-                    }
-                    nb::gil_scoped_acquire acquire;
-                    if (!interrupted && PyErr_CheckSignals() != 0) {
-                        // What the signal's handler raised (KeyboardInterrupt
-                        // for Ctrl-C, cumulo.signals.Terminated for SIGTERM),
-                        // kept to be raised once the worker has stopped.
-                        signal_error.emplace();
-                        ctl.cancel = true;
-                        interrupted = true;
-                    }
-                    if (!progress.is_none() && !interrupted) {
-                        try {
-                            progress(ctl.tiles_done.load(), ctl.tiles_total.load());
-                        } catch (...) {
-                            ctl.cancel = true;
-                            worker.join();
-                            throw;
-                        }
-                    }
-                }
-                worker.join();
-            }
-        // The last report (all tiles done): the loop above stops at once.
-            if (!progress.is_none() && !interrupted && !err) progress(ctl.tiles_done.load(), ctl.tiles_total.load());
-            if (interrupted) throw std::move(*signal_error);
-            if (err) std::rethrow_exception(err);
+            auto report = [&] {
+                if (!progress.is_none()) progress(ctl.tiles_done.load(), ctl.tiles_total.load());
+            };
+            io::Image img = run_interruptible(
+                ctl.cancel, [&] { return render::render(v, cam, rl, s, &ctl, &stats, want_deep ? &deep : nullptr); },
+                report);
+            report();  // the last report (all tiles done): the polling stops at once
             return nb::make_tuple(std::move(img), stats, want_deep ? nb::cast(std::move(deep)) : nb::none());
         },
         arg("volume"), arg("camera"), arg("lights"), arg("settings"), arg("progress").none() = nb::none(),
