@@ -16,6 +16,9 @@
 
 namespace cumulo::render {
 
+/// The core's defaults are the thesis's model (single scattering, HG with
+/// g = 0: isotropic); the Python API and scene files default to full
+/// multiple scattering and the dual-lobe phase (python/cumulo/render.py).
 struct RenderSettings {
     double step = 1.0;            ///< march step, in density voxels (used if step_world <= 0)
     double step_world = 0.0;      ///< march step, world units

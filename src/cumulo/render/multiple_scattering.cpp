@@ -231,6 +231,18 @@ const std::uint8_t* ms_bin_map()
 
 namespace {
 
+/// Walk parameters whose flights are binned by the source's directions,
+/// through the bin map (the rest left at their defaults).
+WalkParams binned()
+{
+    WalkParams W;
+    W.bins = ms_bin_directions();
+    W.nbins = kMsBins;
+    W.bin_map = ms_bin_map();
+    W.bin_map_res = kMsBinMapRes;
+    return W;
+}
+
 constexpr int kKernelNT = 48, kKernelNP = 96, kKernelNS = 1024;
 
 /// K_b(ω_o) = ∫_{bin b} p(ω'·ω_o) dω' on resolve_ms_view's grid of ω_o:
@@ -255,11 +267,7 @@ std::shared_ptr<const std::vector<float>> phase_bin_kernel(const PhaseDesc& phas
         if (auto it = memo.find(h.h); it != memo.end()) return it->second;
     }
     constexpr int NT = kKernelNT, NP = kKernelNP, NS = kKernelNS;
-    WalkParams nearest;
-    nearest.bins = ms_bin_directions();
-    nearest.nbins = kMsBins;
-    nearest.bin_map = ms_bin_map();
-    nearest.bin_map_res = kMsBinMapRes;
+    const WalkParams nearest = binned();
     // K_b(ω_o) = ∫_{bin b} p(ω'·ω_o) dω': the share of directions drawn
     // from the phase around ω_o that fall in bin b (so Σ_b K_b = 1: light
     // the same from every direction is M whatever the phase), on a grid of
@@ -558,16 +566,12 @@ MsSource build_ms_source(const Volume& volume, const RenderLight& light, const R
     G.cell = ms.cell;
     G.majorant = maj.data();
     const std::vector<float> cdf = phase_cdf(walk_phase(light, S));
-    WalkParams W;
+    WalkParams W = binned();
     W.K = float(S.K);
     W.density_scale = float(S.density_scale);
     for (int c = 0; c < 3; ++c) W.albedo[c] = float(S.color[c]);
     W.max_bounces = S.ms_max_bounces;
     W.phase.cdf = cdf.empty() ? nullptr : cdf.data();
-    W.bins = ms_bin_directions();
-    W.nbins = kMsBins;
-    W.bin_map = ms_bin_map();
-    W.bin_map_res = kMsBinMapRes;
     const BrickView& rho = volume.view();
     const Affine w2i = volume.world_to_index, i2w = index_to_world(volume);
     // The grid's index box, what a photon is clipped to before its walk.

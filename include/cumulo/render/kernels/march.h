@@ -300,7 +300,8 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
                 }
             if (L.ms.data) {
                 // Full multiple scattering: the light's already-scattered
-                // fluence, seen as isotropic in-scattering (ms_source.h).
+                // fluence as this camera sees it through the light's phase
+                // (ms_source.h; resolved per frame, multiple_scattering.h).
                 Vec3 macc{};
                 const Vec3 R = L.radiance;
                 for (int j = 0; j < m; ++j) {

@@ -5,12 +5,12 @@
 ///        light per unit of the light's radiance (render/multiple_scattering.h
 ///        builds it by photon tracing, kernels/photon_walk.h).
 ///
-/// The camera's last scattering sees it as an isotropic in-scattered
-/// radiance: a march step adds T (1 − ΔT) · I C_l C^S · M(X) to the light's
-/// pass, beside its single scattering T (1 − ΔT) · I C_l C^S p(θ) e^{−K DSM}
-/// (march.h). Exact for an isotropic phase; for a forward phase it drops the
-/// anisotropy of the first multiply scattered orders (measured in
-/// BENCHMARKS.md against Mitsuba's full multiple scattering).
+/// A march step adds T (1 − ΔT) · I C_l C^S · M(X) to the light's pass,
+/// beside its single scattering T (1 − ΔT) · I C_l C^S p(θ) e^{−K DSM}
+/// (march.h). For an isotropic phase M is the source itself; otherwise the
+/// frame reads the source as its camera sees it through the light's phase
+/// (resolve_ms_view: the fluence by direction bin, each bin's light
+/// scattered toward the camera), in the same layout.
 #pragma once
 #include "cumulo/hostdev.h"
 #include "cumulo/math.h"
