@@ -6,6 +6,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <string>
 
 namespace cumulo {
 
@@ -27,6 +28,9 @@ struct Fnv1a {
         bytes(&v, sizeof(T));
     }
 };
+
+/// A hash as lowercase hex, as cache entries name and tag themselves.
+std::string to_hex(std::uint64_t v);
 
 /// A 64-bit hash of a float grid's content: transform, background, class,
 /// every voxel and tile (coordinates, active state, value bits), in the tree's

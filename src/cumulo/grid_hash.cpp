@@ -4,9 +4,17 @@
 #include <openvdb/tree/LeafManager.h>
 
 #include <cstring>
+#include <sstream>
 #include <vector>
 
 namespace cumulo {
+
+std::string to_hex(std::uint64_t v)
+{
+    std::ostringstream os;
+    os << std::hex << v;
+    return os.str();
+}
 
 std::uint64_t content_hash(const openvdb::FloatGrid& grid)
 {

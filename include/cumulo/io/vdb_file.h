@@ -31,6 +31,10 @@ openvdb::GridBase::Ptr read_vdb_grid(const std::string& path, const std::string&
 void write_vdb(const std::string& path, const openvdb::GridCPtrVec& grids,
                const openvdb::MetaMap& file_metadata = openvdb::MetaMap());
 
+/// A grid's string metadata @a name, "" when it has none (or one of
+/// another type).
+std::string string_metadata(const openvdb::GridBase& grid, const char* name);
+
 /// What `cumulo info` prints for one grid.
 struct GridInfo {
     std::string name;

@@ -106,6 +106,10 @@ PhaseDesc light_phase(const light::LightDesc& light, const RenderSettings& setti
 /// distant light's `angle` (a disc in the sky), 0 for a local light (a point).
 double disc_angle(const light::LightDesc& light);
 
+/// How the light's scattering is computed: its own multiple_scattering, or
+/// the render's when it inherits.
+light::MultipleScattering multiple_scattering_of(const light::LightDesc& light, const RenderSettings& settings);
+
 /// Whether the light's scattering is computed by octaves: its own
 /// multiple_scattering, or the render's when it inherits, with more than
 /// one octave.

@@ -290,4 +290,10 @@ GridInfo describe_grid(const openvdb::GridBase& grid)
     return info;
 }
 
+std::string string_metadata(const openvdb::GridBase& g, const char* name)
+{
+    const auto m = g.getMetadata<openvdb::StringMetadata>(name);
+    return m ? m->value() : std::string();
+}
+
 } // namespace cumulo::io

@@ -375,19 +375,6 @@ double estimate_dsm_bytes(const render::Volume& volume, const LightDesc& light, 
 
 namespace {
 
-std::string hex(std::uint64_t v)
-{
-    std::ostringstream os;
-    os << std::hex << v;
-    return os.str();
-}
-
-std::string string_meta(const openvdb::GridBase& g, const char* name)
-{
-    const auto m = g.getMetadata<openvdb::StringMetadata>(name);
-    return m ? m->value() : std::string();
-}
-
 /// Why a cache entry cannot be used, or "" when it can: it must be the map
 /// of @a key (cumulo_dsm_key) with the content it was written with
 /// (cumulo_dsm_hash, grid_hash.h). Entries are written atomically (a
@@ -395,10 +382,10 @@ std::string string_meta(const openvdb::GridBase& g, const char* name)
 /// read half a file; what the check catches is a file damaged after that.
 std::string cache_entry_problem(const openvdb::FloatGrid& g, std::uint64_t key)
 {
-    const std::string k = string_meta(g, "cumulo_dsm_key"), h = string_meta(g, "cumulo_dsm_hash");
+    const std::string k = io::string_metadata(g, "cumulo_dsm_key"), h = io::string_metadata(g, "cumulo_dsm_hash");
     if (k.empty() || h.empty()) return "no key or content hash: written by an older cumulo";
-    if (k != hex(key)) return "written for another key (" + k + ")";
-    if (h != hex(content_hash(g))) return "its content is not what was written (a damaged file)";
+    if (k != to_hex(key)) return "written for another key (" + k + ")";
+    if (h != to_hex(content_hash(g))) return "its content is not what was written (a damaged file)";
     return {};
 }
 
@@ -452,8 +439,8 @@ DeepShadowMap build_dsm(const render::Volume& volume, const LightDesc& light, co
     if (!path.empty()) {
         std::error_code ec;
         fs::create_directories(options.dsm_cache, ec);
-        dsm.grid->insertMeta("cumulo_dsm_key", openvdb::StringMetadata(hex(key)));
-        dsm.grid->insertMeta("cumulo_dsm_hash", openvdb::StringMetadata(hex(content_hash(*dsm.grid))));
+        dsm.grid->insertMeta("cumulo_dsm_key", openvdb::StringMetadata(to_hex(key)));
+        dsm.grid->insertMeta("cumulo_dsm_hash", openvdb::StringMetadata(to_hex(content_hash(*dsm.grid))));
         io::write_vdb(path, {dsm.grid});
         dsm.cache_path = path;
     }

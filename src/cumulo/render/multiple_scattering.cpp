@@ -32,13 +32,6 @@ namespace {
 
 Vec3 v3(const double d[3]) { return {float(d[0]), float(d[1]), float(d[2])}; }
 
-std::string hex(std::uint64_t v)
-{
-    std::ostringstream os;
-    os << std::hex << v;
-    return os.str();
-}
-
 /// The coarse grid over the density: cells of @a cell voxels, from one cell
 /// below the active voxels' index box (one voxel around them) to one above,
 /// so the grid's edge cells are empty space.
@@ -92,12 +85,6 @@ Affine index_to_world(const Volume& volume)
         a.m[r][3] = float(M(3, r));
     }
     return a;
-}
-
-std::string string_meta(const openvdb::GridBase& g, const char* name)
-{
-    const auto m = g.getMetadata<openvdb::StringMetadata>(name);
-    return m ? m->value() : std::string();
 }
 
 /// The source's values as one hash: FNV-1a over 64-bit words of the dense
@@ -156,12 +143,12 @@ bool read_entry(const std::string& path, std::uint64_t key, MsSource& ms, std::s
         return false;
     }
     const openvdb::GridBase& g0 = *grids[0];
-    const std::string k = string_meta(g0, "cumulo_ms_key"), h = string_meta(g0, "cumulo_ms_hash");
+    const std::string k = io::string_metadata(g0, "cumulo_ms_key"), h = io::string_metadata(g0, "cumulo_ms_hash");
     if (k.empty() || h.empty()) {
         problem = "no key or content hash";
         return false;
     }
-    if (k != hex(key)) {
+    if (k != to_hex(key)) {
         problem = "written for another key (" + k + ")";
         return false;
     }
@@ -181,7 +168,7 @@ bool read_entry(const std::string& path, std::uint64_t key, MsSource& ms, std::s
         const size_t stride = ch < 3 ? 3 : kMsBins;
         for (size_t c = 0; c < count; ++c) dst[c * stride] = tmp[c];
     }
-    if (h != hex(values_hash(ms))) {
+    if (h != to_hex(values_hash(ms))) {
         problem = "its content is not what was written (a damaged file)";
         return false;
     }
@@ -231,6 +218,16 @@ const std::uint8_t* ms_bin_map()
 
 namespace {
 
+/// The phase's kind and parameters into a key (not its eccentricity).
+void add_phase(Fnv1a& h, const PhaseDesc& p)
+{
+    h.add(int(p.kind));
+    h.add(p.g);
+    h.add(p.g2);
+    h.add(p.w);
+    h.add(p.droplet_um);
+}
+
 /// Walk parameters whose flights are binned by the source's directions,
 /// through the bin map (the rest left at their defaults).
 WalkParams binned()
@@ -256,11 +253,7 @@ std::shared_ptr<const std::vector<float>> phase_bin_kernel(const PhaseDesc& phas
     static std::mutex mutex;
     static std::map<std::uint64_t, std::shared_ptr<const std::vector<float>>> memo;
     Fnv1a h;
-    h.add(int(phase.kind));
-    h.add(phase.g);
-    h.add(phase.g2);
-    h.add(phase.w);
-    h.add(phase.droplet_um);
+    add_phase(h, phase);
     h.add(phase.eccentricity);
     {
         std::lock_guard<std::mutex> lock(mutex);
@@ -407,9 +400,7 @@ std::vector<float> phase_cdf(const PhaseDesc& phase)
 
 bool uses_full(const light::LightDesc& D, const RenderSettings& S)
 {
-    const light::MultipleScattering ms =
-        D.multiple_scattering != light::MultipleScattering::Inherit ? D.multiple_scattering : S.multiple_scattering;
-    return ms == light::MultipleScattering::Full;
+    return multiple_scattering_of(D, S) == light::MultipleScattering::Full;
 }
 
 std::uint64_t ms_key(const Volume& volume, const RenderLight& light, const RenderSettings& S)
@@ -445,12 +436,7 @@ std::uint64_t ms_key(const Volume& volume, const RenderLight& light, const Rende
         h.add(light.gobo->height);
         h.bytes(light.gobo->data.data(), light.gobo->data.size() * sizeof(float));
     }
-    const PhaseDesc p = walk_phase(light, S);
-    h.add(int(p.kind));
-    h.add(p.g);
-    h.add(p.g2);
-    h.add(p.w);
-    h.add(p.droplet_um);
+    add_phase(h, walk_phase(light, S));
     h.add(S.K);
     h.add(S.density_scale);
     for (int c = 0; c < 3; ++c) h.add(S.color[c]);
@@ -715,8 +701,8 @@ MsSource build_ms_source(const Volume& volume, const RenderLight& light, const R
         std::error_code ec;
         fs::create_directories(cache, ec);
         openvdb::GridPtrVec grids = ms.grids();
-        grids[0]->insertMeta("cumulo_ms_key", openvdb::StringMetadata(hex(ms.key)));
-        grids[0]->insertMeta("cumulo_ms_hash", openvdb::StringMetadata(hex(values_hash(ms))));
+        grids[0]->insertMeta("cumulo_ms_key", openvdb::StringMetadata(to_hex(ms.key)));
+        grids[0]->insertMeta("cumulo_ms_hash", openvdb::StringMetadata(to_hex(values_hash(ms))));
         grids[0]->insertMeta("cumulo_light", openvdb::StringMetadata(D.name));
         grids[0]->insertMeta("cumulo_ms_photons", openvdb::Int64Metadata(std::int64_t(N)));
         grids[0]->insertMeta("cumulo_ms_mean_bounces", openvdb::DoubleMetadata(ms.mean_bounces));

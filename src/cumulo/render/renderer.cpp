@@ -98,11 +98,14 @@ void validate_light(const light::LightDesc& L)
 
 double disc_angle(const light::LightDesc& D) { return D.type == light::LightType::Distant ? D.angle : 0.0; }
 
+light::MultipleScattering multiple_scattering_of(const light::LightDesc& D, const RenderSettings& S)
+{
+    return D.multiple_scattering != light::MultipleScattering::Inherit ? D.multiple_scattering : S.multiple_scattering;
+}
+
 bool uses_octaves(const light::LightDesc& D, const RenderSettings& S)
 {
-    const light::MultipleScattering ms =
-        D.multiple_scattering != light::MultipleScattering::Inherit ? D.multiple_scattering : S.multiple_scattering;
-    return ms == light::MultipleScattering::Octaves && S.octaves > 1;
+    return multiple_scattering_of(D, S) == light::MultipleScattering::Octaves && S.octaves > 1;
 }
 
 void validate_settings(const RenderSettings& S)
@@ -470,8 +473,9 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
         if (uses_full(l.desc, S) && !l.ms)
             throw InputError("light '" + l.desc.name + "': its multiple-scattering source was not built");
         views.push_back(light_view(l, S, phase_tables));
-        if (views.back().ms.data && !is_isotropic(light_phase(l.desc, S))) {
-            ms_views.push_back(resolve_ms_view(*l.ms, light_phase(l.desc, S), camera.position));
+        const PhaseDesc phase = light_phase(l.desc, S);
+        if (views.back().ms.data && !is_isotropic(phase)) {
+            ms_views.push_back(resolve_ms_view(*l.ms, phase, camera.position));
             views.back().ms.data = ms_views.back().data();
         }
     }
