@@ -262,13 +262,16 @@ def mitsuba_phase(phase: Dict) -> Dict:
 
 def mitsuba_scene(mi, rho: np.ndarray, vs: float, res: Tuple[int, int], K: float, max_depth: int = 2,
                   g: float = 0.0, origin=None, camera=None, light=None, light_color=(1.0, 1.0, 1.0),
-                  phase: Optional[Dict] = None, albedo: float = 1.0):
+                  phase: Optional[Dict] = None, albedo: float = 1.0, emitter: Optional[Dict] = None):
     """The same scene in Mitsuba: a null-BSDF cube holding a heterogeneous
     medium whose cell-centred grid covers cumulo's voxels exactly. g != 0:
     Henyey–Greenstein phase (g > 0 forward in both renderers). By default
     the analytic scene of this script; another scene gives ``origin`` (the
     world centre of rho[0, 0, 0]), ``camera`` = (position, aim, hfov), the
-    light's travel direction and its colour × intensity."""
+    light's travel direction and its colour × intensity. ``emitter``: a
+    Mitsuba emitter in the light's place (an ``envmap``); emitters seen
+    directly (the sky behind the cloud) are hidden, as cumulo's
+    premultiplied image has no background."""
     n = rho.shape
     w, h = res
     org = np.zeros(3) if origin is None else np.asarray(origin, dtype=np.float64)
@@ -290,7 +293,7 @@ def mitsuba_scene(mi, rho: np.ndarray, vs: float, res: Tuple[int, int], K: float
     }
     return mi.load_dict({
         "type": "scene",
-        "integrator": {"type": "volpath", "max_depth": int(max_depth), "rr_depth": 1000},
+        "integrator": {"type": "volpath", "max_depth": int(max_depth), "rr_depth": 1000, "hide_emitters": True},
         "sensor": {
             "type": "perspective",
             "fov": float(hfov),
@@ -303,8 +306,9 @@ def mitsuba_scene(mi, rho: np.ndarray, vs: float, res: Tuple[int, int], K: float
                      "rfilter": {"type": "box"}},
             "sampler": {"type": "independent", "sample_count": 16},
         },
-        "light": {"type": "directional", "direction": mi.ScalarVector3f(*ldir),
-                  "irradiance": {"type": "rgb", "value": [float(c) for c in light_color]}},
+        "light": emitter if emitter is not None else {
+            "type": "directional", "direction": mi.ScalarVector3f(*ldir),
+            "irradiance": {"type": "rgb", "value": [float(c) for c in light_color]}},
         "cloud": {"type": "cube", "to_world": cube_to_world, "bsdf": {"type": "null"}, "interior": medium},
     })
 

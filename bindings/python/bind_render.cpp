@@ -46,6 +46,7 @@ struct RenderLightPy {
     std::shared_ptr<light::DeepShadowMap> dsm;
     std::shared_ptr<io::Gobo> gobo;
     std::shared_ptr<render::MsSource> ms;
+    std::string layer;  ///< RenderLight::layer
 };
 
 light::LightType light_type(const std::string& s)
@@ -272,6 +273,8 @@ void bind_render(nb::module_& m)
                 l.gobo_size[1] = s[1];
             });
     m.def("validate_light", &render::validate_light, arg("light"));
+    m.def("validate_layer_name", &render::validate_layer_name, arg("name"), arg("what") = "layer",
+          "Checks a name that becomes an EXR layer (letters, digits, '_'; not a name EXR readers use).");
     m.def("validate_settings", &render::validate_settings, arg("settings"));
     m.def("uses_octaves", &render::uses_octaves, arg("light"), arg("settings"),
           "Whether the light's scattering is computed by multiple-scattering octaves.");
@@ -535,11 +538,13 @@ void bind_render(nb::module_& m)
         .def(
             "__init__",
             [](RenderLightPy* r, const light::LightDesc& d, std::shared_ptr<light::DeepShadowMap> dsm,
-               std::shared_ptr<io::Gobo> gobo, std::shared_ptr<render::MsSource> ms) {
-                new (r) RenderLightPy{d, std::move(dsm), std::move(gobo), std::move(ms)};
+               std::shared_ptr<io::Gobo> gobo, std::shared_ptr<render::MsSource> ms, const std::string& layer) {
+                new (r) RenderLightPy{d, std::move(dsm), std::move(gobo), std::move(ms), layer};
             },
-            arg("light"), arg("dsm").none(), arg("gobo").none(), arg("ms").none() = nb::none())
-        .def_ro("light", &RenderLightPy::desc);
+            arg("light"), arg("dsm").none(), arg("gobo").none(), arg("ms").none() = nb::none(), arg("layer") = "",
+            "layer: the EXR layer its pass is added to ('' = its name; lights naming one layer sum into it).")
+        .def_ro("light", &RenderLightPy::desc)
+        .def_ro("layer", &RenderLightPy::layer);
 
     nb::class_<render::MsSource>(m, "MsSource")
         .def_ro("key", &render::MsSource::key)
@@ -550,6 +555,10 @@ void bind_render(nb::module_& m)
         .def_ro("cache_path", &render::MsSource::cache_path)
         .def_ro("cache_rejected", &render::MsSource::cache_rejected)
         .def_ro("cell", &render::MsSource::cell)
+        .def_prop_ro("radiance",
+                     [](const render::MsSource& s) {
+                         return std::array<double, 3>{s.radiance[0], s.radiance[1], s.radiance[2]};
+                     })
         .def_prop_ro("shape", [](const render::MsSource& s) { return std::array<int, 3>{s.n[0], s.n[1], s.n[2]}; })
         .def(
             "values",
@@ -579,6 +588,19 @@ void bind_render(nb::module_& m)
         },
         arg("volume"), arg("light"), arg("settings"), arg("cache") = "",
         "Traces the light's photons (or reads them from the cache folder): its full multiple-scattering source.");
+    m.def(
+        "build_ms_source",
+        [](const render::Volume& v, const std::vector<RenderLightPy>& ls, const render::RenderSettings& s,
+           const std::string& cache) {
+            std::vector<render::RenderLight> rl;
+            for (const auto& l : ls) rl.push_back({l.desc, l.dsm.get(), l.gobo.get(), nullptr, l.layer});
+            std::atomic<bool> cancel{false};
+            return std::make_shared<render::MsSource>(
+                run_interruptible(cancel, [&] { return render::build_ms_source(v, rl, s, cache, &cancel); }));
+        },
+        arg("volume"), arg("lights"), arg("settings"), arg("cache") = "",
+        "One source for a group of lights traced together (an environment light's directions): per unit of "
+        "their summed intensity x colour (radiance).");
 
     m.def(
         "render",
@@ -586,7 +608,7 @@ void bind_render(nb::module_& m)
            const render::RenderSettings& s, nb::object progress, bool want_deep) {
             const render::Camera cam = render::make_camera(cd);
             std::vector<render::RenderLight> rl;
-            for (const auto& l : lights) rl.push_back({l.desc, l.dsm.get(), l.gobo.get(), l.ms.get()});
+            for (const auto& l : lights) rl.push_back({l.desc, l.dsm.get(), l.gobo.get(), l.ms.get(), l.layer});
             render::RenderControl ctl;
             render::RenderStats stats;
             io::DeepImage deep;

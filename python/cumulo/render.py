@@ -76,7 +76,7 @@ class Camera:
 @dataclasses.dataclass
 class Light:
     name: str = "key"
-    type: str = "distant"             # distant | spot | point
+    type: str = "distant"             # distant | spot | point | environment
     direction: Vec3 = (0.0, -1.0, 0.0)
     position: Vec3 = (0.0, 10.0, 0.0)
     color: Vec3 = (1.0, 1.0, 1.0)
@@ -95,7 +95,7 @@ class Light:
     gobo_normal: Vec3 = (0.0, 1.0, 0.0)
     gobo_up: Vec3 = (0.0, 0.0, -1.0)
     gobo_size: Tuple[float, float] = (10.0, 10.0)
-    angle: float = 0.53               # distant: angular diameter, degrees (the sun's); the phase is averaged over it
+    angle: float = 0.53               # distant: angular diameter, degrees (the sun's; <= 90); phase averaged over it
     # The phase its scattering sees; None: the render's (RenderSettings.phase ...).
     phase: Optional[str] = None       # isotropic | hg | dual | mie
     phase_g: Optional[float] = None
@@ -103,6 +103,17 @@ class Light:
     phase_w: Optional[float] = None
     droplet_um: Optional[float] = None
     multiple_scattering: Optional[str] = None  # none | octaves | full; None: the render's
+    # Environment (dome) light (cumulo.environment): a lat-long map (EXR/HDR;
+    # OpenEXR's orientation, turned by rotate degrees about +Y), else the
+    # procedural sky of zenith, horizon and ground colours; rendered as
+    # `samples` distant lights (median-cut regions), each with its DSM.
+    map: Optional[str] = None         # 'sky.####.exr' takes the frame number
+    map_colorspace: str = ""          # the map file's colour space; "": the file's own
+    samples: int = 16
+    rotate: float = 0.0
+    zenith: Vec3 = (0.10, 0.22, 0.55)
+    horizon: Vec3 = (0.45, 0.55, 0.70)
+    ground: Vec3 = (0.0, 0.0, 0.0)
 
 
 @dataclasses.dataclass
@@ -176,7 +187,9 @@ _NOT_IN_CORE = {RenderSettings: {
     "half": "the EXR", "deep_half": "the deep EXR", "background": "the PNG", "rgb_pack": "the PNG",
     "working_space": "the EXR's chromaticities, gobos, the PNG", "display": "the PNG", "view": "the PNG",
     "layer_template": "the EXR's layer names"},
-    Light: {"gobo_colorspace": "the gobo's reading (cumulo.color)"}}
+    Light: {"gobo_colorspace": "the gobo's reading (cumulo.color)",
+            **{f: "the environment light's directions (cumulo.environment)"
+               for f in ("map", "map_colorspace", "samples", "rotate", "zenith", "horizon", "ground")}}}
 
 
 def to_core(obj, K: Optional[float] = None, **values):
@@ -304,12 +317,13 @@ def check_outputs(exr: Optional[str] = None, png: Optional[str] = None, deep: Op
     check_output(deep, "exr")
 
 
-def _check_frame_memory(vol, cam, lights, descs, opts) -> None:
+def _check_frame_memory(vol, cam, lights, descs, opts, layers: int) -> None:
     """Refuses, before any map is built, a frame whose image and shadow maps
     together would not fit: every map of a frame is alive while it renders
     (and several build at once), so they are counted together, not one by
-    one. The message names the largest map."""
-    nch = 4 + 3 * len(lights) + 1
+    one. The message names the largest map. ``layers``: the image's light
+    layers."""
+    nch = 4 + 3 * layers + 1
     total = float(cam.width) * cam.height * nch * 4 * 1.2
     what = f"an image of {cam.width}x{cam.height} with {nch} channels"
     advice = "lower the image resolution"
@@ -354,6 +368,44 @@ def _build_dsms(vol, lights, descs, opts) -> list:
     return out
 
 
+@dataclasses.dataclass
+class _Expanded:
+    """The lights a frame renders: an environment light's directions in
+    its place (cumulo.environment), each with the layer its pass joins."""
+    lights: List[Light]
+    layers: List[str]                 # "" = the light's own
+    groups: dict                      # environment light name → indices of its directions
+    regions: dict                     # environment light name → its EnvSamples
+
+
+def _expand_lights(scene: Scene) -> _Expanded:
+    from . import environment
+    s = scene.settings
+    names = [L.name for L in scene.lights]
+    out = _Expanded([], [], {}, {})
+    for L in scene.lights:
+        if L.type != "environment":
+            out.lights.append(L)
+            out.layers.append("")
+            continue
+        if L.multiple_scattering not in (None, "none", "octaves", "full"):
+            raise InputError(f"light '{L.name}': multiple_scattering must be none, octaves or full")
+        _core.validate_light(to_core(dataclasses.replace(L, type="distant"), K=s.K))  # its name and common fields
+        subs, regions = environment.expand(L, s.working_space, s.frame, taken=names)
+        mode = L.multiple_scattering or s.multiple_scattering
+        first = len(out.lights)
+        for k, sub_light in enumerate(subs):
+            if mode == "full" and k > 0:
+                # One photon trace serves the whole sky: the first direction
+                # carries the group's source (render()).
+                sub_light = dataclasses.replace(sub_light, multiple_scattering="none")
+            out.lights.append(sub_light)
+            out.layers.append(L.name)
+        out.groups[L.name] = list(range(first, len(out.lights)))
+        out.regions[L.name] = regions
+    return out
+
+
 def render(scene: Scene, progress: Optional[Callable[[int, int], None]] = None,
            log: Optional[Callable[[str], None]] = None, want_deep: bool = False) -> RenderResult:
     """Build (or load) every light's DSM and render the frame (and its deep
@@ -392,8 +444,11 @@ def render(scene: Scene, progress: Optional[Callable[[int, int], None]] = None,
     opts.dsm_step = float(s.dsm_step)
     opts.dsm_cache = os.fspath(s.dsm_cache) if s.dsm_cache else ""
     # Everything that can be refused is checked before any map is built.
+    ex = _expand_lights(scene)
+    lights = ex.lights
+    group_of = {i: g for g, idx in ex.groups.items() for i in idx}
     descs, gobos = [], []
-    for L in scene.lights:
+    for L in lights:
         desc = to_core(L, K=s.K)
         _core.validate_light(desc)
         _core.check_light_placement(vol, desc)
@@ -409,28 +464,44 @@ def render(scene: Scene, progress: Optional[Callable[[int, int], None]] = None,
     if (want_deep or scene.deep) and any(_core.uses_octaves(d, rs) for d in descs):
         raise InputError('deep output with multiple_scattering="octaves" is not supported yet (its octaves see '
                          'through the cloud\'s alpha): render the deep image with multiple_scattering="none"')
-    _check_frame_memory(vol, cam, scene.lights, descs, opts)
-    dsms = _build_dsms(vol, scene.lights, descs, opts)
+    _check_frame_memory(vol, cam, lights, descs, opts, len(scene.lights))
+    dsms = _build_dsms(vol, lights, descs, opts)
+    for g, idx in ex.groups.items():
+        built = [dsms[i] for i in idx if dsms[i] is not None]
+        cached = sum(1 for d in built if d.from_cache)
+        note(f"light '{g}': environment as {len(idx)} distant lights (median cut), {len(built)} DSMs "
+             f"({cached} read from cache) in {sum(d.seconds for d in built):.2f} s")
     core_lights = []
-    for L, desc, gobo, dsm in zip(scene.lights, descs, gobos, dsms):
+    for i, (L, desc, gobo, dsm) in enumerate(zip(lights, descs, gobos, dsms)):
+        g = group_of.get(i)
         if dsm is not None:
             if dsm.cache_rejected:
                 note(f"light '{L.name}': cache entry {dsm.cache_path} not used ({dsm.cache_rejected}): rebuilt")
-            how = "read from cache" if dsm.from_cache else "built"
-            note(f"light '{L.name}': {L.shadow} DSM {how} in {dsm.seconds:.2f} s "
-                 f"({dsm.grid.active_voxel_count:,} voxels{', ' + dsm.cache_path if dsm.cache_path else ''})")
+            if g is None:
+                how = "read from cache" if dsm.from_cache else "built"
+                note(f"light '{L.name}': {L.shadow} DSM {how} in {dsm.seconds:.2f} s "
+                     f"({dsm.grid.active_voxel_count:,} voxels{', ' + dsm.cache_path if dsm.cache_path else ''})")
         ms = None
         if _core.uses_full(desc, rs):
             # Full multiple scattering: the light's photon-traced source
-            # (parallel inside; cached by content like the DSMs).
-            ms = _core.build_ms_source(vol, _core.RenderLight(desc, dsm, gobo), rs, opts.dsm_cache)
+            # (parallel inside; cached by content like the DSMs); an
+            # environment light's directions are traced together, into one
+            # source its first direction carries.
+            who = g or L.name
+            if g is None:
+                ms = _core.build_ms_source(vol, _core.RenderLight(desc, dsm, gobo), rs, opts.dsm_cache)
+            else:
+                idx = ex.groups[g]
+                group = [_core.RenderLight(to_core(dataclasses.replace(lights[j], multiple_scattering="full"),
+                                                   K=s.K), dsms[j], gobos[j]) for j in idx]
+                ms = _core.build_ms_source(vol, group, rs, opts.dsm_cache)
             if ms.cache_rejected:
-                note(f"light '{L.name}': cache entry {ms.cache_path} not used ({ms.cache_rejected}): rebuilt")
+                note(f"light '{who}': cache entry {ms.cache_path} not used ({ms.cache_rejected}): rebuilt")
             how = "read from cache" if ms.from_cache else (
                 f"traced ({ms.photons:,} photons, {ms.mean_bounces:.0f} scatterings each)")
-            note(f"light '{L.name}': multiple-scattering source {how} in {ms.seconds:.2f} s "
+            note(f"light '{who}': multiple-scattering source {how} in {ms.seconds:.2f} s "
                  f"({'x'.join(str(n) for n in ms.shape)} cells{', ' + ms.cache_path if ms.cache_path else ''})")
-        core_lights.append(_core.RenderLight(desc, dsm, gobo, ms))
+        core_lights.append(_core.RenderLight(desc, dsm, gobo, ms, layer=ex.layers[i]))
     image, stats, deep = _core.render(vol, cam, core_lights, rs, progress, bool(want_deep or scene.deep))
     note(f"rendered {cam.width}x{cam.height} in {stats.seconds:.2f} s on {stats.threads} threads: "
          f"{stats.density_lookups:,} density + {stats.dsm_lookups:,} DSM lookups "
@@ -476,7 +547,7 @@ def layer_names(scene: Scene) -> dict:
     for L in scene.lights:
         name = t.replace("{light}", L.name)
         try:
-            _core.validate_light(to_core(dataclasses.replace(L, name=name), K=1.0))
+            _core.validate_layer_name(name, "light name")
         except InputError as e:
             raise InputError(f"layer_template '{t}': {e}") from None
         if name in out.values():
@@ -591,7 +662,7 @@ CAMERA_ATTRS = {"position": _V(), "aim": _V(), "up": _V(), "fov": _F(0, 179, min
                 "fit": xmlset.choice_attr("auto", "horizontal", "vertical"),
                 "width": xmlset.int_attr(1, 32768), "height": xmlset.int_attr(1, 32768),
                 "near": _F(0), "far": _F(0, min_exclusive=True)}
-LIGHT_ATTRS = {"name": xmlset.str_attr(), "type": xmlset.choice_attr("distant", "spot", "point"),
+LIGHT_ATTRS = {"name": xmlset.str_attr(), "type": xmlset.choice_attr("distant", "spot", "point", "environment"),
                "direction": _V(), "position": _V(), "color": _V(), "intensity": _F(0),
                "cone": _F(0, 179, min_exclusive=True), "penumbra": _F(0),
                "decay": xmlset.choice_attr("none", "linear", "quadratic"),
@@ -599,9 +670,11 @@ LIGHT_ATTRS = {"name": xmlset.str_attr(), "type": xmlset.choice_attr("distant", 
                "box_voxel_size": _F(0), "gobo": xmlset.str_attr(),
                "gobo_channel": xmlset.choice_attr("alpha", "luminance"), "gobo_colorspace": xmlset.str_attr(),
                "gobo_point": _V(), "gobo_normal": _V(), "gobo_up": _V(), "gobo_size": _float2,
-               "angle": _F(0, 20), "phase": xmlset.choice_attr("isotropic", "hg", "dual", "mie"),
+               "angle": _F(0, 90), "phase": xmlset.choice_attr("isotropic", "hg", "dual", "mie"),
                "phase_g": _F(-0.99, 0.99), "phase_g2": _F(-0.99, 0.99), "phase_w": _F(0, 1), "droplet_um": _F(5, 50),
-               "multiple_scattering": xmlset.choice_attr("none", "octaves", "full")}
+               "multiple_scattering": xmlset.choice_attr("none", "octaves", "full"),
+               "map": xmlset.str_attr(), "map_colorspace": xmlset.str_attr(), "samples": xmlset.int_attr(1, 64),
+               "rotate": _F(), "zenith": _V(), "horizon": _V(), "ground": _V()}
 SETTINGS_ATTRS = {"step": _F(0, min_exclusive=True), "step_world": _F(0), "K": _F(0, min_exclusive=True),
                   "density_scale": _F(0, min_exclusive=True), "cutoff": _F(0, 0.999), "color": _V(),
                   "phase": xmlset.choice_attr("isotropic", "hg", "dual", "mie"), "phase_g": _F(-0.99, 0.99),
@@ -624,8 +697,11 @@ VOLUME_ATTRS = {"file": xmlset.str_attr(), "grid": xmlset.str_attr(), "density_s
 LIGHTS_FILE_ATTRS = {k: v for k, v in LIGHT_ATTRS.items() if k not in ("name", "direction", "position", "gobo",
                                                                        "gobo_channel", "gobo_colorspace", "gobo_point",
                                                                        "gobo_normal", "gobo_up", "gobo_size", "cone",
-                                                                       "penumbra")}
-LIGHTS_FILE_ATTRS.update({"file": xmlset.str_attr(), "prefix": xmlset.str_attr()})
+                                                                       "penumbra", "map", "map_colorspace",
+                                                                       "samples", "rotate", "zenith", "horizon",
+                                                                       "ground")}
+LIGHTS_FILE_ATTRS.update({"file": xmlset.str_attr(), "prefix": xmlset.str_attr(),
+                          "type": xmlset.choice_attr("distant", "spot", "point")})
 
 #: The vectors <render up_axis="Z"> (and --set) turn from Z-up into cumulo's
 #: Y-up world; the volume's grid is left as it is (docs/cameras.md).
@@ -685,7 +761,7 @@ def load_scene(path: Union[str, os.PathLike]) -> Scene:
             for k, val in v.items():
                 if k in AXIS_VECTORS["light"]:
                     val = to_y_up(val, up_axis)
-                setattr(L, k, _resolve(base, val) if k == "gobo" else val)
+                setattr(L, k, _resolve(base, val) if k in ("gobo", "map") else val)
             if any(l.name == L.name for l in scene.lights):
                 raise ParseError(f"{path}:{node.line}: a second light named '{L.name}'")
             scene.lights.append(L)

@@ -7,7 +7,9 @@ VDB files (a per-frame file is a time-sampled ``filePath``), the camera as a
 time-sampled ``UsdGeom.Camera``, the lights as UsdLux (distant →
 ``DistantLight`` with its ``angle``; spot → ``SphereLight`` with
 ``ShapingAPI``, whose cone angle is the *half* angle; point →
-``SphereLight`` treated as a point), a ``UsdRender.Settings`` with the
+``SphereLight`` treated as a point; environment → ``DomeLight``, latlong:
+its map, or its procedural sky written beside the stage as an EXR, and
+``rotate`` as a rotation about +Y), a ``UsdRender.Settings`` with the
 resolution, and cumulo's own settings (K, phase, DSMs...) as ``cumulo:``
 custom attributes.
 
@@ -152,6 +154,14 @@ def _custom(Sdf, prim, obj, skip=()):
             prim.CreateAttribute(f"cumulo:{f.name}", t, custom=True).Set(val)
 
 
+def _write_sky(rgb, path: str) -> None:
+    from . import _core
+    import numpy as np
+    o = _core.ExrOptions()
+    o.half = False
+    _core.write_exr(path, _core.Image(np.ascontiguousarray(rgb, dtype=np.float32), ["R", "G", "B"]), o)
+
+
 def _set(attr, values: dict, times):
     """One value, or time samples when it changes over the frames."""
     vals = [values[t] for t in times]
@@ -238,6 +248,26 @@ def export_stage(shot, path, frames: Optional[Sequence[int]] = None, fps: float 
     UsdGeom.Scope.Define(stage, "/World/lights")
     for i, L0 in enumerate(first.lights):
         lp = f"/World/lights/{L0.name}"
+        if L0.type == "environment":
+            # A DomeLight: USD's latlong orientation is OpenEXR's, cumulo's
+            # (cumulo.environment), so the map goes as it is and `rotate`
+            # is the dome's rotation about +Y. A procedural sky is written
+            # beside the stage as the map it renders.
+            dome = UsdLux.DomeLight.Define(stage, lp)
+            tex = L0.map
+            if not tex:
+                from . import environment
+                tex = os.path.join(folder, f"{os.path.splitext(os.path.basename(path))[0]}_{L0.name}_sky.exr")
+                _write_sky(environment.procedural_sky(L0.zenith, L0.horizon, L0.ground), tex)
+            dome.CreateTextureFileAttr(Sdf.AssetPath(os.path.relpath(tex, folder) if not L0.map else tex))
+            dome.CreateTextureFormatAttr("latlong")
+            UsdGeom.Xformable(dome.GetPrim()).AddRotateYOp().Set(float(L0.rotate))
+            inten = {t: float(scenes[t].lights[i].intensity) for t in times}
+            col = {t: Gf.Vec3f(*[float(x) for x in scenes[t].lights[i].color]) for t in times}
+            _set(dome.CreateIntensityAttr(), inten, times)
+            _set(dome.CreateColorAttr(), col, times)
+            _custom(Sdf, dome.GetPrim(), L0, skip=("name", "color", "intensity", "rotate", "map"))
+            continue
         if L0.type == "distant":
             light = UsdLux.DistantLight.Define(stage, lp)
             light.CreateAngleAttr(float(L0.angle))

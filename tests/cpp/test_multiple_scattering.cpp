@@ -7,6 +7,7 @@
 
 #include "cumulo/error.h"
 #include "cumulo/render/kernels/photon_walk.h"
+#include "cumulo/render/camera_desc.h"
 #include "cumulo/render/multiple_scattering.h"
 
 #include <gtest/gtest.h>
@@ -179,6 +180,93 @@ TEST(MultipleScattering, SameGridWhateverTheThreadCount)
     ASSERT_EQ(one.data.size(), many.data.size());
     EXPECT_TRUE(one.data == many.data);
     EXPECT_GT(one.mean_bounces, 1.0);
+}
+
+TEST(MultipleScattering, AGroupIsPerUnitOfItsSummedLightAndSplitsThePhotonsByPower)
+{
+    // Two lights along one direction, red and blue, traced as a group: per
+    // unit of their sum (1, 0, 3), the same fluence per channel as one white
+    // light's source times each light's share, and the photons split 1 : 3
+    // (their power: luminance × area).
+    const Volume vol = cube();
+    const RenderSettings S = settings(4096, 200000);
+    RenderLight red = sun(), blue = sun();
+    red.desc.name = "red";
+    red.desc.color[1] = red.desc.color[2] = 0.0;
+    blue.desc.name = "blue";
+    blue.desc.color[0] = blue.desc.color[1] = 0.0;
+    blue.desc.intensity = 3.0 * 0.2126 / 0.0722;  // three times red's luminance
+    const MsSource g = build_ms_source(vol, std::vector<RenderLight>{red, blue}, S);
+    EXPECT_DOUBLE_EQ(g.radiance[0], 1.0);
+    EXPECT_DOUBLE_EQ(g.radiance[1], 0.0);
+    EXPECT_DOUBLE_EQ(g.radiance[2], blue.desc.intensity);
+    const MsSource w = build_ms_source(vol, sun(), S);
+    EXPECT_TRUE(std::isnan(w.radiance[0]));
+    double gr = 0, gg = 0, gb = 0, ww = 0;
+    for (size_t i = 0; i < g.data.size(); i += 3) {
+        gr += g.data[i];
+        gg += g.data[i + 1];
+        gb += g.data[i + 2];
+        ww += w.data[i];
+    }
+    // Per unit of the group's own channel, each channel is the white light's.
+    EXPECT_NEAR(gr / ww, 1.0, 0.02);
+    EXPECT_EQ(gg, 0.0);
+    EXPECT_NEAR(gb / ww, 1.0, 0.02);
+    // A group of one is that light's source exactly.
+    const MsSource one = build_ms_source(vol, std::vector<RenderLight>{sun()}, S);
+    EXPECT_TRUE(one.data == w.data);
+    EXPECT_EQ(one.key, w.key);
+    // Lights with different phases cannot share one walk.
+    RenderLight other = sun();
+    other.desc.name = "other";
+    other.desc.phase = PhaseKind::HG;
+    other.desc.phase_g = 0.5;
+    EXPECT_THROW(build_ms_source(vol, std::vector<RenderLight>{sun(), other}, S), InputError);
+}
+
+TEST(Render, LightsNamingOneLayerSumIntoIt)
+{
+    const Volume vol = cube();
+    RenderSettings S;
+    S.K = kK;
+    CameraDesc cd;
+    cd.position[0] = 1.0;
+    cd.position[1] = 1.0;
+    cd.position[2] = 8.0;
+    cd.aim[0] = cd.aim[1] = cd.aim[2] = 1.0;
+    cd.fov = 30.0;
+    cd.width = 24;
+    cd.height = 16;
+    const Camera cam = make_camera(cd);
+    RenderLight a = sun(), b = sun(), c = sun();
+    a.desc.name = "sky_e00";
+    b.desc.name = "sky_e01";
+    b.desc.direction[0] = -0.5;
+    c.desc.name = "key";
+    c.desc.direction[2] = -1.0;
+    a.layer = b.layer = "sky";
+    const io::Image img = cumulo::render::render(vol, cam, {a, b, c}, S);
+    const std::vector<std::string> want = {"R",     "G",     "B",     "A",     "sky.R", "sky.G",
+                                           "sky.B", "key.R", "key.G", "key.B", "Z"};
+    ASSERT_EQ(img.channels, want);
+    // The layer is the sum of the lights' own passes.
+    a.layer = b.layer = "";
+    const io::Image apart = cumulo::render::render(vol, cam, {a, b, c}, S);
+    const int nc = img.channel_count(), na = apart.channel_count();
+    for (int p = 0; p < cam.width * cam.height; ++p) {
+        for (int k = 0; k < 3; ++k) {
+            EXPECT_NEAR(img.data[size_t(p) * nc + 4 + k],
+                        apart.data[size_t(p) * na + 4 + k] + apart.data[size_t(p) * na + 7 + k], 1e-6f);
+            EXPECT_EQ(img.data[size_t(p) * nc + k], apart.data[size_t(p) * na + k]);
+        }
+        EXPECT_EQ(img.data[size_t(p) * nc + nc - 1], apart.data[size_t(p) * na + na - 1]);
+    }
+    // A layer named like another light (whose pass is its own) is refused.
+    a.layer = "key";
+    EXPECT_THROW(cumulo::render::render(vol, cam, {a, b, c}, S), InputError);
+    a.layer = "bad name";
+    EXPECT_THROW(cumulo::render::render(vol, cam, {a, b, c}, S), InputError);
 }
 
 TEST(MultipleScattering, RefusesBadSettingsAndSingleScatteredLights)

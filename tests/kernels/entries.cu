@@ -30,7 +30,7 @@ extern "C" __global__ void cumulo_shade_frame(const FrameView* frame, float* ima
     if (p >= F.camera.width * F.camera.height) return;
     PixelResult px;
     const int x = p % F.camera.width, y = p / F.camera.width;
-    shade_pixel(F, x, y, px, image + static_cast<long long>(p) * pixel_channels(F.nlights));
+    shade_pixel(F, x, y, px, image + static_cast<long long>(p) * pixel_channels(layer_count(F)));
 }
 
 /// One thread per pixel with deep output: each pixel's samples in its own
@@ -48,7 +48,7 @@ extern "C" __global__ void cumulo_shade_frame_deep(const FrameView* frame, float
     sink.data = deep + static_cast<long long>(p) * capacity * deep_stride(F.deep, F.nlights);
     sink.capacity = capacity;
     const int x = p % F.camera.width, y = p / F.camera.width;
-    shade_pixel(F, x, y, px, image + static_cast<long long>(p) * pixel_channels(F.nlights), &sink);
+    shade_pixel(F, x, y, px, image + static_cast<long long>(p) * pixel_channels(layer_count(F)), &sink);
     counts[p] = sink.count;
     states[p] = sink.state;  // the last open sample, for inspection
 }

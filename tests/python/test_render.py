@@ -784,7 +784,7 @@ def test_a_light_can_override_the_phase(blob):
     (dict(phase="mie", droplet_um=2.0), {}, "render setting droplet_um must be in [5, 50]"),
     (dict(phase="hg", phase_g=1.0), {}, "render setting phase_g must be in (-1, 1)"),
     (dict(), dict(phase_g=-1.5), "light 'sun': phase_g must be in (-1, 1)"),
-    (dict(), dict(angle=30.0), "light 'sun': angle must be in [0, 20]"),
+    (dict(), dict(angle=95.0), "light 'sun': angle must be in [0, 90]"),
     (dict(phase="rayleigh"), {}, "phase 'rayleigh' (use isotropic, hg, dual or mie)"),
 ])
 def test_bad_phase_settings_fail_before_any_work(blob, settings, lt, want, tmp_path):

@@ -473,7 +473,7 @@ def test_bad_set(cli, tmp_path, blob_vdb, assignment, want):
     ("settings", {"phase": "dual", "phase_w": "1.5"}, ["phase_w", "1.5"]),
     ("settings", {"phase": "mie", "droplet_um": "3"}, ["droplet_um", "3"]),
     ("light", {"phase_g2": "-1"}, ["phase_g2", "-1"]),
-    ("light", {"angle": "45"}, ["angle", "45"]),
+    ("light", {"angle": "95"}, ["angle", "95"]),
     ("settings", {"multiple_scattering": "twice"}, ["multiple_scattering", "twice"]),
     ("settings", {"multiple_scattering": "octaves", "octaves": "12"}, ["octaves", "12"]),
 ])

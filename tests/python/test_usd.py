@@ -307,3 +307,29 @@ shot = Shot(scene, frames="1-3", exr="out/s.####.exr", per_frame=per_frame)
         for f in (1, 2, 3):
             assert attr.Get(f).path == str(tmp_path / f"seq.{f:04d}.vdb")
         assert asset.GetFieldNameAttr().Get() == grid
+
+
+def test_an_environment_light_is_a_dome_light_with_its_map_and_rotation(tmp_path):
+    """USD's DomeLight latlong is OpenEXR's, cumulo's: the map as it is,
+    rotate as rotateY; a procedural sky becomes the map it renders."""
+    from pxr import Usd, UsdLux
+    from cumulo import environment as env
+    vdb = tmp_path / "ball.vdb"
+    io.write_vdb(str(vdb), {"density": io.dense_to_grid(np.ones((4, 4, 4), np.float32), voxel_size=0.1)})
+    lights = [rn.Light("sky", type="environment", rotate=30.0, intensity=2.0, samples=8),
+              rn.Light("hdri", type="environment", map=str(tmp_path / "studio.exr"))]
+    shot = sh.Shot(rn.Scene(volume=str(vdb), lights=lights), frames="1", exr=str(tmp_path / "o.####.exr"))
+    path = usd.export_stage(shot, str(tmp_path / "env.usda"))
+    stage = Usd.Stage.Open(path)
+    sky = UsdLux.DomeLight(stage.GetPrimAtPath("/World/lights/sky"))
+    assert sky and sky.GetTextureFormatAttr().Get() == "latlong"
+    assert sky.GetIntensityAttr().Get() == pytest.approx(2.0)
+    assert stage.GetPrimAtPath("/World/lights/sky").GetAttribute("xformOp:rotateY").Get() == pytest.approx(30.0)
+    tex = tmp_path / sky.GetTextureFileAttr().Get().path
+    from cumulo import color
+    got = np.asarray(color.read_image(str(tex)).array)[..., :3]
+    want = env.procedural_sky(lights[0].zenith, lights[0].horizon, lights[0].ground)
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-7)
+    assert stage.GetPrimAtPath("/World/lights/sky").GetAttribute("cumulo:samples").Get() == 8
+    hdri = UsdLux.DomeLight(stage.GetPrimAtPath("/World/lights/hdri"))
+    assert hdri.GetTextureFileAttr().Get().path == str(tmp_path / "studio.exr")

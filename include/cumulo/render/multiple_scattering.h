@@ -43,6 +43,7 @@
 #include <openvdb/openvdb.h>
 
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -76,6 +77,12 @@ struct MsSource {
     int o[3] = {0, 0, 0};     ///< the density index of cell 0's first voxel
     Affine world_to_grid;
     openvdb::math::Transform::Ptr grid_transform;  ///< cell index → world (cell centres)
+    /// The I · C_light its M is per unit of: NaN for one light's source
+    /// (the light's own); a group's (build_ms_source of several lights)
+    /// is per unit of their sum, which the march's light carrying it uses
+    /// (LightView::ms_radiance).
+    double radiance[3] = {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN(),
+                          std::numeric_limits<double>::quiet_NaN()};
     std::uint64_t key = 0;
     std::uint64_t photons = 0;
     double mean_bounces = 0.0;  ///< real collisions per photon that reached the cloud
@@ -113,6 +120,10 @@ bool uses_full(const light::LightDesc& light, const RenderSettings& settings);
 /// and bounce limit (not the light's colour or intensity: M is per unit).
 std::uint64_t ms_key(const Volume& volume, const RenderLight& light, const RenderSettings& settings);
 
+/// A group's key: each light's, and its share of the group's summed I · C
+/// (one light: its own key).
+std::uint64_t ms_key(const Volume& volume, const std::vector<RenderLight>& lights, const RenderSettings& settings);
+
 /// The CDF a photon's scatterings sample @a phase by (kernels/photon_walk.h
 /// PhaseSampler): over the table coordinate s, whose density is p(s)·8 s³,
 /// trapezoids between the table's entries; empty for an isotropic phase.
@@ -128,6 +139,17 @@ double estimate_ms_bytes(const Volume& volume, const RenderSettings& settings);
 /// @throw InputError bad ms_* settings, the light not using full
 /// @throw Error("cancelled")
 MsSource build_ms_source(const Volume& volume, const RenderLight& light, const RenderSettings& settings,
+                         const std::string& cache = "", const std::atomic<bool>* cancel = nullptr);
+
+/// One source for a group of lights with one phase function (an
+/// environment light's directions): their photons traced together, each
+/// light's share of them in proportion to its power over the cloud (its
+/// emission area × the luminance of I · C), each photon weighted by its
+/// light's colour relative to the group's sum, so that the source is per
+/// unit of that sum (MsSource::radiance) and one march lookup serves the
+/// whole group. A light whose share rounds to no photon adds nothing.
+/// @throw InputError as above, lights with different phase functions
+MsSource build_ms_source(const Volume& volume, const std::vector<RenderLight>& lights, const RenderSettings& settings,
                          const std::string& cache = "", const std::atomic<bool>* cancel = nullptr);
 
 } // namespace cumulo::render

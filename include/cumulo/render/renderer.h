@@ -69,6 +69,11 @@ struct RenderLight {
     /// Its multiple-scattering source (multiple_scattering.h): needed when
     /// the light uses full multiple scattering, null otherwise.
     const MsSource* ms = nullptr;
+    /// The EXR layer its pass is added to: "" = its name. Lights that name
+    /// one layer sum into it (an environment light's directions are one
+    /// pass); a layer is named like a light and may not be another
+    /// light's name.
+    std::string layer;
 };
 
 struct RenderStats {
@@ -85,10 +90,11 @@ struct RenderControl {
     std::atomic<bool> cancel{false};
 };
 
-/// Channels: R, G, B, A (premultiplied), then `<light>.R/.G/.B` for each
-/// light, then Z (opacity-weighted mean camera depth; 0 where A = 0).
+/// Channels: R, G, B, A (premultiplied), then `<layer>.R/.G/.B` for each
+/// layer (a light's, or several lights' RenderLight::layer, in the order
+/// they first appear), then Z (opacity-weighted mean camera depth; 0 where A = 0).
 /// The light layers sum to the beauty.
-/// @throw InputError bad settings (names the field), more than 32 lights,
+/// @throw InputError bad settings (names the field), more than 64 lights,
 ///        duplicate light names, an image too large for memory
 /// @throw Error("cancelled") when @a control->cancel was set
 /// With @a deep, also fills it with the frame's deep samples (channels R, G,
@@ -124,6 +130,16 @@ LightView light_view(const RenderLight& light, const RenderSettings& settings, s
 
 /// Checks a light description (names the light and the field).
 void validate_light(const light::LightDesc& light);
+
+/// Checks a name that becomes an EXR layer (a light's, a RenderLight's
+/// layer): letters, digits and '_', not a name EXR readers take for their
+/// own channels. @a what starts the message ("light name", "layer").
+void validate_layer_name(const std::string& name, const std::string& what);
+
+/// Each light's layer index, and the layers' names in the order they first
+/// appear (RenderLight::layer).
+/// @throw InputError a bad layer name, a layer named like another light
+std::vector<int> light_layers(const std::vector<RenderLight>& lights, std::vector<std::string>* names = nullptr);
 
 /// The render settings' checks that need no volume (K, density_scale,
 /// cutoff, the phase function, color, tile): render() runs them too, this is

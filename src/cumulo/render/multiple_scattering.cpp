@@ -447,6 +447,24 @@ std::uint64_t ms_key(const Volume& volume, const RenderLight& light, const Rende
     return h.h;
 }
 
+std::uint64_t ms_key(const Volume& volume, const std::vector<RenderLight>& lights, const RenderSettings& S)
+{
+    if (lights.size() == 1) return ms_key(volume, lights[0], S);
+    // A group: each light's key and its share of the summed I · C (the
+    // source is per unit of that sum, so the lights' ratios are its content).
+    double sum[3] = {0, 0, 0};
+    for (const RenderLight& l : lights)
+        for (int c = 0; c < 3; ++c) sum[c] += l.desc.intensity * l.desc.color[c];
+    Fnv1a h;
+    const char tag[] = "cumulo-ms-group-1";
+    h.bytes(tag, sizeof(tag));
+    for (const RenderLight& l : lights) {
+        h.add(ms_key(volume, l, S));
+        for (int c = 0; c < 3; ++c) h.add(sum[c] > 0.0 ? l.desc.intensity * l.desc.color[c] / sum[c] : 0.0);
+    }
+    return h.h;
+}
+
 double estimate_ms_bytes(const Volume& volume, const RenderSettings& S)
 {
     int o[3], n[3];
@@ -485,15 +503,95 @@ openvdb::GridPtrVec MsSource::grids() const
     return out;
 }
 
-MsSource build_ms_source(const Volume& volume, const RenderLight& light, const RenderSettings& S,
-                         const std::string& cache, const std::atomic<bool>* cancel)
+namespace {
+
+/// Where one light's photons start and what each carries (the emission of
+/// build_ms_source's header).
+struct Emitter {
+    LightView L;
+    bool distant = true;
+    Vec3 dir, e1, e2, axis{0, 0, 1}, P;
+    float u0 = 3.4e38f, u1 = -3.4e38f, v0 = 3.4e38f, v1 = -3.4e38f;
+    double gref = 1.0;  ///< the weights' reference: A, or 4π R²
+    /// The cone's 1 − cos θ_max (2: the whole sphere) and the directions'
+    /// pdf, in double: for a light far away the cone is a few 10⁻⁶ sr.
+    double one_minus_cos = 2.0, q = 1.0 / (4.0 * M_PI);
+    std::uint64_t begin = 0, count = 0;  ///< its photons' indices
+    Vec3 tint{1, 1, 1};                  ///< its photons' weight per channel
+};
+
+/// A distant light's photons start on a plane before the cloud's world box,
+/// over the box's projection; a local light's leave its position into the
+/// cone that holds the box's bounding sphere (all directions when inside).
+Emitter emitter(const Volume& volume, const RenderLight& light, const RenderSettings& S,
+                std::vector<std::vector<float>>& tables)
+{
+    Emitter e;
+    RenderLight plain = light;
+    plain.ms = nullptr;
+    e.L = light_view(plain, S, tables);
+    const light::LightDesc& D = light.desc;
+    const Vec3 wlo = v3(volume.lo), whi = v3(volume.hi);
+    const Vec3 C = (wlo + whi) * 0.5f;
+    const float R = 0.5f * length(whi - wlo);
+    e.distant = D.type == light::LightType::Distant;
+    e.dir = normalize(v3(D.direction));
+    e.P = v3(D.position);
+    if (e.distant) {
+        const Vec3 helper = std::fabs(e.dir.y) < 0.9f ? Vec3{0, 1, 0} : Vec3{1, 0, 0};
+        e.e1 = normalize(cross(helper, e.dir));
+        e.e2 = cross(e.dir, e.e1);
+        for (int c = 0; c < 8; ++c) {
+            const Vec3 X{c & 1 ? whi.x : wlo.x, c & 2 ? whi.y : wlo.y, c & 4 ? whi.z : wlo.z};
+            const float u = dot(X - C, e.e1), v = dot(X - C, e.e2);
+            e.u0 = std::min(e.u0, u);
+            e.u1 = std::max(e.u1, u);
+            e.v0 = std::min(e.v0, v);
+            e.v1 = std::max(e.v1, v);
+        }
+        e.gref = double(e.u1 - e.u0) * double(e.v1 - e.v0);
+    } else {
+        const float d = length(C - e.P);
+        if (d > 1.0001f * R) {
+            e.axis = (C - e.P) * (1.f / d);
+            const double x = (double(R) / d) * (double(R) / d);
+            e.one_minus_cos = x / (1.0 + std::sqrt(1.0 - x));
+            e.q = 1.0 / (2.0 * M_PI * e.one_minus_cos);
+        }
+        e.gref = 4.0 * M_PI * double(R) * double(R);
+        const Vec3 helper = std::fabs(e.axis.y) < 0.9f ? Vec3{0, 1, 0} : Vec3{1, 0, 0};
+        e.e1 = normalize(cross(helper, e.axis));
+        e.e2 = cross(e.axis, e.e1);
+    }
+    return e;
+}
+
+double luminance(const double c[3]) { return 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2]; }
+
+/// The source of one light, or of a group of lights traced together
+/// (build_ms_source's two forms).
+MsSource trace_source(const Volume& volume, const std::vector<RenderLight>& lights, const RenderSettings& S,
+                      const std::string& cache, const std::atomic<bool>* cancel)
 {
     const auto t_start = std::chrono::steady_clock::now();
     validate_settings(S);
-    validate_light(light.desc);
-    const light::LightDesc& D = light.desc;
-    if (!uses_full(D, S))
-        throw InputError("light '" + D.name + "' does not use multiple_scattering=\"full\": it has no source to build");
+    if (lights.empty()) throw InputError("a multiple-scattering source needs a light");
+    const bool group = lights.size() > 1;
+    std::uint64_t phase_key = 0;
+    for (const RenderLight& light : lights) {
+        validate_light(light.desc);
+        if (!uses_full(light.desc, S))
+            throw InputError("light '" + light.desc.name +
+                             "' does not use multiple_scattering=\"full\": it has no source to build");
+        Fnv1a h;
+        add_phase(h, walk_phase(light, S));
+        if (&light != &lights[0] && h.h != phase_key)
+            throw InputError("light '" + light.desc.name +
+                             "': the lights of one multiple-scattering source "
+                             "need one phase function (it has its own)");
+        phase_key = h.h;
+    }
+    const light::LightDesc& D = lights[0].desc;
     MsSource ms;
     ms.cell = S.ms_voxel;
     grid_geometry(volume, ms.cell, ms.o, ms.n);
@@ -518,7 +616,13 @@ MsSource build_ms_source(const Volume& volume, const RenderLight& light, const R
         const openvdb::Mat4d M = volume.grid->transform().baseMap()->getAffineMap()->getMat4();
         ms.grid_transform = openvdb::math::Transform::createLinearTransform(Sg * M);
     }
-    ms.key = ms_key(volume, light, S);
+    // A group's source is per unit of its lights' summed I · C_light.
+    if (group)
+        for (int c = 0; c < 3; ++c) {
+            ms.radiance[c] = 0.0;
+            for (const RenderLight& l : lights) ms.radiance[c] += l.desc.intensity * l.desc.color[c];
+        }
+    ms.key = ms_key(volume, lights, S);
     std::string path;
     if (!cache.empty()) {
         std::ostringstream name;
@@ -537,12 +641,48 @@ MsSource build_ms_source(const Volume& volume, const RenderLight& light, const R
         }
     }
 
-    // The kernels' views of the light (its gobo, cone and decay) and medium.
+    // The kernels' views of the lights (gobo, cone and decay) and medium.
     std::vector<std::vector<float>> tables;
-    tables.reserve(kMaxOctaves + 2);
-    RenderLight plain = light;
-    plain.ms = nullptr;
-    const LightView L = light_view(plain, S, tables);
+    tables.reserve(lights.size() * (kMaxOctaves + 2));
+    std::vector<Emitter> emitters;
+    for (const RenderLight& l : lights) emitters.push_back(emitter(volume, l, S, tables));
+    const std::uint64_t N = std::uint64_t(S.ms_photons);
+    // One light: its photons carry weight 1 and the norm holds its area.
+    // A group: each light gets photons in proportion to its share, gref ×
+    // luminance (a light of none gets none), each carrying its light's
+    // colour relative to the group's sum, so M is per unit of that sum.
+    double gnorm = emitters[0].gref;
+    emitters[0].count = N;
+    if (group) {
+        std::vector<double> share(lights.size());
+        double total = 0.0;
+        for (size_t k = 0; k < lights.size(); ++k) {
+            double r[3];
+            for (int c = 0; c < 3; ++c) r[c] = lights[k].desc.intensity * lights[k].desc.color[c];
+            share[k] = emitters[k].gref * std::max(0.0, luminance(r));
+            total += share[k];
+        }
+        const double lref = luminance(ms.radiance);
+        gnorm = lref > 0.0 ? total / lref : 1.0;
+        std::uint64_t begin = 0;
+        double acc = 0.0;
+        for (size_t k = 0; k < lights.size(); ++k) {
+            // Cumulative rounding: the counts sum to N exactly.
+            acc += total > 0.0 ? share[k] / total : 0.0;
+            const std::uint64_t end = k + 1 == lights.size() ? N : std::min(N, std::uint64_t(std::llround(acc * N)));
+            Emitter& e = emitters[k];
+            e.begin = begin;
+            e.count = end > begin ? end - begin : 0;
+            begin = std::max(begin, end);
+            for (int c = 0; c < 3; ++c) {
+                const double r = lights[k].desc.intensity * lights[k].desc.color[c];
+                const double w = e.count && ms.radiance[c] > 0.0
+                    ? (r / ms.radiance[c]) * e.gref * double(N) / (double(e.count) * gnorm)
+                    : 0.0;
+                (&e.tint.x)[c] = float(w);
+            }
+        }
+    }
     const std::vector<float> maj = majorants(volume, ms.o, ms.n, ms.cell);
     PhotonGrid G;
     for (int a = 0; a < 3; ++a) {
@@ -551,7 +691,7 @@ MsSource build_ms_source(const Volume& volume, const RenderLight& light, const R
     }
     G.cell = ms.cell;
     G.majorant = maj.data();
-    const std::vector<float> cdf = phase_cdf(walk_phase(light, S));
+    const std::vector<float> cdf = phase_cdf(walk_phase(lights[0], S));
     WalkParams W = binned();
     W.K = float(S.K);
     W.density_scale = float(S.density_scale);
@@ -566,50 +706,8 @@ MsSource build_ms_source(const Volume& volume, const RenderLight& light, const R
         glo[a] = float(ms.o[a]);
         ghi[a] = float(ms.o[a] + ms.n[a] * ms.cell);
     }
-
-    // The light's emission: a distant light's photons start on a plane
-    // before the cloud's world box, over the box's projection; a local
-    // light's leave its position into the cone that holds the box's
-    // bounding sphere (all directions when it is inside).
-    const Vec3 wlo = v3(volume.lo), whi = v3(volume.hi);
-    const Vec3 C = (wlo + whi) * 0.5f;
-    const float R = 0.5f * length(whi - wlo);
-    const bool distant = D.type == light::LightType::Distant;
-    Vec3 dir = normalize(v3(D.direction)), e1, e2;
-    float u0 = 3.4e38f, u1 = -3.4e38f, v0 = 3.4e38f, v1 = -3.4e38f;
-    double gref = 1.0;  // the weights' reference: A, or 4π R²
-    // The cone's 1 − cos θ_max (2: the whole sphere) and the directions'
-    // pdf, in double: for a light far away the cone is a few 10⁻⁶ sr.
-    double one_minus_cos = 2.0, q = 1.0 / (4.0 * M_PI);
-    Vec3 axis{0, 0, 1};
-    const Vec3 P = v3(D.position);
-    if (distant) {
-        const Vec3 helper = std::fabs(dir.y) < 0.9f ? Vec3{0, 1, 0} : Vec3{1, 0, 0};
-        e1 = normalize(cross(helper, dir));
-        e2 = cross(dir, e1);
-        for (int c = 0; c < 8; ++c) {
-            const Vec3 X{c & 1 ? whi.x : wlo.x, c & 2 ? whi.y : wlo.y, c & 4 ? whi.z : wlo.z};
-            const float u = dot(X - C, e1), v = dot(X - C, e2);
-            u0 = std::min(u0, u);
-            u1 = std::max(u1, u);
-            v0 = std::min(v0, v);
-            v1 = std::max(v1, v);
-        }
-        gref = double(u1 - u0) * double(v1 - v0);
-    } else {
-        const float d = length(C - P);
-        if (d > 1.0001f * R) {
-            axis = (C - P) * (1.f / d);
-            const double x = (double(R) / d) * (double(R) / d);
-            one_minus_cos = x / (1.0 + std::sqrt(1.0 - x));
-            q = 1.0 / (2.0 * M_PI * one_minus_cos);
-        }
-        gref = 4.0 * M_PI * double(R) * double(R);
-        const Vec3 helper = std::fabs(axis.y) < 0.9f ? Vec3{0, 1, 0} : Vec3{1, 0, 0};
-        e1 = normalize(cross(helper, axis));
-        e2 = cross(axis, e1);
-    }
-    const std::uint64_t N = std::uint64_t(S.ms_photons);
+    const Vec3 C = (v3(volume.lo) + v3(volume.hi)) * 0.5f;
+    const float R = 0.5f * length(v3(volume.hi) - v3(volume.lo));
     // Fixed point: 2^28 per cell crossing of weight 1 (a cell's integer sum
     // holds ~3·10¹⁰ of them).
     const double cell_world = cell * volume.voxel_size;
@@ -618,79 +716,88 @@ MsSource build_ms_source(const Volume& volume, const RenderLight& light, const R
     std::vector<std::int64_t> acc(cells * 3, 0), acc_dir(dcells * kMsBins, 0);
     std::atomic<std::uint64_t> collisions{0}, reached{0};
     const std::uint64_t seed = (std::uint64_t(S.seed) + 1) * 0x9E3779B97F4A7C15ull;
-    // The R2 sequence (Roberts 2018) with a shift from the seed: photons
-    // spread evenly over the distant light's plane.
+    // The R2 sequence (Roberts 2018) with a shift from the seed: a distant
+    // light's photons spread evenly over its plane.
     const double a1 = 0.7548776662466927, a2 = 0.5698402909980532;
     const double s1 = hash01(std::uint32_t(S.seed), 17u, 0x51u), s2 = hash01(std::uint32_t(S.seed), 29u, 0x93u);
     std::atomic<bool> stop{false};
-    tbb::parallel_for(tbb::blocked_range<std::uint64_t>(0, N, 2048), [&](const tbb::blocked_range<std::uint64_t>& r) {
-        if (stop.load(std::memory_order_relaxed)) return;
-        if (cancel && cancel->load(std::memory_order_relaxed)) {
-            stop = true;
-            return;
-        }
-        std::uint64_t col = 0, hit = 0;
-        auto tally = [&](std::int64_t li, const int c[3], const float v[3], int bin) {
-            std::int64_t sum = 0;
-            for (int ch = 0; ch < 3; ++ch) {
-                const std::int64_t q = std::llround(double(v[ch]) * fp);
-                sum += q;
-                __atomic_fetch_add(&acc[size_t(li) * 3 + ch], q, __ATOMIC_RELAXED);
-            }
-            const size_t d = (size_t(c[2] >> 1) * ms.nd[1] + size_t(c[1] >> 1)) * ms.nd[0] + size_t(c[0] >> 1);
-            __atomic_fetch_add(&acc_dir[d * kMsBins + bin], sum, __ATOMIC_RELAXED);
-        };
-        for (std::uint64_t i = r.begin(); i != r.end(); ++i) {
-            Pcg32 rng(seed, i);
-            Vec3 X, w;
-            if (distant) {
-                const double fu = std::fmod(s1 + a1 * double(i), 1.0), fv = std::fmod(s2 + a2 * double(i), 1.0);
-                X = C - dir * (2.f * R + 1.f) + e1 * (u0 + float(fu) * (u1 - u0)) + e2 * (v0 + float(fv) * (v1 - v0));
-                w = dir;
-            } else {
-                X = P;
-                // 1 − cos θ uniform in [0, one_minus_cos]; sin θ from it
-                // without cancellation.
-                const double omc = double(rng.uniform()) * one_minus_cos;
-                const double cz = 1.0 - omc, sz = std::sqrt(std::max(0.0, omc * (2.0 - omc)));
-                const double phi = 2.0 * M_PI * double(rng.uniform());
-                w = normalize(axis * float(cz) + e1 * float(sz * std::cos(phi)) + e2 * float(sz * std::sin(phi)));
-            }
-            Vec3 p = w2i.point(X);
-            const Vec3 di = w2i.vector(w);
-            const float ov[3] = {p.x, p.y, p.z}, dv[3] = {di.x, di.y, di.z};
-            float t0 = 0.f, t1 = 3.4e38f;
-            if (!clip_box(ov, dv, glo, ghi, t0, t1)) continue;
-            // Just inside the grid's box (its first cell, not on its face:
-            // far from the cloud a nudge along t is below t's precision).
-            p = p + di * t0;
-            p.x = std::min(std::max(p.x, glo[0] + 1e-3f), ghi[0] - 1e-3f);
-            p.y = std::min(std::max(p.y, glo[1] + 1e-3f), ghi[1] - 1e-3f);
-            p.z = std::min(std::max(p.z, glo[2] + 1e-3f), ghi[2] - 1e-3f);
-            auto first = [&](Vec3 pi) {
-                const Vec3 Xw = i2w.point(pi);
-                const Vec3 fi = L.shadow == light::ShadowGrid::Frustum ? L.frustum_lookup.to_index(Xw) : Vec3{};
-                Vec3 wi;
-                float f = light_factor(L, Xw, fi, wi);
-                if (!distant) {
-                    const Vec3 d = Xw - P;
-                    f *= float(double(dot(d, d)) / (q * gref));
+    for (const Emitter& E : emitters) {
+        if (!E.count) continue;
+        tbb::parallel_for(
+            tbb::blocked_range<std::uint64_t>(0, E.count, 2048), [&](const tbb::blocked_range<std::uint64_t>& r) {
+                if (stop.load(std::memory_order_relaxed)) return;
+                if (cancel && cancel->load(std::memory_order_relaxed)) {
+                    stop = true;
+                    return;
                 }
-                return f;
-            };
-            const int b = walk_photon(rho, w2i, G, W, p, w, rng, first, tally);
-            if (b > 0) {
-                ++hit;
-                col += std::uint64_t(b);
-            }
-        }
-        collisions.fetch_add(col, std::memory_order_relaxed);
-        reached.fetch_add(hit, std::memory_order_relaxed);
-    });
+                std::uint64_t col = 0, hit = 0;
+                auto tally = [&](std::int64_t li, const int c[3], const float v[3], int bin) {
+                    std::int64_t sum = 0;
+                    for (int ch = 0; ch < 3; ++ch) {
+                        const std::int64_t q = std::llround(double(v[ch]) * fp);
+                        sum += q;
+                        __atomic_fetch_add(&acc[size_t(li) * 3 + ch], q, __ATOMIC_RELAXED);
+                    }
+                    const size_t d = (size_t(c[2] >> 1) * ms.nd[1] + size_t(c[1] >> 1)) * ms.nd[0] + size_t(c[0] >> 1);
+                    __atomic_fetch_add(&acc_dir[d * kMsBins + bin], sum, __ATOMIC_RELAXED);
+                };
+                for (std::uint64_t j = r.begin(); j != r.end(); ++j) {
+                    const std::uint64_t i = E.begin + j;  // the photon's stream
+                    Pcg32 rng(seed, i);
+                    Vec3 X, w;
+                    if (E.distant) {
+                        const double fu = std::fmod(s1 + a1 * double(j), 1.0), fv = std::fmod(s2 + a2 * double(j), 1.0);
+                        X = C - E.dir * (2.f * R + 1.f) + E.e1 * (E.u0 + float(fu) * (E.u1 - E.u0)) +
+                            E.e2 * (E.v0 + float(fv) * (E.v1 - E.v0));
+                        w = E.dir;
+                    } else {
+                        X = E.P;
+                    // 1 − cos θ uniform in [0, one_minus_cos]; sin θ from it
+                    // without cancellation.
+                        const double omc = double(rng.uniform()) * E.one_minus_cos;
+                        const double cz = 1.0 - omc, sz = std::sqrt(std::max(0.0, omc * (2.0 - omc)));
+                        const double phi = 2.0 * M_PI * double(rng.uniform());
+                        w = normalize(E.axis * float(cz) + E.e1 * float(sz * std::cos(phi)) +
+                                      E.e2 * float(sz * std::sin(phi)));
+                    }
+                    Vec3 p = w2i.point(X);
+                    const Vec3 di = w2i.vector(w);
+                    const float ov[3] = {p.x, p.y, p.z}, dv[3] = {di.x, di.y, di.z};
+                    float t0 = 0.f, t1 = 3.4e38f;
+                    if (!clip_box(ov, dv, glo, ghi, t0, t1)) continue;
+                // Just inside the grid's box (its first cell, not on its face:
+                // far from the cloud a nudge along t is below t's precision).
+                    p = p + di * t0;
+                    p.x = std::min(std::max(p.x, glo[0] + 1e-3f), ghi[0] - 1e-3f);
+                    p.y = std::min(std::max(p.y, glo[1] + 1e-3f), ghi[1] - 1e-3f);
+                    p.z = std::min(std::max(p.z, glo[2] + 1e-3f), ghi[2] - 1e-3f);
+                    auto first = [&](Vec3 pi) {
+                        const Vec3 Xw = i2w.point(pi);
+                        const Vec3 fi =
+                            E.L.shadow == light::ShadowGrid::Frustum ? E.L.frustum_lookup.to_index(Xw) : Vec3{};
+                        Vec3 wi;
+                        float f = light_factor(E.L, Xw, fi, wi);
+                        if (!E.distant) {
+                            const Vec3 d = Xw - E.P;
+                            f *= float(double(dot(d, d)) / (E.q * E.gref));
+                        }
+                        return f;
+                    };
+                    const int b = walk_photon(rho, w2i, G, W, p, w, rng, first, tally, E.tint);
+                    if (b > 0) {
+                        ++hit;
+                        col += std::uint64_t(b);
+                    }
+                }
+                collisions.fetch_add(col, std::memory_order_relaxed);
+                reached.fetch_add(hit, std::memory_order_relaxed);
+            });
+    }
     if (stop.load()) throw Error("cancelled");
-    // M = φ / (4π I) = (gref / (N V)) Σ w ℓ.
+    // M = φ / (4π I) = (gref / (N V)) Σ w ℓ (a group: gnorm, its lights'
+    // areas folded into their tints).
     const double V = volume.grid->transform().voxelVolume() * cell * cell * cell;
-    const double norm = gref / (double(N) * V) / fp;
+    const double norm = gnorm / (double(N) * V) / fp;
     ms.data.resize(cells * 3);
     for (size_t i = 0; i < cells * 3; ++i) ms.data[i] = float(double(acc[i]) * norm);
     ms.dirs.resize(dcells * kMsBins);
@@ -706,12 +813,27 @@ MsSource build_ms_source(const Volume& volume, const RenderLight& light, const R
         grids[0]->insertMeta("cumulo_light", openvdb::StringMetadata(D.name));
         grids[0]->insertMeta("cumulo_ms_photons", openvdb::Int64Metadata(std::int64_t(N)));
         grids[0]->insertMeta("cumulo_ms_mean_bounces", openvdb::DoubleMetadata(ms.mean_bounces));
+        if (group) grids[0]->insertMeta("cumulo_ms_lights", openvdb::Int64Metadata(std::int64_t(lights.size())));
         openvdb::GridCPtrVec out(grids.begin(), grids.end());
         io::write_vdb(path, out);
         ms.cache_path = path;
     }
     ms.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
     return ms;
+}
+
+} // namespace
+
+MsSource build_ms_source(const Volume& volume, const RenderLight& light, const RenderSettings& S,
+                         const std::string& cache, const std::atomic<bool>* cancel)
+{
+    return trace_source(volume, {light}, S, cache, cancel);
+}
+
+MsSource build_ms_source(const Volume& volume, const std::vector<RenderLight>& lights, const RenderSettings& S,
+                         const std::string& cache, const std::atomic<bool>* cancel)
+{
+    return trace_source(volume, lights, S, cache, cancel);
 }
 
 } // namespace cumulo::render

@@ -113,9 +113,11 @@ std::vector<float> phase_table(const PhaseDesc& p, double angle_degrees)
         const double s = double(i) / double(n - 1), s2 = s * s;
         const double c = 1.0 - 2.0 * s2 * s2;
         const double theta = 2.0 * std::asin(s2);
-        if (delta <= 0.0 || theta > delta + 0.35) {
-            // Past 20° from the disc every phase here is smooth on the
+        if (delta <= 0.0 || (delta < 0.2 && theta > delta + 0.35)) {
+            // Past 20° from a small disc every phase here is smooth on the
             // disc's scale: its average is its value (to ~δ²·p''/p < 1e-5).
+            // A wide disc (an environment light's region) is averaged
+            // everywhere.
             table[i] = float(phase_value(p, c));
             continue;
         }

@@ -11,6 +11,7 @@
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstring>
 #include <cmath>
@@ -53,25 +54,7 @@ void validate_light(const light::LightDesc& L)
     const std::string w = "light '" + L.name + "': ";
     auto finite3 = [](const double* v) { return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]); };
     if (L.name.empty()) throw InputError("a light needs a name");
-    // Its name becomes the EXR layer <name>.R/.G/.B: letters, digits and
-    // '_' (a space or a '.' is a layer Nuke splits or mangles), and none of
-    // the names Nuke and OpenEXR readers take for their own channels.
-    bool ok = !(L.name[0] >= '0' && L.name[0] <= '9');
-    for (char c : L.name)
-        ok = ok && ((c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_');
-    if (!ok)
-        throw InputError("light name '" + L.name +
-                         "': use letters, digits and '_' (not starting with a digit): it becomes the EXR layer '" +
-                         L.name + ".R'");
-    // The beauty's channels exactly; Nuke's own layer names in any case.
-    const bool channel = L.name == "R" || L.name == "G" || L.name == "B" || L.name == "A" || L.name == "Z";
-    static const char* const reserved[] = {"rgb",     "rgba",     "alpha", "depth",  "deep", "motion",
-                                           "forward", "backward", "mask",  "beauty", "zback"};
-    std::string lower = L.name;
-    for (char& c : lower) c = char(c >= 'A' && c <= 'Z' ? c - 'A' + 'a' : c);
-    bool taken = channel;
-    for (const char* r : reserved) taken = taken || lower == r;
-    if (taken) throw InputError("light name '" + L.name + "' is a channel or layer name EXR readers use themselves");
+    validate_layer_name(L.name, "light name");
     if (!finite3(L.color) || L.color[0] < 0 || L.color[1] < 0 || L.color[2] < 0)
         throw InputError(w + "color must be finite and >= 0");
     if (!std::isfinite(L.intensity) || L.intensity < 0) throw InputError(w + "intensity must be finite and >= 0");
@@ -88,12 +71,56 @@ void validate_light(const light::LightDesc& L)
         throw InputError(w + "cone must be in (0, 179) degrees and penumbra in [0, cone/2]");
     if (L.shadow == light::ShadowGrid::Box && L.box_voxel_size < 0)
         throw InputError(w + "box_voxel_size must be > 0 (or 0 for automatic)");
-    if (!(L.angle >= 0.0 && L.angle <= 20.0)) throw InputError(w + "angle must be in [0, 20] degrees");
+    if (!(L.angle >= 0.0 && L.angle <= 90.0)) throw InputError(w + "angle must be in [0, 90] degrees");
     // The phase fields the light sets (the others, NaN, are the render's).
     const std::pair<const char*, double> own[] = {
         {"phase_g", L.phase_g}, {"phase_g2", L.phase_g2}, {"phase_w", L.phase_w}, {"droplet_um", L.droplet_um}};
     for (const auto& [field, v] : own)
         if (!std::isnan(v)) validate_phase_field(field, v, "light '" + L.name + "':");
+}
+
+void validate_layer_name(const std::string& name, const std::string& what)
+{
+    // The name becomes the EXR layer <name>.R/.G/.B: letters, digits and
+    // '_' (a space or a '.' is a layer Nuke splits or mangles), and none of
+    // the names Nuke and OpenEXR readers take for their own channels.
+    bool ok = !name.empty() && !(name[0] >= '0' && name[0] <= '9');
+    for (char c : name)
+        ok = ok && ((c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_');
+    if (!ok)
+        throw InputError(what + " '" + name +
+                         "': use letters, digits and '_' (not starting with a digit): it becomes the EXR layer '" +
+                         name + ".R'");
+    // The beauty's channels exactly; Nuke's own layer names in any case.
+    const bool channel = name == "R" || name == "G" || name == "B" || name == "A" || name == "Z";
+    static const char* const reserved[] = {"rgb",     "rgba",     "alpha", "depth",  "deep", "motion",
+                                           "forward", "backward", "mask",  "beauty", "zback"};
+    std::string lower = name;
+    for (char& c : lower) c = char(c >= 'A' && c <= 'Z' ? c - 'A' + 'a' : c);
+    bool taken = channel;
+    for (const char* r : reserved) taken = taken || lower == r;
+    if (taken) throw InputError(what + " '" + name + "' is a channel or layer name EXR readers use themselves");
+}
+
+std::vector<int> light_layers(const std::vector<RenderLight>& lights, std::vector<std::string>* names)
+{
+    std::vector<std::string> order;
+    std::vector<int> out;
+    for (const RenderLight& l : lights) {
+        const std::string& name = l.layer.empty() ? l.desc.name : l.layer;
+        if (!l.layer.empty()) {
+            validate_layer_name(l.layer, "light '" + l.desc.name + "': layer");
+            for (const RenderLight& o : lights)
+                if (o.desc.name == l.layer && o.layer != l.layer)
+                    throw InputError("light '" + l.desc.name + "': layer '" + l.layer +
+                                     "' is the name of another light, whose pass is its own");
+        }
+        const auto it = std::find(order.begin(), order.end(), name);
+        out.push_back(int(it - order.begin()));
+        if (it == order.end()) order.push_back(name);
+    }
+    if (names) *names = std::move(order);
+    return out;
 }
 
 double disc_angle(const light::LightDesc& D) { return D.type == light::LightType::Distant ? D.angle : 0.0; }
@@ -168,6 +195,10 @@ LightView light_view(const RenderLight& light, const RenderSettings& S, std::vec
     const float I = float(D.intensity);
     L.radiance = {I * float(D.color[0] * S.color[0]), I * float(D.color[1] * S.color[1]),
                   I * float(D.color[2] * S.color[2])};
+    L.ms_radiance = L.radiance;
+    if (light.ms && !std::isnan(light.ms->radiance[0]))  // a group's source: per unit of its summed I·C
+        L.ms_radiance = {float(light.ms->radiance[0] * S.color[0]), float(light.ms->radiance[1] * S.color[1]),
+                         float(light.ms->radiance[2] * S.color[2])};
     L.dir = normalize(v3(D.direction));
     L.pos = v3(D.position);
     if (D.type == light::LightType::Spot) {
@@ -218,7 +249,9 @@ namespace {
 /// The march step in world units, after every render setting is checked.
 double checked_step(const Volume& volume, const std::vector<RenderLight>& lights, const RenderSettings& S)
 {
-    if (lights.size() > size_t(PixelResult::kMaxLights)) throw InputError("at most 32 lights per render");
+    if (lights.size() > size_t(PixelResult::kMaxLights))
+        throw InputError("at most " + std::to_string(PixelResult::kMaxLights) +
+                         " lights per render (an environment light counts its samples)");
     std::set<std::string> names;
     for (const auto& l : lights) {
         validate_light(l.desc);
@@ -232,12 +265,12 @@ double checked_step(const Volume& volume, const std::vector<RenderLight>& lights
     return step;
 }
 
-/// R G B A, then <light>.R/.G/.B per light, then Z (the EXR's layout).
-std::vector<std::string> image_channels(const std::vector<RenderLight>& lights)
+/// R G B A, then <layer>.R/.G/.B per layer, then Z (the EXR's layout).
+std::vector<std::string> image_channels(const std::vector<std::string>& layers)
 {
     std::vector<std::string> channels = {"R", "G", "B", "A"};
-    for (const auto& l : lights)
-        for (const char* c : {".R", ".G", ".B"}) channels.push_back(l.desc.name + c);
+    for (const auto& l : layers)
+        for (const char* c : {".R", ".G", ".B"}) channels.push_back(l + c);
     channels.push_back("Z");
     return channels;
 }
@@ -408,14 +441,19 @@ void march_tiles(const FrameView& F, const Tiles& T, io::Image& img, std::vector
 
 /// The tiles' deep samples as one deep image, in pixel order.
 void stitch_deep(const std::vector<TileDeep>& tile_deep, const Tiles& T, const Camera& camera,
-                 const std::vector<RenderLight>& lights, const DeepParams& DP, io::DeepImage& deep)
+                 const std::vector<std::string>& layers, const std::vector<int>& layer_of, const DeepParams& DP,
+                 io::DeepImage& deep)
 {
     deep.width = camera.width;
     deep.height = camera.height;
     deep.channels = {"R", "G", "B", "A", "Z", "ZBack"};
     if (DP.per_light)
-        for (const auto& l : lights)
-            for (const char* c : {".R", ".G", ".B"}) deep.channels.push_back(l.desc.name + c);
+        for (const auto& l : layers)
+            for (const char* c : {".R", ".G", ".B"}) deep.channels.push_back(l + c);
+    // The march's samples hold one RGB per light; lights sharing a layer
+    // are summed into it here.
+    const bool grouped = DP.per_light && layers.size() != layer_of.size();
+    const size_t snc = grouped ? 6 + 3 * layer_of.size() : deep.channels.size();
     const size_t dnc = deep.channels.size(), npix = size_t(camera.width) * camera.height;
     deep.count.assign(npix, 0);
     deep.offset.assign(npix, 0);
@@ -433,7 +471,7 @@ void stitch_deep(const std::vector<TileDeep>& tile_deep, const Tiles& T, const C
                     const size_t pix = size_t(y) * camera.width + x;
                     deep.count[pix] = td.counts[k];
                     first[pix] = p;
-                    p += size_t(td.counts[k]) * dnc;
+                    p += size_t(td.counts[k]) * snc;
                 }
         }
     std::uint64_t total = 0;
@@ -443,10 +481,22 @@ void stitch_deep(const std::vector<TileDeep>& tile_deep, const Tiles& T, const C
     }
     if (total > 0xffffffffull) throw InputError("deep image has more than 4 billion samples");
     deep.data.resize(total * dnc);
-    for (size_t i = 0; i < npix; ++i)
-        if (deep.count[i])
+    for (size_t i = 0; i < npix; ++i) {
+        if (!deep.count[i]) continue;
+        if (!grouped) {
             std::copy(first[i], first[i] + size_t(deep.count[i]) * dnc,
                       deep.data.begin() + size_t(deep.offset[i]) * dnc);
+            continue;
+        }
+        for (std::uint32_t s = 0; s < deep.count[i]; ++s) {
+            const float* src = first[i] + size_t(s) * snc;
+            float* dst = deep.data.data() + (size_t(deep.offset[i]) + s) * dnc;
+            std::copy(src, src + 6, dst);
+            std::fill(dst + 6, dst + dnc, 0.f);
+            for (size_t l = 0; l < layer_of.size(); ++l)
+                for (int c = 0; c < 3; ++c) dst[6 + 3 * layer_of[l] + c] += src[6 + 3 * l + c];
+        }
+    }
 }
 
 } // namespace
@@ -456,7 +506,9 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
 {
     const auto t_start = std::chrono::steady_clock::now();
     const double step = checked_step(volume, lights, S);
-    const std::vector<std::string> channels = image_channels(lights);
+    std::vector<std::string> layers;
+    const std::vector<int> layer_of = light_layers(lights, &layers);
+    const std::vector<std::string> channels = image_channels(layers);
     check_memory(double(camera.width) * camera.height * channels.size() * 4.0 * 1.2,
                  "an image of " + std::to_string(camera.width) + "x" + std::to_string(camera.height),
                  "lower the image resolution");
@@ -486,6 +538,10 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
     F.density = density_view(volume);
     F.lights = views.data();
     F.nlights = int(views.size());
+    if (layers.size() != lights.size()) {
+        F.layer = layer_of.data();
+        F.nlayers = int(layers.size());
+    }
     F.params = march_params(S, step, views);
     F.deep = deep_params(S, deep != nullptr);
     if (F.deep.enabled && F.params.octaves > 1)
@@ -505,7 +561,7 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
     std::vector<TileDeep> tile_deep(DP.enabled ? size_t(T.nx) * T.ny : 0);
     march_tiles(F, T, img, tile_deep, counters, control);
     if (control && control->cancel.load()) throw Error("cancelled");
-    if (deep) stitch_deep(tile_deep, T, camera, lights, DP, *deep);
+    if (deep) stitch_deep(tile_deep, T, camera, layers, layer_of, DP, *deep);
     if (stats) {
         stats->seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
         stats->density_lookups = stats->dsm_lookups = 0;

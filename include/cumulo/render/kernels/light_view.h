@@ -15,7 +15,7 @@
 namespace cumulo::render {
 
 /// The most lights one render takes (a pixel keeps a radiance per light).
-constexpr int kMaxLights = 32;
+constexpr int kMaxLights = 64;
 
 /// The most multiple-scattering octaves a light takes.
 constexpr int kMaxOctaves = 8;
@@ -62,8 +62,12 @@ struct LightView {
     int octaves = 1;
     float octave_k[kMaxOctaves] = {};
     PhaseView octave_phase[kMaxOctaves];
-    /// Full multiple scattering: the light's source (data null: none).
+    /// Full multiple scattering: the light's source (data null: none),
+    /// and the radiance it is per unit of: the light's own, or, for a
+    /// source traced from a group of lights (an environment light's
+    /// directions), the group's summed I · C_light · C^S.
     MsView ms;
+    Vec3 ms_radiance;
 };
 
 CUMULO_HOSTDEV inline float bilinear(const float* img, int w, int h, float u, float v)

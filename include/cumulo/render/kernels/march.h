@@ -89,7 +89,7 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
     constexpr int kBatch = 64;
     // Per-light radiance (3 floats per light) of each lit sample of a batch,
     // for the deep samples; left uninitialised (64 × 3 × kMaxLights floats:
-    // 24 KiB; only the entries of lit samples are written, then read).
+    // 48 KiB; only the entries of lit samples are written, then read).
     float Lbatch[kBatch][3 * PixelResult::kMaxLights];
     const bool want_deep = deep && deep->enabled && sink;
     OpenSample* open_sample = want_deep ? &sink->state : nullptr;
@@ -303,7 +303,7 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
                 // fluence as this camera sees it through the light's phase
                 // (ms_source.h; resolved per frame, multiple_scattering.h).
                 Vec3 macc{};
-                const Vec3 R = L.radiance;
+                const Vec3 R = L.ms_radiance;
                 for (int j = 0; j < m; ++j) {
                     const Vec3 M = L.ms(Vec3{lx[j], ly[j], lz[j]});
                     macc = macc + M * lw[j];

@@ -183,10 +183,12 @@ CUMULO_HOSTDEV inline int direction_bin(const WalkParams& W, Vec3 w)
 /// factor: gobo, cone, decay, emission geometry; 0 ends the walk).
 /// @a tally(cell, c, v, bin) adds v[3] to a cell (its linear index and its
 /// coordinates c[3]), for light travelling in direction bin @a bin.
-/// Returns the real collisions.
+/// @a tint scales the weight per channel (a photon of a group of lights
+/// carries its light's colour). Returns the real collisions.
 template <class First, class Tally>
 CUMULO_HOSTDEV int walk_photon(const BrickView& rho, const Affine& world_to_index, const PhotonGrid& G,
-                               const WalkParams& W, Vec3 p, Vec3 w, Pcg32& rng, First&& first, Tally&& tally)
+                               const WalkParams& W, Vec3 p, Vec3 w, Pcg32& rng, First&& first, Tally&& tally,
+                               Vec3 tint = Vec3{1.f, 1.f, 1.f})
 {
     float wt[3] = {0.f, 0.f, 0.f};
     float w0 = 0.f;
@@ -264,8 +266,10 @@ CUMULO_HOSTDEV int walk_photon(const BrickView& rho, const Affine& world_to_inde
         if (!scattered) {
             const float f = first(p);
             if (!(f > 0.f)) return bounces;
-            wt[0] = wt[1] = wt[2] = f;
-            w0 = f;
+            wt[0] = f * tint.x;
+            wt[1] = f * tint.y;
+            wt[2] = f * tint.z;
+            w0 = f * max_of(tint.x, max_of(tint.y, tint.z));
             scattered = true;
         }
         if (bounces > W.max_bounces) return bounces;

@@ -1,0 +1,258 @@
+"""Environment (dome) lights (cumulo.environment): a lat-long sky as distant
+lights with their own DSMs, one pass, one multiple-scattering source.
+
+* The map's orientation is OpenEXR's lat-long (ImfEnvmap.h), turned by
+  ``rotate`` right-handed about +Y; Blender's (from Cycles' mapping) is
+  ``rotate=90``.
+* The median cut keeps the map's irradiance, and a map of one bright spot
+  renders as the distant light from that spot (same irradiance).
+* An optically thin cloud under a uniform sky has the analytic radiance
+  (isotropic phase).
+* The directions' passes are one layer that sums to the beauty (flat and
+  deep); one and two threads give the same pixels; a second frame reads
+  every DSM and the source from the cache.
+* Bad input fails before any work, naming the light and the field.
+
+Against Mitsuba's ``envmap`` (single and full multiple scattering):
+bench/env_validation.py.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import cumulo
+from cumulo import _core, io
+from cumulo import environment as env
+from cumulo import render as rn
+
+from conftest import error_line
+
+N, VS = 32, 0.1
+CAMERA = dict(position=(0.0, 0.4, 9.0), aim=(0.0, 0.0, 0.0), fov=30.0, width=48, height=36)
+
+
+@pytest.fixture(scope="module")
+def blob():
+    """A soft ball of radius ~1.2 (peak density 1)."""
+    idx = (np.indices((N, N, N), dtype=np.float64) - (N - 1) / 2) * VS
+    r = np.sqrt((idx ** 2).sum(axis=0))
+    a = np.clip((1.2 - r) / 0.3, 0.0, 1.0).astype(np.float32)
+    return io.dense_to_grid(a, voxel_size=VS, origin=(-N // 2, -N // 2, -N // 2))
+
+
+def write_map(path, rgb):
+    img = _core.Image(np.ascontiguousarray(rgb, dtype=np.float32), ["R", "G", "B"])
+    o = _core.ExrOptions()
+    o.half = False
+    _core.write_exr(str(path), img, o)
+    return str(path)
+
+
+def render(volume, lights, want_deep=False, **settings):
+    settings = {**rn.THESIS_LOOK, **settings}
+    scene = rn.Scene(volume=volume, camera=rn.Camera(**CAMERA), lights=list(lights),
+                     settings=rn.RenderSettings(**settings))
+    return rn.render(scene, want_deep=want_deep)
+
+
+def sky(name="sky", **kw):
+    kw.setdefault("resolution", (48, 48, 48))
+    return rn.Light(name, type="environment", **kw)
+
+
+def test_the_map_is_openexr_latlong_and_rotate_turns_it_right_handed_about_y():
+    d = env.direction(np.array([0.5, 0.25, 0.75, 0.0, 0.3]), np.array([0.5, 0.5, 0.5, 0.5, 0.0]))
+    np.testing.assert_allclose(d[:4], [[0, 0, 1], [1, 0, 0], [-1, 0, 0], [0, 0, -1]], atol=1e-12)
+    np.testing.assert_allclose(d[4], [0, 1, 0], atol=1e-12)   # the top row is +Y
+    # rotate=90: the centre's +Z goes to +X (a right-handed turn about +Y).
+    np.testing.assert_allclose(env.direction(0.5, 0.5, rotate=90.0), [1, 0, 0], atol=1e-12)
+    rng = np.random.default_rng(3)
+    u, v = rng.random(50), rng.uniform(0.02, 0.98, 50)
+    for rot in (0.0, 37.0, -120.0):
+        uu, vv = env.map_uv(env.direction(u, v, rot), rot)
+        np.testing.assert_allclose(np.stack([uu, vv]), np.stack([u, v]), atol=1e-9)
+
+
+def test_blender_equirectangular_world_is_rotate_90():
+    # Cycles' direction_to_equirectangular (its default range): u = 0.5 −
+    # atan2(y, x)/2π in Blender's Z-up world, whose (x, y, z) is Y-up
+    # (x, z, −y). The same pixel's direction in cumulo at rotate=90:
+    rng = np.random.default_rng(5)
+    u, v = rng.random(40), rng.uniform(0.05, 0.95, 40)
+    ours = env.direction(u, v, rotate=90.0)
+    bx, by, bz = ours[:, 0], -ours[:, 2], ours[:, 1]       # back to Blender's axes
+    ub = np.mod(0.5 - np.arctan2(by, bx) / (2 * math.pi), 1.0)
+    np.testing.assert_allclose(ub, u, atol=1e-9)
+    np.testing.assert_allclose(np.arccos(bz) / math.pi, v, atol=1e-9)  # polar angle from Blender's +Z
+
+
+def test_median_cut_keeps_the_irradiance_and_cuts_equal_powers():
+    rgb = env.procedural_sky((0.1, 0.2, 0.5), (0.5, 0.6, 0.7), (0.05, 0.04, 0.03), width=128)
+    h, w = rgb.shape[:2]
+    E = (rgb * env.pixel_solid_angles(h, w)[:, None, None]).sum(axis=(0, 1))
+    regions = env.median_cut(rgb, 16)
+    assert len(regions) == 16
+    np.testing.assert_allclose(np.sum([r.irradiance for r in regions], axis=0), E, rtol=1e-9)
+    assert sum(r.solid_angle for r in regions) == pytest.approx(4 * math.pi, rel=1e-9)
+    lum = np.array([r.irradiance for r in regions]) @ [0.2126, 0.7152, 0.0722]
+    assert lum.max() / lum.min() < 2.5          # nearly equal powers (pixel-sized cuts)
+    # Each light travels away from its region: from the sky, downward.
+    assert sum(r.direction[1] < 0 for r in regions) >= 12
+    # A uniform white sphere: 4π of irradiance, L = 1.
+    white = np.ones((32, 64, 3))
+    assert sum(r.irradiance[0] for r in env.median_cut(white, 8)) == pytest.approx(4 * math.pi, rel=1e-9)
+    assert env.median_cut(np.zeros((16, 32, 3)), 8) == []   # a black map gives no light
+
+
+def test_a_map_of_one_bright_spot_renders_as_the_distant_light_from_it(blob, tmp_path):
+    h, w = 64, 128
+    rgb = np.zeros((h, w, 3))
+    iy, ix = 20, 45
+    rgb[iy, ix] = (900.0, 600.0, 300.0)   # a small sun: E ≈ (1.6, 1.1, 0.5)
+    path = write_map(tmp_path / "spot.exr", rgb)
+    toward = env.direction((ix + 0.5) / w, (iy + 0.5) / h)
+    E = rgb[iy, ix] * env.pixel_solid_angles(h, w)[iy]
+    for mode in ("none", "full"):
+        extra = dict(multiple_scattering=mode, ms_photons=40000, ms_voxel=2, K=6.0)
+        a = render(blob, [sky(map=path, samples=4)], **extra)
+        b = render(blob, [rn.Light("sky", direction=tuple(-toward), color=tuple(E / (4 * math.pi)), angle=0.0,
+                                   resolution=(48, 48, 48))], **extra)
+        A, B = a.array[..., :3].astype(np.float64), b.array[..., :3].astype(np.float64)
+        assert B.mean() > 1e-4
+        # The spot is one region of its own (4 asked, 1 with power); its
+        # disc is one pixel's solid angle: the same light.
+        assert abs(A.mean() / B.mean() - 1) < 0.01, mode
+        assert np.abs(A - B).mean() / B.mean() < 0.02, mode
+
+
+def test_a_thin_cloud_under_a_uniform_sky_has_the_analytic_radiance(blob, tmp_path):
+    # Radiance L all round, optically thin: every point sees L from every
+    # direction unshadowed, so the pixel is L (1 − e^(−τ)) for any phase.
+    L = 0.8
+    path = write_map(tmp_path / "white.exr", np.full((64, 128, 3), L))
+    # τ ≤ 0.01 through the ball: its own shadow takes < 0.5 %. (Isotropic:
+    # a forward-peaked phase against a few wide regions is the method's
+    # weak case, measured in BENCHMARKS.md, not asserted here.)
+    r = render(blob, [sky(map=path, samples=16)], K=0.004, cutoff=0.0, phase="isotropic")
+    a = r.array.astype(np.float64)
+    alpha = a[..., 3]
+    covered = alpha > 1e-4
+    expect = L * alpha[covered]
+    np.testing.assert_allclose(a[..., 0][covered], expect, rtol=0.01)
+    assert a[..., 0][covered].sum() == pytest.approx(expect.sum(), rel=0.006)
+
+
+def test_directions_are_one_layer_that_sums_to_the_beauty_flat_and_deep(blob):
+    lights = [sky(samples=6), rn.Light("sun", direction=(-0.4, -1.0, -0.3), resolution=(48, 48, 48))]
+    r = render(blob, lights, want_deep=True, K=5.0, deep_per_light=True, multiple_scattering="full",
+               ms_photons=30000, ms_voxel=2)
+    assert r.channels == ["R", "G", "B", "A", "sky.R", "sky.G", "sky.B", "sun.R", "sun.G", "sun.B", "Z"]
+    a = r.array.astype(np.float64)
+    np.testing.assert_allclose(a[..., 4:7] + a[..., 7:10], a[..., :3], rtol=1e-5, atol=1e-6)
+    assert a[..., 4:7].mean() > 0.05 * a[..., :3].mean()   # the sky lights it
+    assert list(r.deep.channels)[6:] == ["sky.R", "sky.G", "sky.B", "sun.R", "sun.G", "sun.B"]
+    # Compositing the deep samples front to back gives the flat passes.
+    d = r.deep
+    ch = list(d.channels)
+    S = np.asarray(d.samples, dtype=np.float64)
+    cnt, off = np.asarray(d.counts).ravel(), np.asarray(d.offsets).ravel()
+    names = ["R", "A", "sky.R", "sky.B", "sun.G"]
+    comp = np.zeros((cnt.size, len(names)))
+    for p in np.nonzero(cnt)[0]:
+        T = 1.0
+        for smp in S[off[p]:off[p] + cnt[p]]:
+            comp[p] += T * smp[[ch.index(c) for c in names]]
+            T *= 1.0 - smp[ch.index("A")]
+    flat = a.reshape(-1, a.shape[-1])
+    for i, c in enumerate(names):
+        np.testing.assert_allclose(comp[:, i], flat[:, r.channels.index(c)], atol=3e-5, err_msg=c)
+
+
+def test_threads_do_not_change_the_pixels_and_a_second_frame_reads_the_cache(blob, tmp_path, reset_threads):
+    settings = dict(K=5.0, multiple_scattering="full", ms_photons=30000, ms_voxel=2, dsm_cache=str(tmp_path))
+    cumulo.set_threads(1)
+    one = render(blob, [sky(samples=5)], **settings)
+    cumulo.set_threads(2)
+    two = render(blob, [sky(samples=5)], **settings)
+    np.testing.assert_array_equal(one.array, two.array)
+    cold = "\n".join(one.log)
+    assert "environment as 5 distant lights" in cold and "(0 read from cache)" in cold
+    assert "multiple-scattering source traced" in cold
+    warm = "\n".join(two.log)
+    assert "(5 read from cache)" in warm and "multiple-scattering source read from cache" in warm
+
+
+def test_the_environment_photons_are_one_trace_of_the_light_s_budget(blob):
+    """One source per environment light, traced with ms_photons in all; its
+    brightness is the sum of its directions' own sources."""
+    from cumulo.render import to_core
+    s = rn.RenderSettings(K=5.0, multiple_scattering="full", ms_photons=80000, ms_voxel=2)
+    vol = _core.make_volume(blob)
+    subs, _ = env.expand(sky(samples=3), s.working_space)
+    rs = to_core(s)
+    opts = _core.DsmOptions()
+    lights = [_core.RenderLight(to_core(L, K=s.K), _core.build_dsm(vol, to_core(L, K=s.K), opts), None)
+              for L in subs]
+    group = _core.build_ms_source(vol, lights, rs)
+    assert group.photons == 80000
+    radiance = np.array(group.radiance)
+    np.testing.assert_allclose(radiance, np.sum([L.color for L in subs], axis=0), rtol=1e-6)
+    # M_group · Σ(I C) against Σ_k M_k · (I C)_k, each direction traced alone.
+    total = np.asarray(group.values(), dtype=np.float64) * radiance
+    alone = sum(np.asarray(_core.build_ms_source(vol, l, rs).values(), dtype=np.float64) * np.array(L.color)
+                for l, L in zip(lights, subs))
+    assert total.sum() == pytest.approx(alone.sum(), rel=0.03)
+    assert np.abs(total - alone).sum() / alone.sum() < 0.25   # cell by cell, 80k photons either way
+
+
+@pytest.mark.parametrize("field,value,expect", [
+    ("samples", 0, "samples must be a whole number in 1..64"),
+    ("samples", 80, "samples must be a whole number in 1..64"),
+    ("intensity", -1.0, "intensity must be finite and >= 0"),
+    ("zenith", (0.1, -0.2, 0.3), "zenith must be three numbers >= 0"),
+    ("map", "/no/such/sky.exr", "map '/no/such/sky.exr': no such file"),
+])
+def test_bad_environment_fields_name_the_light_and_the_field(blob, field, value, expect):
+    with pytest.raises((_core.InputError, _core.IoError), match="light 'sky'") as e:
+        render(blob, [sky(**{field: value})])
+    assert expect in str(e.value)
+
+
+def test_a_map_that_is_not_lat_long_is_refused(blob, tmp_path):
+    path = write_map(tmp_path / "square.exr", np.ones((32, 32, 3)))
+    with pytest.raises(_core.InputError, match=r"light 'sky': map .*square.exr': 32x32 is not a lat-long map"):
+        render(blob, [sky(map=path)])
+
+
+def test_a_direction_name_taken_by_another_light_is_refused(blob):
+    with pytest.raises(_core.InputError, match="another light named 'sky_e01'"):
+        render(blob, [sky(samples=4), rn.Light("sky_e01")])
+
+
+def test_xml_and_set_give_the_environment_light(tmp_path, cli, blob):
+    io.write_vdb(str(tmp_path / "ball.vdb"), {"density": blob})
+    write_map(tmp_path / "sky.exr", env.procedural_sky((0.1, 0.2, 0.5), (0.5, 0.6, 0.7), (0, 0, 0), width=64))
+    xml = tmp_path / "env.xml"
+    xml.write_text("""<render>
+  <volume file="ball.vdb"/>
+  <settings K="5" multiple_scattering="none" phase="isotropic"/>
+  <camera position="0 0.4 9" aim="0 0 0" fov="30" width="32" height="24"/>
+  <light name="sky" type="environment" map="sky.exr" samples="8" rotate="30" resolution="32 32 32"/>
+  <output exr="out.exr" png="out.png"/>
+</render>""")
+    scene = rn.load_scene(xml)
+    L = scene.lights[0]
+    assert (L.type, L.samples, L.rotate, L.map) == ("environment", 8, 30.0, str(tmp_path / "sky.exr"))
+    p = cli("render", str(xml), "--set", "light.sky.samples=4")
+    assert p.returncode == 0, p.stderr
+    assert "environment as 4 distant lights" in p.stderr + p.stdout
+    assert (tmp_path / "out.exr").exists() and (tmp_path / "out.png").exists()
+    bad = tmp_path / "bad.xml"
+    bad.write_text(xml.read_text().replace('samples="8"', 'samples="0"').replace("out.", "bad."))
+    p = cli("render", str(bad))
+    assert p.returncode == 2
+    assert "samples" in error_line(p)
+    assert not (tmp_path / "bad.exr").exists()
