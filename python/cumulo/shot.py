@@ -202,6 +202,8 @@ class Shot:
         for L in s.lights:
             if L.gobo:
                 L.gobo = _abs(self.base, L.gobo)
+            if L.map:
+                L.map = _abs(self.base, L.map)
         if self.dsm_cache and not s.settings.dsm_cache:
             s.settings.dsm_cache = self.dsm_cache
         elif s.settings.dsm_cache:
@@ -325,8 +327,8 @@ class ShotReport:
 # ---- rendering a shot ------------------------------------------------------------------
 
 def _precheck(frame: int, scene: rn.Scene) -> None:
-    """What can be refused before any frame is rendered: the volume file and
-    the gobo frames."""
+    """What can be refused before any frame is rendered: the volume file, the
+    gobo frames and the environment maps' frames."""
     if isinstance(scene.volume, str) and not os.path.isfile(scene.volume):
         raise IoError(f"frame {frame}: {scene.volume}: no such file")
     for L in scene.lights:
@@ -334,6 +336,10 @@ def _precheck(frame: int, scene: rn.Scene) -> None:
             path = rn.frame_path(L.gobo, scene.settings.frame)
             if not os.path.isfile(path):
                 raise IoError(f"frame {frame}: light '{L.name}' gobo: {path}: no such file")
+        if L.map:
+            path = rn.frame_path(L.map, scene.settings.frame)
+            if not os.path.isfile(path):
+                raise IoError(f"frame {frame}: light '{L.name}' map: {path}: no such file")
 
 
 def render_shot(shot: Shot, frames: FrameSpec = None, workers: int = 1, scheduler: Optional[str] = None,

@@ -318,6 +318,29 @@ def test_gobo_sequence_takes_the_frame_and_a_missing_frame_is_refused_first(blob
         assert np.array_equal(read(out / f"p.{f:04d}.exr").array, a)
 
 
+def test_an_environment_map_sequence_takes_the_frame_and_its_dsms_are_reused(blob_vdb, tmp_path):
+    from cumulo import _core
+    maps = tmp_path / "sky"
+    maps.mkdir()
+    for f in (1, 2):
+        rgb = np.full((16, 32, 3), 0.2 * f, np.float32)          # frame 2's sky twice as bright
+        o = _core.ExrOptions()
+        o.half = False
+        _core.write_exr(str(maps / f"sky.{f:04d}.exr"), _core.Image(rgb, ["R", "G", "B"]), o)
+    scene = make_scene(blob_vdb, lights=1)
+    scene.lights = [rn.Light("sky", type="environment", map="sky/sky.####.exr", samples=4, resolution=(32, 32, 32))]
+    shot = sh.Shot(scene, frames="1-3", exr=tmp_path / "out" / "e.####.exr", base=str(tmp_path))
+    with pytest.raises(cumulo.IoError, match=r"frame 3: light 'sky' map: .*sky.0003.exr: no such file"):
+        sh.render_shot(shot)
+    rep = sh.render_shot(shot, frames="1-2")
+    assert rep.rendered == [1, 2]
+    a1, a2 = read(tmp_path / "out" / "e.0001.exr").array, read(tmp_path / "out" / "e.0002.exr").array
+    lit = a1[..., 0] > 1e-3
+    np.testing.assert_allclose(a2[..., 0][lit], 2 * a1[..., 0][lit], rtol=2e-3)   # its own map per frame
+    # A uniform map's regions do not move with its brightness: frame 2 reads frame 1's maps.
+    assert "(4 read from cache)" in "\n".join(rep.results[2].log)
+
+
 def test_in_memory_grid_volume_renders_locally_but_not_in_workers(tmp_path):
     g = io.dense_to_grid(blob(), voxel_size=0.1, origin=(-12, -12, -12))
     scene = make_scene("unused", lights=1)
