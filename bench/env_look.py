@@ -6,8 +6,9 @@ docs/gallery/env_vs_mitsuba.png).
 1. The demo cloud (out/demo.vdb, `make demo`) at the defaults (full multiple
    scattering, dual phase) under the demo's key light alone, under
    cumulo's procedural sky alone (``Light(type="environment")``, 16
-   samples), and under both: 640x360 each, written through cumulo's PNG
-   preview (sRGB).
+   samples), under both, and under both over a sandy ground (albedo 0.5 /
+   0.45 / 0.35, half a unit below the base): 640x360 each, written through
+   cumulo's PNG preview (sRGB).
 2. cumulo against Mitsuba 3's ``envmap`` on the validation set's sun-and-sky
    map (bench/env_validation.py: the demo cloud, dual phase, full multiple
    scattering, its cached reference at 80x45, 256 spp): the same tone curve
@@ -34,10 +35,12 @@ key = rn.Light("key", direction=(-0.5, -0.7, -0.4), color=(1.0, 0.95, 0.82), int
 sky = rn.Light("sky", type="environment", samples=16)
 cam = rn.Camera(position=(0, 3.5, 24), aim=(0, 2.2, 0), fov=40, width=640, height=360)
 tiles = []
-for name, lights in (("key", [key]), ("sky", [sky]), ("key_sky", [key, sky])):
+GROUND = dict(ground=True, ground_height=-2.5, ground_albedo=(0.5, 0.45, 0.35))
+for name, lights, extra in (("key", [key], {}), ("sky", [sky], {}), ("key_sky", [key, sky], {}),
+                            ("key_sky_ground", [key, sky], GROUND)):
     scene = rn.Scene(volume=str(ROOT / "out" / "demo.vdb"), camera=cam, lights=lights,
                      settings=rn.RenderSettings(K=8.0, dsm_cache=str(ROOT / "out" / "dsm_cache"),
-                                                background=(0.0, 0.0, 0.0)))
+                                                background=(0.0, 0.0, 0.0), **extra))
     r = rn.render(scene, log=lambda m: print(m, file=sys.stderr))
     png = out / f"env_{name}.png"
     rn.write_outputs(r, png=str(png))

@@ -262,7 +262,8 @@ def mitsuba_phase(phase: Dict) -> Dict:
 
 def mitsuba_scene(mi, rho: np.ndarray, vs: float, res: Tuple[int, int], K: float, max_depth: int = 2,
                   g: float = 0.0, origin=None, camera=None, light=None, light_color=(1.0, 1.0, 1.0),
-                  phase: Optional[Dict] = None, albedo: float = 1.0, emitter: Optional[Dict] = None):
+                  phase: Optional[Dict] = None, albedo: float = 1.0, emitter: Optional[Dict] = None,
+                  extra: Optional[Dict] = None):
     """The same scene in Mitsuba: a null-BSDF cube holding a heterogeneous
     medium whose cell-centred grid covers cumulo's voxels exactly. g != 0:
     Henyey–Greenstein phase (g > 0 forward in both renderers). By default
@@ -271,7 +272,8 @@ def mitsuba_scene(mi, rho: np.ndarray, vs: float, res: Tuple[int, int], K: float
     light's travel direction and its colour × intensity. ``emitter``: a
     Mitsuba emitter in the light's place (an ``envmap``); emitters seen
     directly (the sky behind the cloud) are hidden, as cumulo's
-    premultiplied image has no background."""
+    premultiplied image has no background. ``extra``: more scene objects
+    (a ground plane)."""
     n = rho.shape
     w, h = res
     org = np.zeros(3) if origin is None else np.asarray(origin, dtype=np.float64)
@@ -310,6 +312,7 @@ def mitsuba_scene(mi, rho: np.ndarray, vs: float, res: Tuple[int, int], K: float
             "type": "directional", "direction": mi.ScalarVector3f(*ldir),
             "irradiance": {"type": "rgb", "value": [float(c) for c in light_color]}},
         "cloud": {"type": "cube", "to_world": cube_to_world, "bsdf": {"type": "null"}, "interior": medium},
+        **(extra or {}),
     })
 
 

@@ -149,6 +149,13 @@ class RenderSettings:
     ms_photons: int = 1 << 20         # full: photons per light
     ms_voxel: int = 4                 # full: the source grid's cell, density voxels
     ms_max_bounces: int = 4096        # full: the most scatterings a photon's walk takes
+    # Ground bounce (full multiple scattering): a diffuse plane at y =
+    # ground_height below the cloud's base, lit by the distant lights (sun,
+    # sky) with the cloud's shadow on it, its light traced with the photons.
+    ground: bool = False
+    ground_height: float = 0.0
+    ground_albedo: Vec3 = (0.2, 0.2, 0.2)  # grass ~0.2, sea ~0.06, snow ~0.8
+    ground_radius: float = 0.0        # the disc around the cloud; 0: automatic
     seed: int = 1
     jitter: bool = True
     dsm_step: float = 1.0             # DSM accumulation step, density voxels
@@ -461,6 +468,14 @@ def render(scene: Scene, progress: Optional[Callable[[int, int], None]] = None,
                 raise type(e)(f"light '{L.name}' gobo: {e}") from None
         descs.append(desc)
         gobos.append(gobo)
+    if s.ground:
+        base = vol.bounds[0][1]
+        if not s.ground_height <= base:
+            raise InputError(f"render setting ground_height ({s.ground_height:g}) must be at or below the cloud's "
+                             f"base (y = {base:.4g})")
+        if not any(_core.uses_full(d, rs) for d in descs):
+            raise InputError('render setting ground: the ground\'s light is traced with the photons of '
+                             'multiple_scattering="full", which no light uses')
     if (want_deep or scene.deep) and any(_core.uses_octaves(d, rs) for d in descs):
         raise InputError('deep output with multiple_scattering="octaves" is not supported yet (its octaves see '
                          'through the cloud\'s alpha): render the deep image with multiple_scattering="none"')
@@ -682,6 +697,8 @@ SETTINGS_ATTRS = {"step": _F(0, min_exclusive=True), "step_world": _F(0), "K": _
                   "multiple_scattering": xmlset.choice_attr("none", "octaves", "full"),
                   "octaves": xmlset.int_attr(1, 8), "ms_photons": xmlset.int_attr(1000, 10**10),
                   "ms_voxel": xmlset.int_attr(1, 32), "ms_max_bounces": xmlset.int_attr(1, 1 << 24),
+                  "ground": xmlset.bool_attr(), "ground_height": _F(), "ground_albedo": _V(),
+                  "ground_radius": _F(0),
                   "octave_extinction": _F(0, 1, min_exclusive=True), "octave_scattering": _F(0, 1, min_exclusive=True),
                   "octave_eccentricity": _F(0, 1),
                   "seed": xmlset.int_attr(0, 2**32 - 1), "jitter": xmlset.bool_attr(),

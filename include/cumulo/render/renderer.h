@@ -49,6 +49,15 @@ struct RenderSettings {
     double ms_photons = 1 << 20;
     int ms_voxel = 4;
     int ms_max_bounces = 4096;
+    /// Ground bounce (full multiple scattering): a diffuse plane at world
+    /// y = ground_height below the cloud, of albedo ground_albedo, a disc
+    /// of ground_radius around the cloud (0: automatic), lit by the
+    /// distant lights (sun, sky) with the cloud's shadow on it; the light
+    /// it sends back up is traced with the photons (multiple_scattering.h).
+    bool ground = false;
+    double ground_height = 0.0;
+    double ground_albedo[3] = {0.2, 0.2, 0.2};
+    double ground_radius = 0.0;
     std::uint32_t seed = 1;
     bool jitter = true;
     int tile = 16;

@@ -444,6 +444,14 @@ std::uint64_t ms_key(const Volume& volume, const RenderLight& light, const Rende
     h.add(S.ms_voxel);
     h.add(S.ms_max_bounces);
     h.add(S.seed);
+    if (S.ground) {
+        // (Added only when on: keys without a ground are the same as before.)
+        const char g[] = "ground";
+        h.bytes(g, sizeof(g));
+        h.add(S.ground_height);
+        for (int c = 0; c < 3; ++c) h.add(S.ground_albedo[c]);
+        h.add(S.ground_radius);
+    }
     return h.h;
 }
 
@@ -518,7 +526,30 @@ struct Emitter {
     double one_minus_cos = 2.0, q = 1.0 / (4.0 * M_PI);
     std::uint64_t begin = 0, count = 0;  ///< its photons' indices
     Vec3 tint{1, 1, 1};                  ///< its photons' weight per channel
+    size_t light = 0;                    ///< which light it emits for
+    /// A distant light's rays onto the ground around the cloud (those that
+    /// miss the grid's box: the box's own rays are the light's main
+    /// emitter's): they bounce off the ground into the cloud.
+    bool ground_part = false;
 };
+
+/// The ground disc's emitter of distant light @a e: its rays over the
+/// disc's projection on the light's plane.
+Emitter ground_emitter(const Emitter& e, Vec3 centre, float radius, float start)
+{
+    Emitter g = e;
+    g.ground_part = true;
+    g.P = centre - e.dir * start;  // the rays' origins: before everything
+    const float cu = dot(centre - g.P, e.e1), cv = dot(centre - g.P, e.e2);
+    const float hu = radius * sqrt_f(e.e1.x * e.e1.x + e.e1.z * e.e1.z);
+    const float hv = radius * sqrt_f(e.e2.x * e.e2.x + e.e2.z * e.e2.z);
+    g.u0 = cu - hu;
+    g.u1 = cu + hu;
+    g.v0 = cv - hv;
+    g.v1 = cv + hv;
+    g.gref = double(g.u1 - g.u0) * double(g.v1 - g.v0);
+    return g;
+}
 
 /// A distant light's photons start on a plane before the cloud's world box,
 /// over the box's projection; a local light's leave its position into the
@@ -592,6 +623,9 @@ MsSource trace_source(const Volume& volume, const std::vector<RenderLight>& ligh
         phase_key = h.h;
     }
     const light::LightDesc& D = lights[0].desc;
+    if (S.ground && !(S.ground_height <= volume.lo[1]))
+        throw InputError("render setting ground_height (" + std::to_string(S.ground_height) +
+                         ") must be at or below the cloud's base (y = " + std::to_string(volume.lo[1]) + ")");
     MsSource ms;
     ms.cell = S.ms_voxel;
     grid_geometry(volume, ms.cell, ms.o, ms.n);
@@ -644,41 +678,66 @@ MsSource trace_source(const Volume& volume, const std::vector<RenderLight>& ligh
     // The kernels' views of the lights (gobo, cone and decay) and medium.
     std::vector<std::vector<float>> tables;
     tables.reserve(lights.size() * (kMaxOctaves + 2));
+    // The ground: a disc around the cloud's box (auto: its half diagonal
+    // across plus 8 times its height above the ground, where a Lambertian
+    // plane's light on the base is ~99 % of an infinite plane's).
+    const Vec3 wlo = v3(volume.lo), whi = v3(volume.hi);
+    const float gy = float(S.ground_height);
+    const Vec3 gc{0.5f * (wlo.x + whi.x), gy, 0.5f * (wlo.z + whi.z)};
+    const float gr = S.ground_radius > 0.0
+        ? float(S.ground_radius)
+        : 0.5f * sqrt_f((whi.x - wlo.x) * (whi.x - wlo.x) + (whi.z - wlo.z) * (whi.z - wlo.z)) +
+            8.f * max_of(wlo.y - gy, float(cell * volume.voxel_size));
     std::vector<Emitter> emitters;
-    for (const RenderLight& l : lights) emitters.push_back(emitter(volume, l, S, tables));
+    for (size_t k = 0; k < lights.size(); ++k) {
+        emitters.push_back(emitter(volume, lights[k], S, tables));
+        emitters.back().light = k;
+        if (S.ground && emitters.back().distant)
+            emitters.push_back(
+                ground_emitter(emitters.back(), gc, gr, length((wlo + whi) * 0.5f - gc) + length(whi - wlo) + 1.f));
+    }
     const std::uint64_t N = std::uint64_t(S.ms_photons);
-    // One light: its photons carry weight 1 and the norm holds its area.
-    // A group: each light gets photons in proportion to its share, gref ×
-    // luminance (a light of none gets none), each carrying its light's
-    // colour relative to the group's sum, so M is per unit of that sum.
+    // One light, one emitter: its photons carry weight 1 and the norm holds
+    // its area. Otherwise each emitter gets photons in proportion to its
+    // share, gref × its light's luminance (a ground part's × half the
+    // ground's albedo: fewer of its photons reach the cloud; any share is
+    // unbiased), each carrying its light's colour relative to the group's
+    // sum (a group's source is per unit of that sum).
     double gnorm = emitters[0].gref;
     emitters[0].count = N;
-    if (group) {
-        std::vector<double> share(lights.size());
+    if (emitters.size() > 1) {
+        const double albedo_lum = luminance(S.ground_albedo);
+        double own[3];  // the radiance the source is per unit of
+        for (int c = 0; c < 3; ++c)
+            own[c] = group ? ms.radiance[c] : lights[0].desc.intensity * lights[0].desc.color[c];
+        std::vector<double> share(emitters.size());
         double total = 0.0;
-        for (size_t k = 0; k < lights.size(); ++k) {
+        for (size_t k = 0; k < emitters.size(); ++k) {
+            const RenderLight& l = lights[emitters[k].light];
             double r[3];
-            for (int c = 0; c < 3; ++c) r[c] = lights[k].desc.intensity * lights[k].desc.color[c];
-            share[k] = emitters[k].gref * std::max(0.0, luminance(r));
+            for (int c = 0; c < 3; ++c) r[c] = l.desc.intensity * l.desc.color[c];
+            share[k] =
+                emitters[k].gref * std::max(0.0, luminance(r)) * (emitters[k].ground_part ? 0.5 * albedo_lum : 1.0);
             total += share[k];
         }
-        const double lref = luminance(ms.radiance);
-        gnorm = lref > 0.0 ? total / lref : 1.0;
+        const double lref = luminance(own);
+        gnorm = lref > 0.0 && total > 0.0 ? total / lref : 1.0;
         std::uint64_t begin = 0;
         double acc = 0.0;
-        for (size_t k = 0; k < lights.size(); ++k) {
+        for (size_t k = 0; k < emitters.size(); ++k) {
             // Cumulative rounding: the counts sum to N exactly.
             acc += total > 0.0 ? share[k] / total : 0.0;
-            const std::uint64_t end = k + 1 == lights.size() ? N : std::min(N, std::uint64_t(std::llround(acc * N)));
+            const std::uint64_t end = k + 1 == emitters.size() ? N : std::min(N, std::uint64_t(std::llround(acc * N)));
             Emitter& e = emitters[k];
             e.begin = begin;
-            e.count = end > begin ? end - begin : 0;
+            e.count = total > 0.0 && end > begin ? end - begin : 0;
             begin = std::max(begin, end);
+            const RenderLight& l = lights[e.light];
             for (int c = 0; c < 3; ++c) {
-                const double r = lights[k].desc.intensity * lights[k].desc.color[c];
-                const double w = e.count && ms.radiance[c] > 0.0
-                    ? (r / ms.radiance[c]) * e.gref * double(N) / (double(e.count) * gnorm)
-                    : 0.0;
+                const double r = l.desc.intensity * l.desc.color[c];
+                // One light: its own colour is the unit (1, whatever it is).
+                const double ratio = !group ? 1.0 : (own[c] > 0.0 ? r / own[c] : 0.0);
+                const double w = e.count ? ratio * e.gref * double(N) / (double(e.count) * gnorm) : 0.0;
                 (&e.tint.x)[c] = float(w);
             }
         }
@@ -700,6 +759,15 @@ MsSource trace_source(const Volume& volume, const std::vector<RenderLight>& ligh
     W.phase.cdf = cdf.empty() ? nullptr : cdf.data();
     const BrickView& rho = volume.view();
     const Affine w2i = volume.world_to_index, i2w = index_to_world(volume);
+    if (S.ground) {
+        W.ground = true;
+        W.ground_y = gy;
+        W.ground_cx = gc.x;
+        W.ground_cz = gc.z;
+        W.ground_r2 = gr * gr;
+        for (int c = 0; c < 3; ++c) W.ground_albedo[c] = float(S.ground_albedo[c]);
+        W.index_to_world = i2w;
+    }
     // The grid's index box, what a photon is clipped to before its walk.
     float glo[3], ghi[3];
     for (int a = 0; a < 3; ++a) {
@@ -745,6 +813,36 @@ MsSource trace_source(const Volume& volume, const std::vector<RenderLight>& ligh
                     const std::uint64_t i = E.begin + j;  // the photon's stream
                     Pcg32 rng(seed, i);
                     Vec3 X, w;
+                    if (E.ground_part) {
+                        // Onto the ground around the cloud: a ray that misses
+                        // the grid's box lands on the disc and bounces up.
+                        const double fu = std::fmod(s1 + a1 * double(j), 1.0), fv = std::fmod(s2 + a2 * double(j), 1.0);
+                        X = E.P + E.e1 * (E.u0 + float(fu) * (E.u1 - E.u0)) + E.e2 * (E.v0 + float(fv) * (E.v1 - E.v0));
+                        Vec3 pi = w2i.point(X);
+                        const Vec3 di = w2i.vector(E.dir);
+                        const float ov[3] = {pi.x, pi.y, pi.z}, dv[3] = {di.x, di.y, di.z};
+                        float t0 = 0.f, t1 = 3.4e38f;
+                        if (clip_box(ov, dv, glo, ghi, t0, t1)) continue;  // the main emitter's ray
+                        Vec3 landing;
+                        if (!ground_hit(W, X, E.dir, landing)) continue;
+                        Vec3 wi;
+                        const Vec3 fi =
+                            E.L.shadow == light::ShadowGrid::Frustum ? E.L.frustum_lookup.to_index(landing) : Vec3{};
+                        const float f = light_factor(E.L, landing, fi, wi);
+                        if (!(f > 0.f)) continue;
+                        const Vec3 up = cosine_up(rng);
+                        pi = w2i.point(landing);
+                        if (!enter_grid(G, pi, w2i.vector(up))) continue;
+                        const Vec3 tint{E.tint.x * f * W.ground_albedo[0], E.tint.y * f * W.ground_albedo[1],
+                                        E.tint.z * f * W.ground_albedo[2]};
+                        auto unused = [](Vec3) { return 0.f; };  // lit from the start: no first collision
+                        const int b = walk_photon(rho, w2i, G, W, pi, up, rng, unused, tally, tint, true);
+                        if (b > 0) {
+                            ++hit;
+                            col += std::uint64_t(b);
+                        }
+                        continue;
+                    }
                     if (E.distant) {
                         const double fu = std::fmod(s1 + a1 * double(j), 1.0), fv = std::fmod(s2 + a2 * double(j), 1.0);
                         X = C - E.dir * (2.f * R + 1.f) + E.e1 * (E.u0 + float(fu) * (E.u1 - E.u0)) +

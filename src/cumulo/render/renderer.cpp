@@ -152,6 +152,14 @@ void validate_settings(const RenderSettings& S)
     if (S.ms_voxel < 1 || S.ms_voxel > 32) throw InputError("render setting ms_voxel must be 1..32 (density voxels)");
     if (S.ms_max_bounces < 1 || S.ms_max_bounces > (1 << 24))
         throw InputError("render setting ms_max_bounces must be 1..16777216");
+    if (S.ground) {
+        if (!std::isfinite(S.ground_height)) throw InputError("render setting ground_height must be finite");
+        for (int c = 0; c < 3; ++c)
+            if (!(S.ground_albedo[c] >= 0.0 && S.ground_albedo[c] <= 1.0))
+                throw InputError("render setting ground_albedo must be in [0, 1]");
+        if (!(S.ground_radius >= 0.0) || !std::isfinite(S.ground_radius))
+            throw InputError("render setting ground_radius must be >= 0 (0: automatic)");
+    }
     if (S.octaves < 1 || S.octaves > kMaxOctaves) throw InputError("render setting octaves must be 1..8");
     if (!(S.octave_extinction > 0.0 && S.octave_extinction <= 1.0))
         throw InputError("render setting octave_extinction must be in (0, 1]");

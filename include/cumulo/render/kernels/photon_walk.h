@@ -127,7 +127,63 @@ struct WalkParams {
     /// nearest of bins by their dot products.
     const std::uint8_t* bin_map = nullptr;
     int bin_map_res = 0;
+    /// A diffuse (Lambertian) ground plane, world y = ground_y, of albedo
+    /// ground_albedo per channel, a disc of ground_r2 (squared radius)
+    /// around (ground_cx, ground_cz): a photon leaving the grid downward
+    /// that lands on it bounces back up (a cosine-weighted direction) and
+    /// is walked on, tallied from there on (ground light is not the
+    /// march's single scattering). Off when !ground.
+    bool ground = false;
+    float ground_y = 0.f, ground_cx = 0.f, ground_cz = 0.f, ground_r2 = 0.f;
+    float ground_albedo[3] = {0.f, 0.f, 0.f};
+    Affine index_to_world;  ///< the density's (for the ground's hits)
 };
+
+/// A cosine-weighted direction about world +y (the ground's normal):
+/// Malley's method, a point of the unit disc (by rejection) lifted onto the
+/// hemisphere.
+CUMULO_HOSTDEV inline Vec3 cosine_up(Pcg32& rng)
+{
+    float a, b, r2;
+    do {
+        a = 2.f * rng.uniform() - 1.f;
+        b = 2.f * rng.uniform() - 1.f;
+        r2 = a * a + b * b;
+    } while (r2 >= 1.f);
+    return Vec3{a, sqrt_f(1.f - r2), b};
+}
+
+/// Where a photon at world X going along w (w.y < 0) lands on the ground
+/// disc: the hit in @a hit, false when it misses the disc.
+CUMULO_HOSTDEV inline bool ground_hit(const WalkParams& W, Vec3 X, Vec3 w, Vec3& hit)
+{
+    // (X may be below the plane already: it crossed it in the grid's empty
+    // bottom cells; the line's crossing is where it landed.)
+    if (!W.ground || !(w.y < 0.f)) return false;
+    hit = X + w * ((W.ground_y - X.y) / w.y);
+    hit.y = W.ground_y;
+    const float dx = hit.x - W.ground_cx, dz = hit.z - W.ground_cz;
+    return dx * dx + dz * dz <= W.ground_r2;
+}
+
+/// Into the grid's index box from index point p along index direction di:
+/// p moved just inside its first cell; false when the ray misses the box.
+CUMULO_HOSTDEV inline bool enter_grid(const PhotonGrid& G, Vec3& p, Vec3 di)
+{
+    float lo[3], hi[3];
+    for (int a = 0; a < 3; ++a) {
+        lo[a] = float(G.o[a]);
+        hi[a] = float(G.o[a] + G.n[a] * G.cell);
+    }
+    const float ov[3] = {p.x, p.y, p.z}, dv[3] = {di.x, di.y, di.z};
+    float t0 = 0.f, t1 = 3.4e38f;
+    if (!clip_box(ov, dv, lo, hi, t0, t1)) return false;
+    p = p + di * t0;
+    p.x = min_of(max_of(p.x, lo[0] + 1e-3f), hi[0] - 1e-3f);
+    p.y = min_of(max_of(p.y, lo[1] + 1e-3f), hi[1] - 1e-3f);
+    p.z = min_of(max_of(p.z, lo[2] + 1e-3f), hi[2] - 1e-3f);
+    return true;
+}
 
 /// The texel of direction w in a cube map of res² per face: faces +x, −x,
 /// +y, −y, +z, −z (the major axis), then rows v, columns u.
@@ -184,16 +240,26 @@ CUMULO_HOSTDEV inline int direction_bin(const WalkParams& W, Vec3 w)
 /// @a tally(cell, c, v, bin) adds v[3] to a cell (its linear index and its
 /// coordinates c[3]), for light travelling in direction bin @a bin.
 /// @a tint scales the weight per channel (a photon of a group of lights
-/// carries its light's colour). Returns the real collisions.
+/// carries its light's colour). @a lit: the photon is already light the
+/// march does not see (off the ground): weighted @a tint and tallied from
+/// its first flight. A photon leaving the grid downward onto W's ground
+/// bounces off it (first() gives its weight there when it had not
+/// collided yet). Returns the real collisions.
 template <class First, class Tally>
 CUMULO_HOSTDEV int walk_photon(const BrickView& rho, const Affine& world_to_index, const PhotonGrid& G,
                                const WalkParams& W, Vec3 p, Vec3 w, Pcg32& rng, First&& first, Tally&& tally,
-                               Vec3 tint = Vec3{1.f, 1.f, 1.f})
+                               Vec3 tint = Vec3{1.f, 1.f, 1.f}, bool lit = false)
 {
     float wt[3] = {0.f, 0.f, 0.f};
     float w0 = 0.f;
-    bool scattered = false;
-    int bounces = 0;
+    bool scattered = lit;
+    if (lit) {
+        wt[0] = tint.x;
+        wt[1] = tint.y;
+        wt[2] = tint.z;
+        w0 = max_of(tint.x, max_of(tint.y, tint.z));
+    }
+    int bounces = 0, grounded = 0;
     const float Kds = W.K * W.density_scale;
     const float inv_cell = 1.f / float(G.cell);
     for (;;) {
@@ -222,11 +288,37 @@ CUMULO_HOSTDEV int walk_photon(const BrickView& rho, const Affine& world_to_inde
         const int bin = scattered ? direction_bin(W, w) : 0;
         float t = 0.f;
         float tau = -log_f(1.f - rng.uniform());
-        bool collided = false;
+        bool collided = false, regrid = false;
         while (!collided) {
             if ((unsigned(c[0]) >= unsigned(G.n[0])) | (unsigned(c[1]) >= unsigned(G.n[1])) |
-                (unsigned(c[2]) >= unsigned(G.n[2])))
-                return bounces;  // left the grid: it holds all the density
+                (unsigned(c[2]) >= unsigned(G.n[2]))) {
+                // Left the grid (it holds all the density): onto the
+                // ground, or gone.
+                Vec3 hit;
+                if (!ground_hit(W, W.index_to_world.point(p + di * t), w, hit) || ++grounded > W.max_bounces)
+                    return bounces;
+                if (!scattered) {
+                    const float f = first(world_to_index.point(hit));
+                    if (!(f > 0.f)) return bounces;
+                    wt[0] = f * tint.x;
+                    wt[1] = f * tint.y;
+                    wt[2] = f * tint.z;
+                    w0 = f * max_of(tint.x, max_of(tint.y, tint.z));
+                    scattered = true;
+                }
+                for (int ch = 0; ch < 3; ++ch) wt[ch] *= W.ground_albedo[ch];
+                const float m = max_of(wt[0], max_of(wt[1], wt[2]));
+                if (m < 0.1f * w0) {
+                    const float q = m / (0.1f * w0);
+                    if (!(rng.uniform() < q)) return bounces;
+                    for (int ch = 0; ch < 3; ++ch) wt[ch] /= q;
+                }
+                w = cosine_up(rng);
+                p = world_to_index.point(hit);
+                if (!enter_grid(G, p, world_to_index.vector(w))) return bounces;
+                regrid = true;  // walk on from where it enters
+                break;
+            }
             const std::int64_t li = (std::int64_t(c[2]) * G.n[1] + c[1]) * G.n[0] + c[0];
             const int axis = tmax[0] < tmax[1] ? (tmax[0] < tmax[2] ? 0 : 2) : (tmax[1] < tmax[2] ? 1 : 2);
             const float tn = tmax[axis];
@@ -261,6 +353,7 @@ CUMULO_HOSTDEV int walk_photon(const BrickView& rho, const Affine& world_to_inde
                 tmax[axis] += tdelta[axis];
             }
         }
+        if (regrid) continue;
         p = p + di * t;
         ++bounces;
         if (!scattered) {
