@@ -19,11 +19,15 @@ places them from the physics:
    weighted by M (seeded, deterministic); a light at each group's weighted
    centre.
 4. **Intensities**: non-negative least squares so that the lights' single
-   scattering, I_i exp(−dsm_k τ_i(x)) (each light's own box DSM, no decay,
-   the thesis's settings), matches I_key M(x) over the whole cloud.
+   scattering, I_i exp(−dsm_k τ_i(x)) (each light's own box DSM, no decay),
+   matches I_key M(x) over the cloud, each point weighted by exp(−τ_min),
+   its least optical depth to the outside: what a camera sees of a cloud
+   is its outer layer. The lights' shadow K defaults to K/4: light that
+   stands for diffused light must reach the surface from inside (the
+   thesis's dsm_k 24 keeps it where it is: bench/auto_lights.py).
 
 The result is a points file the renderer already reads
-(``<lights_file file="auto.csv" dsm_k="24" box_voxel_size="0.3"/>``,
+(``<lights_file file="auto.csv" dsm_k="2" box_voxel_size="0.3"/>``, the dsm_k it was fitted for,
 cumulo.points): CSV ``x,y,z,r,g,b,intensity`` or an ASCII PLY with the same
 columns (Houdini reads both).
 """
@@ -32,7 +36,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-from typing import TYPE_CHECKING, List, Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, Optional, Sequence, Tuple
 
 from ._core import InputError
 
@@ -56,31 +60,41 @@ class AutoLights:
     box_voxel_size: float
 
 
-def kmeans(points: "np.ndarray", weights: "np.ndarray", k: int, seed: int = 1, iterations: int = 40):
-    """Weighted k-means (k-means++ start from a seeded generator): the
-    centres (k, 3) and each point's cluster."""
+def kmeans(points: "np.ndarray", weights: "np.ndarray", k: int, seed: int = 1, iterations: int = 40,
+           restarts: int = 4):
+    """Weighted k-means: the centres (k, 3) and each point's cluster, the
+    best (least weighted squared distance) of ``restarts`` k-means++ starts
+    drawn from one seeded generator (one start can put two centres in one
+    cluster)."""
     import numpy as np
     rng = np.random.default_rng(seed)
     w = weights / weights.sum()
-    centres = [points[rng.choice(len(points), p=w)]]
-    for _ in range(1, k):
-        d2 = np.min([((points - c) ** 2).sum(axis=1) for c in centres], axis=0)
-        p = w * d2
-        centres.append(points[rng.choice(len(points), p=p / p.sum())] if p.sum() > 0 else points[rng.integers(len(points))])
-    C = np.array(centres)
-    label = np.zeros(len(points), dtype=np.int64)
-    for _ in range(iterations):
+    best = None
+    for _ in range(restarts):
+        centres = [points[rng.choice(len(points), p=w)]]
+        for _ in range(1, k):
+            d2 = np.min([((points - c) ** 2).sum(axis=1) for c in centres], axis=0)
+            p = w * d2
+            centres.append(points[rng.choice(len(points), p=p / p.sum())] if p.sum() > 0
+                           else points[rng.integers(len(points))])
+        C = np.array(centres)
+        for _ in range(iterations):
+            d2 = ((points[:, None, :] - C[None, :, :]) ** 2).sum(axis=2)
+            label = np.argmin(d2, axis=1)
+            new = C.copy()
+            for j in range(k):
+                m = label == j
+                if weights[m].sum() > 0:
+                    new[j] = (points[m] * weights[m, None]).sum(axis=0) / weights[m].sum()
+            if np.allclose(new, C):
+                break
+            C = new
         d2 = ((points[:, None, :] - C[None, :, :]) ** 2).sum(axis=2)
         label = np.argmin(d2, axis=1)
-        new = C.copy()
-        for j in range(k):
-            m = label == j
-            if weights[m].sum() > 0:
-                new[j] = (points[m] * weights[m, None]).sum(axis=0) / weights[m].sum()
-        if np.allclose(new, C):
-            break
-        C = new
-    return C, label
+        inertia = float((w * d2[np.arange(len(points)), label]).sum())
+        if best is None or inertia < best[0]:
+            best = (inertia, C, label)
+    return best[1], best[2]
 
 
 def nnls(A: "np.ndarray", b: "np.ndarray", iterations: int = 100) -> "np.ndarray":
@@ -117,17 +131,22 @@ def _box_dsm(vol, direction, K: float, voxel: float, opts, position=None, kind="
 
 
 def auto_lights(volume: str, direction: Sequence[float], K: float = 8.0, count: int = 6, *,
-                intensity: float = 1.0, color: Sequence[float] = (1.0, 1.0, 1.0), depth: float = 2.0,
-                g: float = 0.8, shadow: float = 0.5, dsm_k: float = 24.0, box_voxel_size: float = 0.3,
+                intensity: float = 1.0, color: Sequence[float] = (1.0, 1.0, 1.0), depth: float = 1.0,
+                g: float = 0.8, shadow: float = 0.5, dsm_k: Optional[float] = None, box_voxel_size: float = 0.3,
                 photons: int = 1 << 19, grid: str = "density", seed: int = 1, max_points: int = 20000,
                 dsm_cache: Optional[str] = None, log=None) -> AutoLights:
     """``count`` interior lights for the cloud ``volume`` (a VDB path) lit
     by a key light travelling along ``direction`` (its intensity and
-    colour), at extinction ``K``. See the module's docstring."""
+    colour), at extinction ``K``. ``dsm_k``: the lights' shadow K (None:
+    K/4, measured best on the demo cloud, bench/auto_lights.py: a light
+    standing for diffused light reaches farther than the key's own
+    extinction lets it). See the module's docstring."""
     import numpy as np
     from . import _core, io
     from .render import Light, RenderSettings, to_core
     say = log or (lambda m: None)
+    if dsm_k is None:
+        dsm_k = 0.25 * K
     for name, v, ok in (("count", count, isinstance(count, int) and 1 <= count <= 32),
                         ("depth", depth, math.isfinite(depth) and depth >= 0),
                         ("K", K, math.isfinite(K) and K > 0), ("intensity", intensity, intensity >= 0),
@@ -184,7 +203,9 @@ def auto_lights(volume: str, direction: Sequence[float], K: float = 8.0, count: 
     kd = to_core(key, K=K)
     ms = _core.build_ms_source(vol, _core.RenderLight(kd, _core.build_dsm(vol, kd, opts), None), rs,
                                opts.dsm_cache)
+    # The key's scattered light, I C_key M (M is per unit of I C).
     Mrgb = np.array([ms.value_at(tuple(float(c) for c in p)) for p in pts], dtype=np.float64)
+    Mrgb *= intensity * np.asarray(color, dtype=np.float64)
     lum = Mrgb @ np.array([0.2126, 0.7152, 0.0722])
     w = np.maximum(lum[cand], 0.0)
     if not (w.sum() > 0):
@@ -196,9 +217,12 @@ def auto_lights(volume: str, direction: Sequence[float], K: float = 8.0, count: 
         tau_i = np.asarray(_box_dsm(vol, d, K, box_voxel_size, opts, position=c, kind="point").sample(pts32),
                            dtype=np.float64)
         A[:, i] = np.exp(-dsm_k * tau_i)
-    b = intensity * lum
-    I = nnls(A, b)
-    fit = float(np.abs(A @ I - b).sum() / max(b.sum(), 1e-30))
+    b = lum
+    # Weighted toward the surface, what a camera sees of a cloud: a point's
+    # rows count exp(−τ_min), its least optical depth to the outside.
+    wr = np.exp(-np.minimum(depth_tau, 50.0))
+    I = nnls(A * wr[:, None], b * wr)
+    fit = float((np.abs(A @ I - b) * wr).sum() / max((b * wr).sum(), 1e-30))
     # The lights' colour: the scattered light's, relative to its luminance.
     tot = Mrgb[cand].sum(axis=0)
     col = tuple(float(c) for c in tot / max(float(tot @ np.array([0.2126, 0.7152, 0.0722])), 1e-30))

@@ -93,3 +93,18 @@ def test_xml_gives_the_ground(tmp_path):
 </render>""")
     s = rn.load_scene(xml).settings
     assert (s.ground, s.ground_height, s.ground_albedo, s.ground_radius) == (True, -3.0, (0.3, 0.35, 0.2), 40.0)
+
+
+def test_cli_ground_above_the_base_is_one_line_exit_2_and_nothing_written(cli, blob, tmp_path):
+    from conftest import error_line
+    io.write_vdb(str(tmp_path / "ball.vdb"), {"density": blob})
+    xml = tmp_path / "g.xml"
+    xml.write_text("""<render>
+  <volume file="ball.vdb"/>
+  <settings K="4" ground="true" ground_height="0.5"/>
+  <camera width="16" height="12"/>
+  <light name="sun"/>
+  <output exr="out.exr" png="out.png"/>
+</render>""")
+    assert "ground_height (0.5) must be at or below the cloud's base" in error_line(cli("render", str(xml)))
+    assert not (tmp_path / "out.exr").exists() and not (tmp_path / "out.png").exists()

@@ -22,9 +22,11 @@ from . import shot as shot_cmd
 from . import color as color_cmd
 from . import farm as farm_cmd
 from . import usd as usd_cmd
+from . import lights as lights_cmd
 
 VERBS = {"info": info_cmd, "model": model_cmd, "render": render_cmd, "comp": comp_cmd, "deep": deep_cmd,
-         "shot": shot_cmd, "farm": farm_cmd, "usd": usd_cmd, "color": color_cmd, "demo": demo_cmd}
+         "shot": shot_cmd, "farm": farm_cmd, "usd": usd_cmd, "color": color_cmd, "demo": demo_cmd,
+         "lights": lights_cmd}
 
 
 def make_parser() -> argparse.ArgumentParser:
