@@ -239,29 +239,16 @@ def write_lights(lights: AutoLights, path: str) -> str:
     ext = os.path.splitext(path)[1].lower()
     if ext not in (".csv", ".ply"):
         raise InputError(f"{path}: write a .csv or a .ply points file")
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise InputError(f"{path}: output folder '{folder}' does not exist")
+    from .queues import write_text   # atomic: a temporary name, then renamed
     r, g, b = lights.color
     rows = [(float(p[0]), float(p[1]), float(p[2]), r, g, b, float(i))
             for p, i in zip(lights.positions, lights.intensities)]
-    tmp = f"{path}.tmp{os.getpid()}"
-    try:
-        with open(tmp, "w", newline="") as f:
-            if ext == ".csv":
-                f.write("x,y,z,r,g,b,intensity\n")
-                for row in rows:
-                    f.write(",".join(f"{v:.6g}" for v in row) + "\n")
-            else:
-                f.write("ply\nformat ascii 1.0\ncomment cumulo auto interior lights\n"
-                        f"element vertex {len(rows)}\n"
-                        + "".join(f"property float {n}\n" for n in ("x", "y", "z", "r", "g", "b", "intensity"))
-                        + "end_header\n")
-                for row in rows:
-                    f.write(" ".join(f"{v:.6g}" for v in row) + "\n")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
+    if ext == ".csv":
+        text = "x,y,z,r,g,b,intensity\n" + "".join(",".join(f"{v:.6g}" for v in row) + "\n" for row in rows)
+    else:
+        text = ("ply\nformat ascii 1.0\ncomment cumulo auto interior lights\n"
+                f"element vertex {len(rows)}\n"
+                + "".join(f"property float {n}\n" for n in ("x", "y", "z", "r", "g", "b", "intensity"))
+                + "end_header\n" + "".join(" ".join(f"{v:.6g}" for v in row) + "\n" for row in rows))
+    write_text(path, text)
     return path

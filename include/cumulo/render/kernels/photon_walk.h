@@ -260,6 +260,29 @@ CUMULO_HOSTDEV int walk_photon(const BrickView& rho, const Affine& world_to_inde
         w0 = max_of(tint.x, max_of(tint.y, tint.z));
     }
     int bounces = 0, grounded = 0;
+    // The weight from the first collision on: the light's factor there.
+    auto start = [&](float f) {
+        if (!(f > 0.f)) return false;
+        wt[0] = f * tint.x;
+        wt[1] = f * tint.y;
+        wt[2] = f * tint.z;
+        w0 = f * max_of(tint.x, max_of(tint.y, tint.z));
+        scattered = true;
+        return true;
+    };
+    // A scattering (the material's albedo) or a ground bounce (its albedo):
+    // Russian roulette once the weight is below a tenth of where it began
+    // (an absorbing medium; albedo 1 never plays it). False: the walk ends.
+    auto reflect = [&](const float* albedo) {
+        for (int ch = 0; ch < 3; ++ch) wt[ch] *= albedo[ch];
+        const float m = max_of(wt[0], max_of(wt[1], wt[2]));
+        if (m < 0.1f * w0) {
+            const float q = m / (0.1f * w0);
+            if (!(rng.uniform() < q)) return false;
+            for (int ch = 0; ch < 3; ++ch) wt[ch] /= q;
+        }
+        return true;
+    };
     const float Kds = W.K * W.density_scale;
     const float inv_cell = 1.f / float(G.cell);
     for (;;) {
@@ -297,22 +320,8 @@ CUMULO_HOSTDEV int walk_photon(const BrickView& rho, const Affine& world_to_inde
                 Vec3 hit;
                 if (!ground_hit(W, W.index_to_world.point(p + di * t), w, hit) || ++grounded > W.max_bounces)
                     return bounces;
-                if (!scattered) {
-                    const float f = first(world_to_index.point(hit));
-                    if (!(f > 0.f)) return bounces;
-                    wt[0] = f * tint.x;
-                    wt[1] = f * tint.y;
-                    wt[2] = f * tint.z;
-                    w0 = f * max_of(tint.x, max_of(tint.y, tint.z));
-                    scattered = true;
-                }
-                for (int ch = 0; ch < 3; ++ch) wt[ch] *= W.ground_albedo[ch];
-                const float m = max_of(wt[0], max_of(wt[1], wt[2]));
-                if (m < 0.1f * w0) {
-                    const float q = m / (0.1f * w0);
-                    if (!(rng.uniform() < q)) return bounces;
-                    for (int ch = 0; ch < 3; ++ch) wt[ch] /= q;
-                }
+                if (!scattered && !start(first(world_to_index.point(hit)))) return bounces;
+                if (!reflect(W.ground_albedo)) return bounces;
                 w = cosine_up(rng);
                 p = world_to_index.point(hit);
                 if (!enter_grid(G, p, world_to_index.vector(w))) return bounces;
@@ -356,25 +365,9 @@ CUMULO_HOSTDEV int walk_photon(const BrickView& rho, const Affine& world_to_inde
         if (regrid) continue;
         p = p + di * t;
         ++bounces;
-        if (!scattered) {
-            const float f = first(p);
-            if (!(f > 0.f)) return bounces;
-            wt[0] = f * tint.x;
-            wt[1] = f * tint.y;
-            wt[2] = f * tint.z;
-            w0 = f * max_of(tint.x, max_of(tint.y, tint.z));
-            scattered = true;
-        }
+        if (!scattered && !start(first(p))) return bounces;
         if (bounces > W.max_bounces) return bounces;
-        for (int ch = 0; ch < 3; ++ch) wt[ch] *= W.albedo[ch];
-        // Russian roulette once the weight is below a tenth of where it
-        // began (an absorbing medium; albedo 1 never plays it).
-        const float m = max_of(wt[0], max_of(wt[1], wt[2]));
-        if (m < 0.1f * w0) {
-            const float q = m / (0.1f * w0);
-            if (!(rng.uniform() < q)) return bounces;
-            for (int ch = 0; ch < 3; ++ch) wt[ch] /= q;
-        }
+        if (!reflect(W.albedo)) return bounces;
         w = scatter_dir(w, W.phase.sample_cos(rng.uniform()), rng);
     }
 }
