@@ -194,6 +194,15 @@ void bind_model(nb::module_& m)
         arg("surface"), arg("advection"), arg("half_width") = 3.0);
     m.def("validate_advection", [](const Advection& a) { make_velocity(a); }, arg("advection"));
     m.def(
+        "velocity_grid",
+        [](const Grid& g, const Advection& a, const std::string& name) {
+            auto fg = float_grid(g, "velocity_grid");
+            nb::gil_scoped_release release;
+            return Grid{velocity_grid(*fg, a, name)};
+        },
+        arg("density"), arg("advection"), arg("name") = "vel",
+        "The advection's flow at the density's active voxels: a vec3 grid for motion blur.");
+    m.def(
         "fog_from_level_set",
         [](const Grid& g, double falloff) {
             auto fg = float_grid(g, "fog_from_level_set");

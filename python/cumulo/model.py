@@ -88,6 +88,10 @@ class ModelSettings:
     closing_radius: Optional[float] = None  # world units; None: automatic (open meshes)
     layers: List[Layer] = dataclasses.field(default_factory=list)
     advection: AdvectionSettings = dataclasses.field(default_factory=AdvectionSettings)
+    # The advection's flow as a vec3 grid of this name for motion blur, world
+    # units per second (the advection's time in seconds): "vel" (Houdini,
+    # Karma, Arnold), "velocity" (Blender); "" for none. Only with advection.
+    velocity_name: str = "vel"
     preset: str = "none"
 
     def scaled(self, s: float) -> "ModelSettings":
@@ -164,6 +168,7 @@ MODEL_SCHEMA = xmlset.Schema(
         "voxels_across": _F(8, 20000), "half_width": _F(1, 64), "reference_size": _F(0, min_exclusive=True),
         "fit": xmlset.bool_attr(), "density_falloff": _F(0, min_exclusive=True),
         "half_float": xmlset.bool_attr(), "closing_radius": _F(0, min_exclusive=True),
+        "velocity_name": xmlset.str_attr(),
     },
     children={
         "layer": xmlset.Schema(attrs=_LAYER, repeat=True),
@@ -193,7 +198,7 @@ def load_settings(path: Union[str, os.PathLike], base: Optional[ModelSettings] =
     name = preset_name or v.get("preset")
     s = preset(name) if name else (copy.deepcopy(base) if base else ModelSettings())
     for k in ("voxel_size", "voxels_across", "half_width", "reference_size", "fit",
-              "density_falloff", "half_float", "closing_radius"):
+              "density_falloff", "half_float", "closing_radius", "velocity_name"):
         if k in v:
             setattr(s, k, v[k])
     layers = [c for c in root.children if c.tag == "layer"]
@@ -359,9 +364,10 @@ class Cloud:
     scale_factor: float
     voxel_size: float
     log: List[str]
+    velocity: Optional[Grid] = None   # the advection's flow (ModelSettings.velocity_name)
 
     def grids(self) -> List[Grid]:
-        return [self.density, self.surface]
+        return [self.density, self.surface] + ([self.velocity] if self.velocity is not None else [])
 
 
 Progress = Callable[[str], None]
@@ -382,6 +388,8 @@ def build(source: Source, settings: Optional[ModelSettings] = None, *,
         raise InputError(f"{path or desc}: degenerate bounds {lo} – {hi}")
     s = size / settings.reference_size if settings.fit else 1.0
     applied = settings.scaled(s)
+    if applied.velocity_name in ("density", "surface"):
+        raise InputError(f"velocity_name '{applied.velocity_name}' is the name of another grid")
     if applied.voxel_size is not None:
         _core.check_voxel_size(applied.voxel_size, "voxel_size")
         vs = applied.voxel_size
@@ -424,6 +432,7 @@ def build(source: Source, settings: Optional[ModelSettings] = None, *,
         band = f", band widened for layer {i + 2}" if nxt is not None else ""
         step(f"layer {i + 1}/{len(applied.layers)}: amplitude {applied.layers[i].amplitude:.4g}, "
              f"{surface.active_voxel_count} voxels{band} ({time.perf_counter() - t:.2f} s)")
+    adv = None
     if applied.advection.enabled and applied.advection.strength > 0 and applied.advection.time > 0:
         t = time.perf_counter()
         adv = advection_to_core(applied.advection, (lo, hi))
@@ -436,6 +445,12 @@ def build(source: Source, settings: Optional[ModelSettings] = None, *,
          f"({time.perf_counter() - t:.2f} s)")
     surface.name = "surface"
     density.name = "density"
+    velocity = None
+    if adv is not None and applied.velocity_name:
+        t = time.perf_counter()
+        velocity = _core.velocity_grid(density, adv, applied.velocity_name)
+        step(f"velocity: '{applied.velocity_name}', the advection's flow at {velocity.active_voxel_count} voxels "
+             f"({time.perf_counter() - t:.2f} s)")
     meta = {"cumulo_version": "0.1.0", "cumulo_source": desc,
             "cumulo_model": json.dumps({"settings": settings.to_dict(), "scale_factor": s,
                                         "voxel_size": vs, "source": desc}, sort_keys=True),
@@ -446,10 +461,10 @@ def build(source: Source, settings: Optional[ModelSettings] = None, *,
     for i, L in enumerate(applied.layers):
         for k, v in dataclasses.asdict(L).items():
             meta[f"cumulo_layer{i + 1}_{k}"] = tuple(v) if isinstance(v, (tuple, list)) else v
-    for g in (surface, density):
+    for g in (surface, density) + ((velocity,) if velocity is not None else ()):
         for k, v in meta.items():
             g.set_metadata(k, v)
         g.save_float_as_half = bool(applied.half_float)
     step(f"model done in {time.perf_counter() - t0:.2f} s")
     return Cloud(surface=surface, density=density, settings=applied, scale_factor=s,
-                 voxel_size=vs, log=log)
+                 voxel_size=vs, log=log, velocity=velocity)

@@ -3,6 +3,8 @@
 
 #include "model_fixtures.h"
 
+#include <openvdb/tools/GridOperators.h>
+
 TEST_F(Model, VelocityIsDivergenceFree)
 {
     const CurlNoiseVelocity v = make_velocity(advection(1.f));
@@ -160,4 +162,57 @@ TEST_F(Model, ZeroStrengthOrTimeReturnsTheSameContent)
     EXPECT_EQ(content_hash(*advect(*s, adv)), h);
     // ... and a real advection does change it.
     EXPECT_NE(content_hash(*advect(*s, advection(0.1f))), h);
+}
+
+TEST_F(Model, VelocityGridIsTheFlowOnTheDensitysVoxelsAndDivergenceFree)
+{
+    auto s = sphere(6.0);
+    auto fog = fog_from_level_set(*s, 0.3);
+    const Advection adv = advection(0.7f);
+    auto vel = velocity_grid(*fog, adv, "velocity");
+    EXPECT_EQ(vel->getName(), "velocity");
+    EXPECT_EQ(vel->getVectorType(), openvdb::VEC_CONTRAVARIANT_RELATIVE);
+    // Every active voxel of the density, each the flow at its centre.
+    openvdb::FloatGrid dense_fog = *fog;
+    dense_fog.tree().voxelizeActiveTiles();
+    EXPECT_EQ(vel->activeVoxelCount(), dense_fog.activeVoxelCount());
+    const CurlNoiseVelocity v = make_velocity(adv);
+    int checked = 0;
+    for (auto it = vel->cbeginValueOn(); it && checked < 200; ++it, ++checked) {
+        const openvdb::Vec3d X = vel->transform().indexToWorld(it.getCoord());
+        const float x[3] = {float(X.x()), float(X.y()), float(X.z())};
+        float w[3];
+        v.eval(x, w);
+        for (int c = 0; c < 3; ++c) EXPECT_NEAR((*it)[c], w[c], 1e-6f);  // (the library and the test round apart)
+    }
+    // OpenVDB's own divergence of the grid (central differences) against
+    // its gradient's size: ~0 for the steady curl-noise flow.
+    auto div = openvdb::tools::divergence(*vel);
+    double sd = 0.0, sg = 0.0;
+    size_t n = 0;
+    const auto acc = vel->getConstAccessor();
+    const double h = 2.0 * vel->voxelSize()[0];
+    for (auto it = div->cbeginValueOn(); it; ++it) {
+        const openvdb::Coord c = it.getCoord();
+        bool inner = true;  // all six neighbours active: central differences inside
+        for (int a = 0; a < 3 && inner; ++a) {
+            openvdb::Coord p = c, m = c;
+            p[a] += 1;
+            m[a] -= 1;
+            inner = acc.isValueOn(p) && acc.isValueOn(m);
+        }
+        if (!inner) continue;
+        double g = 0.0;
+        for (int a = 0; a < 3; ++a) {
+            openvdb::Coord p = c, m = c;
+            p[a] += 1;
+            m[a] -= 1;
+            g += (acc.getValue(p) - acc.getValue(m)).lengthSqr() / (h * h);
+        }
+        sd += std::fabs(*it);
+        sg += std::sqrt(g);
+        ++n;
+    }
+    ASSERT_GT(n, 1000u);
+    EXPECT_LT(sd / sg, 0.05) << "mean |div v| " << sd / n << ", mean |∇v| " << sg / n;
 }

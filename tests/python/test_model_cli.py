@@ -125,7 +125,8 @@ def _check_cloud_file(out: Path):
     assert listing(out.parent).count(out.name) == 1
     assert not [n for n in listing(out.parent) if ".tmp" in n], listing(out.parent)
     grids = io.read_vdb(out)
-    assert set(grids) == {"density", "surface"}
+    # (and the advection's flow, when the model advects: test_velocity.py)
+    assert set(grids) - {"vel"} == {"density", "surface"}
     d, s = grids["density"], grids["surface"]
     assert d.value_type == "float" and s.value_type == "float"
     assert d.grid_class == "fog volume"

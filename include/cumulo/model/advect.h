@@ -6,6 +6,7 @@
 #include "cumulo/model/displace.h"
 #include <openvdb/openvdb.h>
 
+#include <string>
 #include <vector>
 
 namespace cumulo::model {
@@ -66,6 +67,15 @@ CurlNoiseVelocity make_velocity(const Advection& adv);
 /// No band as wide as the displacement and no resampling blur, unlike a
 /// backtrace on a widened band. Multi-threaded, deterministic.
 openvdb::FloatGrid::Ptr advect(const openvdb::FloatGrid& surface, const Advection& adv, double half_width = 3.0);
+
+/// The advection's flow as a velocity grid for motion blur: v at every
+/// active voxel of @a density (its topology and transform, tiles made
+/// voxels), world units per unit of the advection's time (seconds), a
+/// contravariant-relative vector grid named @a name (Houdini's "vel";
+/// Blender's "velocity"). The flow is steady: its divergence is 0 (DeWolf
+/// 2005) except across a mask's ramp. Multi-threaded, deterministic.
+openvdb::Vec3SGrid::Ptr velocity_grid(const openvdb::FloatGrid& density, const Advection& adv,
+                                      const std::string& name = "vel");
 
 /// The largest |v| at @a points (the surface's: what advect moves, and
 /// what sets its substeps). Deterministic.

@@ -11,11 +11,14 @@ def add_parser(sub):
     p = sub.add_parser("model", help="model a cloud from a proxy mesh, level set or primitive")
     p.add_argument("input", help="proxy: .obj/.ply/.off mesh, a .vdb level set, a USD mesh "
                    "('stage.usd:/World/proxy'), or 'builtin:cloud'")
-    p.add_argument("-o", "--output", required=True, help="output .vdb ('density' and 'surface')")
+    p.add_argument("-o", "--output", required=True, help="output .vdb ('density', 'surface' and, with "
+                   "advection, 'vel')")
     p.add_argument("--settings", help="model settings XML")
     p.add_argument("--preset", help="preset (thesis, none); default thesis")
     p.add_argument("--voxel-size", type=float, help="world units (default: longest side / 200)")
     p.add_argument("--half", action="store_true", help="save as half float")
+    p.add_argument("--velocity-name", help="the advection's velocity grid: vel (default; Houdini, Karma, "
+                   "Arnold), velocity (Blender), or '' for none")
     p.set_defaults(run=run)
 
 
@@ -31,6 +34,8 @@ def settings_from_args(args) -> model.ModelSettings:
         s.voxel_size = args.voxel_size
     if args.half:
         s.half_float = True
+    if args.velocity_name is not None:
+        s.velocity_name = args.velocity_name
     return s
 
 
@@ -55,6 +60,7 @@ def run(args) -> int:
     src = resolve_source(args.input)
     cloud = model.build(src, s, progress=lambda m: print(f"cumulo model: {m}", file=sys.stderr))
     io.write_vdb(out, cloud.grids())
+    vel = f", {cloud.velocity.name} (the advection's flow)" if cloud.velocity is not None else ""
     print(f"wrote {out}: density {cloud.density.active_voxel_count:,} active voxels, "
-          f"voxel {cloud.voxel_size:.4g}")
+          f"voxel {cloud.voxel_size:.4g}{vel}")
     return 0

@@ -9,6 +9,7 @@
 #include <openvdb/tools/MeshToVolume.h>
 #include <openvdb/tools/VolumeToMesh.h>
 
+#include <openvdb/tree/LeafManager.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
 
@@ -104,6 +105,29 @@ openvdb::FloatGrid::Ptr advect(const openvdb::FloatGrid& surface, const Advectio
     return as_level_set_of(openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(
                                surface.transform(), mesh.points, mesh.triangles, mesh.quads, float(half_width)),
                            surface);
+}
+
+openvdb::Vec3SGrid::Ptr velocity_grid(const openvdb::FloatGrid& density, const Advection& adv, const std::string& name)
+{
+    const CurlNoiseVelocity v = make_velocity(adv);
+    auto out = openvdb::Vec3SGrid::create(openvdb::Vec3s(0.f));
+    out->setTransform(density.transform().copy());
+    out->tree().topologyUnion(density.tree());
+    out->tree().voxelizeActiveTiles();
+    const openvdb::math::Transform& xf = out->transform();
+    openvdb::tree::LeafManager<openvdb::Vec3STree> leaves(out->tree());
+    leaves.foreach([&](openvdb::Vec3STree::LeafNodeType& leaf, size_t) {
+        for (auto it = leaf.beginValueOn(); it; ++it) {
+            const openvdb::Vec3d X = xf.indexToWorld(it.getCoord());
+            const float x[3] = {float(X.x()), float(X.y()), float(X.z())};
+            float u[3];
+            v.eval(x, u);
+            it.setValue(openvdb::Vec3s(u[0], u[1], u[2]));
+        }
+    });
+    out->setName(name);
+    out->setVectorType(openvdb::VEC_CONTRAVARIANT_RELATIVE);
+    return out;
 }
 
 } // namespace cumulo::model
