@@ -64,10 +64,7 @@ def frame(res, lights, mode="none"):
     scene = rn.Scene(volume=str(of.demo_vdb()), lights=lights,
                      camera=rn.Camera(position=pos, aim=aim, fov=fov, width=w, height=h),
                      settings=rn.RenderSettings(K=of.K, multiple_scattering=mode, phase="isotropic"))
-    r = rn.render(scene)
-    ch = r.channels
-    a = r.array.astype(np.float64)
-    return a[..., [ch.index(c) for c in "RGB"]], a[..., ch.index("A")]
+    return mc.rgb_alpha(rn.render(scene))
 
 
 def main(argv=None) -> int:

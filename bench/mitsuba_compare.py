@@ -172,6 +172,14 @@ def cumulo_camera(pos, aim, w: int, h: int, hfov: float = HFOV):
     return cam
 
 
+def rgb_alpha(image):
+    """A cumulo image's (or RenderResult's) beauty RGB (H, W, 3) and alpha
+    (H, W), float64."""
+    ch = list(image.channels)
+    a = np.asarray(image.array, dtype=np.float64)
+    return a[..., [ch.index("R"), ch.index("G"), ch.index("B")]], a[..., ch.index("A")]
+
+
 def render_cumulo(rho: np.ndarray, vs: float, res: Tuple[int, int], K: float, steps: Sequence[float],
                   dsm_step: float = 1.0, frustum_res: int = 256, ss: int = 1, g: float = 0.0,
                   phase: Optional[Dict] = None, light=None) -> Dict:
@@ -216,10 +224,7 @@ def render_cumulo(rho: np.ndarray, vs: float, res: Tuple[int, int], K: float, st
         t0 = time.perf_counter()
         img, stats, _ = _core.render(vol, cam, [_core.RenderLight(L, dsm, None)], s)
         secs = time.perf_counter() - t0
-        ch = list(img.channels)
-        a = np.array(img.array, dtype=np.float64)
-        rgb = a[..., [ch.index("R"), ch.index("G"), ch.index("B")]]
-        alpha = a[..., ch.index("A")]
+        rgb, alpha = rgb_alpha(img)
         if ss > 1:
             rgb = rgb.reshape(h, ss, w, ss, 3).mean(axis=(1, 3))
             alpha = alpha.reshape(h, ss, w, ss).mean(axis=(1, 3))

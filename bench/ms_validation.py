@@ -130,9 +130,7 @@ def cumulo_frame(case, res, mode: str, **extra):
     t0 = time.perf_counter()
     r = rn.render(scene)
     secs = time.perf_counter() - t0
-    ch = r.channels
-    arr = r.array.astype(np.float64)
-    return arr[..., [ch.index("R"), ch.index("G"), ch.index("B")]], arr[..., ch.index("A")], secs
+    return (*mc.rgb_alpha(r), secs)
 
 
 def main(argv=None) -> int:

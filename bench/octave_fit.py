@@ -97,9 +97,7 @@ def cumulo_frame(name: str, res, settings: dict):
     t0 = time.perf_counter()
     r = rn.render(scene)
     secs = time.perf_counter() - t0
-    ch = r.channels
-    a = r.array.astype(np.float64)
-    return a[..., [ch.index("R"), ch.index("G"), ch.index("B")]], a[..., ch.index("A")], secs, r.stats.seconds
+    return (*mc.rgb_alpha(r), secs, r.stats.seconds)
 
 
 def errors(rgb, alpha, ref_passes, f=4):

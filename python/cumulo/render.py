@@ -382,14 +382,13 @@ class _Expanded:
     lights: List[Light]
     layers: List[str]                 # "" = the light's own
     groups: dict                      # environment light name → indices of its directions
-    regions: dict                     # environment light name → its EnvSamples
 
 
 def _expand_lights(scene: Scene) -> _Expanded:
     from . import environment
     s = scene.settings
     names = [L.name for L in scene.lights]
-    out = _Expanded([], [], {}, {})
+    out = _Expanded([], [], {})
     for L in scene.lights:
         if L.type != "environment":
             out.lights.append(L)
@@ -398,7 +397,7 @@ def _expand_lights(scene: Scene) -> _Expanded:
         if L.multiple_scattering not in (None, "none", "octaves", "full"):
             raise InputError(f"light '{L.name}': multiple_scattering must be none, octaves or full")
         _core.validate_light(to_core(dataclasses.replace(L, type="distant"), K=s.K))  # its name and common fields
-        subs, regions = environment.expand(L, s.working_space, s.frame, taken=names)
+        subs, _ = environment.expand(L, s.working_space, s.frame, taken=names)
         mode = L.multiple_scattering or s.multiple_scattering
         first = len(out.lights)
         for k, sub_light in enumerate(subs):
@@ -409,7 +408,6 @@ def _expand_lights(scene: Scene) -> _Expanded:
             out.lights.append(sub_light)
             out.layers.append(L.name)
         out.groups[L.name] = list(range(first, len(out.lights)))
-        out.regions[L.name] = regions
     return out
 
 

@@ -69,3 +69,15 @@ def reset_threads():
     import cumulo
     yield cumulo.set_threads
     cumulo.set_threads(0)
+
+
+def soft_ball(n: int, voxel: float, radius: float, edge: float):
+    """A ball of density 1 inside radius − edge ramping to 0 at ``radius``
+    (world units), on an n³ grid of ``voxel`` centred at the origin: the
+    renderer tests' cloud."""
+    import numpy as np
+    from cumulo import io
+    idx = (np.indices((n, n, n), dtype=np.float64) - (n - 1) / 2) * voxel
+    r = np.sqrt((idx ** 2).sum(axis=0))
+    a = np.clip((radius - r) / edge, 0.0, 1.0).astype(np.float32)
+    return io.dense_to_grid(a, voxel_size=voxel, origin=(-n // 2, -n // 2, -n // 2))

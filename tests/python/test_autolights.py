@@ -20,7 +20,7 @@ import pytest
 from cumulo import _core, autolights, io
 from cumulo import render as rn
 
-from conftest import error_line
+from conftest import error_line, soft_ball
 
 N, VS = 40, 0.1
 KEY = (-0.4, -1.0, -0.3)
@@ -30,11 +30,8 @@ CAMERA = dict(position=(0.0, 0.3, 10.0), aim=(0.0, 0.0, 0.0), fov=30.0, width=48
 @pytest.fixture(scope="module")
 def ball(tmp_path_factory):
     """A dense soft ball of radius ~1.5 (K = 8: optically thick), as a VDB."""
-    idx = (np.indices((N, N, N), dtype=np.float64) - (N - 1) / 2) * VS
-    r = np.sqrt((idx ** 2).sum(axis=0))
-    a = np.clip((1.5 - r) / 0.3, 0.0, 1.0).astype(np.float32)
     path = tmp_path_factory.mktemp("ball") / "ball.vdb"
-    io.write_vdb(str(path), {"density": io.dense_to_grid(a, voxel_size=VS, origin=(-N // 2, -N // 2, -N // 2))})
+    io.write_vdb(str(path), {"density": soft_ball(N, VS, 1.5, 0.3)})
     return str(path)
 
 

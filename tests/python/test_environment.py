@@ -28,7 +28,7 @@ from cumulo import _core, io
 from cumulo import environment as env
 from cumulo import render as rn
 
-from conftest import error_line
+from conftest import error_line, soft_ball
 
 N, VS = 32, 0.1
 CAMERA = dict(position=(0.0, 0.4, 9.0), aim=(0.0, 0.0, 0.0), fov=30.0, width=48, height=36)
@@ -37,10 +37,7 @@ CAMERA = dict(position=(0.0, 0.4, 9.0), aim=(0.0, 0.0, 0.0), fov=30.0, width=48,
 @pytest.fixture(scope="module")
 def blob():
     """A soft ball of radius ~1.2 (peak density 1)."""
-    idx = (np.indices((N, N, N), dtype=np.float64) - (N - 1) / 2) * VS
-    r = np.sqrt((idx ** 2).sum(axis=0))
-    a = np.clip((1.2 - r) / 0.3, 0.0, 1.0).astype(np.float32)
-    return io.dense_to_grid(a, voxel_size=VS, origin=(-N // 2, -N // 2, -N // 2))
+    return soft_ball(N, VS, 1.2, 0.3)
 
 
 def write_map(path, rgb):

@@ -21,6 +21,8 @@ import pytest
 from cumulo import _core, io
 from cumulo import render as rn
 
+from conftest import soft_ball
+
 N, VS = 24, 0.1
 CAMERA = dict(position=(0.0, 0.0, 9.0), aim=(0.0, 0.0, 0.0), fov=20.0, width=40, height=30)
 SUN = (-0.3, -0.8, -0.2)
@@ -29,10 +31,7 @@ SUN = (-0.3, -0.8, -0.2)
 @pytest.fixture(scope="module")
 def blob():
     """A soft ball of radius ~0.9 (peak density 1), centred at the origin."""
-    idx = (np.indices((N, N, N), dtype=np.float64) - (N - 1) / 2) * VS
-    r = np.sqrt((idx ** 2).sum(axis=0))
-    a = np.clip((0.9 - r) / 0.3, 0.0, 1.0).astype(np.float32)
-    return io.dense_to_grid(a, voxel_size=VS, origin=(-N // 2, -N // 2, -N // 2))
+    return soft_ball(N, VS, 0.9, 0.3)
 
 
 def render(blob, **settings):

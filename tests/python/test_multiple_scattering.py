@@ -23,8 +23,9 @@ import numpy as np
 import pytest
 
 import cumulo
-from cumulo import io
 from cumulo import render as rn
+
+from conftest import soft_ball
 
 N, VS = 40, 0.1
 CAMERA = dict(position=(0.0, 0.4, 9.0), aim=(0.0, 0.0, 0.0), fov=35.0, width=64, height=48)
@@ -34,10 +35,7 @@ FULL = dict(multiple_scattering="full", ms_photons=60000, ms_voxel=2)
 @pytest.fixture(scope="module")
 def blob():
     """A soft ball of radius ~1.6 (peak density 1)."""
-    idx = (np.indices((N, N, N), dtype=np.float64) - (N - 1) / 2) * VS
-    r = np.sqrt((idx ** 2).sum(axis=0))
-    a = np.clip((1.6 - r) / 0.4, 0.0, 1.0).astype(np.float32)
-    return io.dense_to_grid(a, voxel_size=VS, origin=(-N // 2, -N // 2, -N // 2))
+    return soft_ball(N, VS, 1.6, 0.4)
 
 
 def sun(name="sun", **kw):
