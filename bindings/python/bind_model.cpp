@@ -69,7 +69,21 @@ void bind_model(nb::module_& m)
             [](Advection& a, V3 v) { a.mask_from = to_vec(v); })
         .def_prop_rw(
             "mask_to", [](const Advection& a) { return from_vec(a.mask_to); },
-            [](Advection& a, V3 v) { a.mask_to = to_vec(v); });
+            [](Advection& a, V3 v) { a.mask_to = to_vec(v); })
+        .def_prop_rw(
+            "linear",
+            [](const Advection& a) {
+                std::array<double, 9> m;
+                for (int i = 0; i < 9; ++i) m[i] = a.linear(i / 3, i % 3);
+                return m;
+            },
+            [](Advection& a, std::array<double, 9> m) {
+                for (int i = 0; i < 9; ++i) a.linear(i / 3, i % 3) = m[i];
+            },
+            "The linear flow L (row-major 3x3, per unit time): v += L·(x − linear_origin).")
+        .def_prop_rw(
+            "linear_origin", [](const Advection& a) { return from_vec(a.linear_origin); },
+            [](Advection& a, V3 v) { a.linear_origin = to_vec(v); });
 
     nb::class_<Sphere>(m, "Sphere")
         .def(nb::init<>())
@@ -204,12 +218,21 @@ void bind_model(nb::module_& m)
         "The advection's flow at the density's active voxels: a vec3 grid for motion blur.");
     m.def(
         "fog_from_level_set",
-        [](const Grid& g, double falloff) {
+        [](const Grid& g, double falloff, double scale) {
             auto fg = float_grid(g, "fog_from_level_set");
             nb::gil_scoped_release release;
-            return Grid{fog_from_level_set(*fg, falloff)};
+            return Grid{fog_from_level_set(*fg, falloff, scale)};
         },
-        arg("surface"), arg("falloff"));
+        arg("surface"), arg("falloff"), arg("scale") = 1.0);
+    m.def(
+        "cut_below",
+        [](const Grid& g, double height, double hw) {
+            auto fg = float_grid(g, "cut_below");
+            nb::gil_scoped_release release;
+            return Grid{cut_below(*fg, height, hw)};
+        },
+        arg("surface"), arg("height"), arg("half_width") = 3.0,
+        "The level set with everything below y = height removed (a flat cloud base).");
     m.def(
         "rebuild",
         [](const Grid& g, double ex, double in, double iso, double vs) {

@@ -74,6 +74,18 @@ class AdvectionSettings:
     mask_from: Vec3 = (0.5, 1.0, 0.5)
     mask_to: Vec3 = (0.5, 0.0, 0.5)
     mask_space: str = "bounds"  # "bounds": points in [0,1]^3 of the proxy bounds; "world"
+    # The large-scale wind, a linear divergence-free flow about the proxy's
+    # centre (advect.h): ``shear`` is the wind's growth with height
+    # along ``wind`` (per unit time: towers lean, streaks trail); ``stretch``
+    # a strain rate pulling along ``wind`` and squeezing across it and
+    # vertically by half each (cirrus fibres: features grow e^(stretch·time)
+    # along the wind). Rates, so never rescaled by fit.
+    wind: Vec3 = (1.0, 0.0, 0.0)
+    shear: float = 0.0
+    stretch: float = 0.0
+
+    def moves(self) -> bool:
+        return self.enabled and self.time > 0 and (self.strength > 0 or self.shear != 0 or self.stretch != 0)
 
 
 @dataclasses.dataclass
@@ -83,8 +95,15 @@ class ModelSettings:
     half_width: float = 3.0              # narrow band, voxels
     reference_size: float = 10.0         # the proxy size the lengths below are written for
     fit: bool = True
+    fit_by: str = "longest"              # "longest" side, or "height" (layers and fields: their thickness)
     density_falloff: float = 0.25        # depth over which density rises 0 → 1 (reference units)
     half_float: bool = False
+    density_scale: float = 1.0           # the fog's interior value (thin ice clouds: a fraction)
+    # A flat base at the condensation level: everything below base_height
+    # (world units; None: the proxy's lowest point) is cut away after the
+    # noise and the advection, so neither can bulge it.
+    flat_base: bool = False
+    base_height: Optional[float] = None
     closing_radius: Optional[float] = None  # world units; None: automatic (open meshes)
     layers: List[Layer] = dataclasses.field(default_factory=list)
     advection: AdvectionSettings = dataclasses.field(default_factory=AdvectionSettings)
@@ -143,7 +162,13 @@ def _smooth() -> ModelSettings:
     return ModelSettings(preset="none")
 
 
-PRESETS = {"thesis": _thesis, "none": _smooth}
+def _type_preset(name: str) -> Callable[[], ModelSettings]:
+    from . import cloudtypes
+    return lambda: cloudtypes.type_settings(name)
+
+
+PRESETS = {"thesis": _thesis, "none": _smooth,
+           **{t: _type_preset(t) for t in ("cumulus", "congestus", "stratocumulus", "stratus", "cirrus")}}
 
 
 def preset(name: str) -> ModelSettings:
@@ -166,7 +191,9 @@ MODEL_SCHEMA = xmlset.Schema(
     attrs={
         "preset": xmlset.choice_attr(*PRESETS), "voxel_size": _F(0, min_exclusive=True),
         "voxels_across": _F(8, 20000), "half_width": _F(1, 64), "reference_size": _F(0, min_exclusive=True),
-        "fit": xmlset.bool_attr(), "density_falloff": _F(0, min_exclusive=True),
+        "fit": xmlset.bool_attr(), "fit_by": xmlset.choice_attr("longest", "height"),
+        "density_falloff": _F(0, min_exclusive=True), "density_scale": _F(0, min_exclusive=True),
+        "flat_base": xmlset.bool_attr(), "base_height": _F(),
         "half_float": xmlset.bool_attr(), "closing_radius": _F(0, min_exclusive=True),
         "velocity_name": xmlset.str_attr(),
     },
@@ -174,7 +201,8 @@ MODEL_SCHEMA = xmlset.Schema(
         "layer": xmlset.Schema(attrs=_LAYER, repeat=True),
         "advection": xmlset.Schema(
             attrs={"enabled": xmlset.bool_attr(), "strength": _F(0), "time": _F(0),
-                   "substeps": xmlset.int_attr(0, 1000)},
+                   "substeps": xmlset.int_attr(0, 1000), "wind": xmlset.vec3_attr(),
+                   "shear": _F(), "stretch": _F()},
             children={
                 "field_a": xmlset.Schema(attrs=_FIELD),
                 "field_b": xmlset.Schema(attrs=_FIELD),
@@ -197,8 +225,9 @@ def load_settings(path: Union[str, os.PathLike], base: Optional[ModelSettings] =
     v = root.values
     name = preset_name or v.get("preset")
     s = preset(name) if name else (copy.deepcopy(base) if base else ModelSettings())
-    for k in ("voxel_size", "voxels_across", "half_width", "reference_size", "fit",
-              "density_falloff", "half_float", "closing_radius", "velocity_name"):
+    for k in ("voxel_size", "voxels_across", "half_width", "reference_size", "fit", "fit_by",
+              "density_falloff", "density_scale", "flat_base", "base_height", "half_float",
+              "closing_radius", "velocity_name"):
         if k in v:
             setattr(s, k, v[k])
     layers = [c for c in root.children if c.tag == "layer"]
@@ -215,7 +244,7 @@ def load_settings(path: Union[str, os.PathLike], base: Optional[ModelSettings] =
             continue
         a = s.advection
         a.enabled = c.values.get("enabled", True)
-        for k in ("strength", "time", "substeps"):
+        for k in ("strength", "time", "substeps", "wind", "shear", "stretch"):
             if k in c.values:
                 setattr(a, k, c.values[k])
         for sub in c.children:
@@ -263,7 +292,33 @@ def advection_to_core(A: AdvectionSettings, bounds: Optional[Tuple[Vec3, Vec3]] 
             p0 = tuple(l + t * (h - l) for l, h, t in zip(lo, hi, p0))
             p1 = tuple(l + t * (h - l) for l, h, t in zip(lo, hi, p1))
         c.mask_from, c.mask_to = p0, p1
+    if A.shear or A.stretch:
+        c.linear, c.linear_origin = wind_flow(A, bounds)
     return c
+
+
+def wind_flow(A: AdvectionSettings, bounds: Optional[Tuple[Vec3, Vec3]]) -> Tuple[Tuple[float, ...], Vec3]:
+    """The linear flow L (row-major) and its origin (the bounds' centre)
+    of the shear and the stretch along the horizontal wind direction w:
+    L = shear·w⊗ŷ + stretch·(w⊗w − ½c⊗c − ½ŷ⊗ŷ), c = ŷ×w; trace 0."""
+    wx, wz = float(A.wind[0]), float(A.wind[2])
+    n = math.hypot(wx, wz)
+    if not (n > 0 and math.isfinite(n)) or not math.isfinite(float(A.wind[1])):
+        raise InputError(f"advection wind {tuple(A.wind)} needs a finite, non-zero horizontal direction")
+    for k in ("shear", "stretch"):
+        if not math.isfinite(getattr(A, k)):
+            raise InputError(f"advection {k} must be a finite number, got {getattr(A, k)}")
+    w = (wx / n, 0.0, wz / n)
+    c = (w[2], 0.0, -w[0])        # ŷ × w: horizontal, across the wind
+    y = (0.0, 1.0, 0.0)
+    L = [[A.shear * w[i] * y[j] + A.stretch * (w[i] * w[j] - 0.5 * c[i] * c[j] - 0.5 * y[i] * y[j])
+          for j in range(3)] for i in range(3)]
+    if bounds is None:
+        origin = (0.0, 0.0, 0.0)
+    else:
+        lo, hi = bounds
+        origin = tuple(0.5 * (a + b) for a, b in zip(lo, hi))
+    return tuple(v for row in L for v in row), origin
 
 
 # ---- sources ---------------------------------------------------------------
@@ -386,7 +441,16 @@ def build(source: Source, settings: Optional[ModelSettings] = None, *,
     size = max(h - l for l, h in zip(lo, hi))
     if not (size > 0 and math.isfinite(size)):
         raise InputError(f"{path or desc}: degenerate bounds {lo} – {hi}")
-    s = size / settings.reference_size if settings.fit else 1.0
+    fit_size = (hi[1] - lo[1]) if settings.fit_by == "height" else size
+    if settings.fit_by not in ("longest", "height"):
+        raise InputError(f"fit_by must be 'longest' or 'height', got '{settings.fit_by}'")
+    if not (fit_size > 0):
+        raise InputError(f"{path or desc}: fit_by height needs a proxy with a height, bounds {lo} – {hi}")
+    if not (settings.density_scale > 0 and math.isfinite(settings.density_scale)):
+        raise InputError(f"density_scale must be a finite number > 0, got {settings.density_scale}")
+    if settings.base_height is not None and not math.isfinite(settings.base_height):
+        raise InputError(f"base_height must be a finite number, got {settings.base_height}")
+    s = fit_size / settings.reference_size if settings.fit else 1.0
     applied = settings.scaled(s)
     if applied.velocity_name in ("density", "surface"):
         raise InputError(f"velocity_name '{applied.velocity_name}' is the name of another grid")
@@ -433,14 +497,20 @@ def build(source: Source, settings: Optional[ModelSettings] = None, *,
         step(f"layer {i + 1}/{len(applied.layers)}: amplitude {applied.layers[i].amplitude:.4g}, "
              f"{surface.active_voxel_count} voxels{band} ({time.perf_counter() - t:.2f} s)")
     adv = None
-    if applied.advection.enabled and applied.advection.strength > 0 and applied.advection.time > 0:
+    if applied.advection.moves():
         t = time.perf_counter()
-        adv = advection_to_core(applied.advection, (lo, hi))
+        a = applied.advection
+        adv = advection_to_core(a, (lo, hi))
         surface = _core.advect(surface, adv, applied.half_width)
-        step(f"advection: strength {applied.advection.strength:.4g}, time {applied.advection.time:g} "
-             f"({time.perf_counter() - t:.2f} s)")
+        wind = f", shear {a.shear:.4g}, stretch {a.stretch:.4g} along {tuple(a.wind)}" if a.shear or a.stretch else ""
+        step(f"advection: strength {a.strength:.4g}, time {a.time:g}{wind} ({time.perf_counter() - t:.2f} s)")
+    if applied.flat_base:
+        t = time.perf_counter()
+        base = lo[1] if applied.base_height is None else applied.base_height
+        surface = _core.cut_below(surface, base, applied.half_width)
+        step(f"flat base at y = {base:.4g}, {surface.active_voxel_count} voxels ({time.perf_counter() - t:.2f} s)")
     t = time.perf_counter()
-    density = _core.fog_from_level_set(surface, max(applied.density_falloff, vs))
+    density = _core.fog_from_level_set(surface, max(applied.density_falloff, vs), applied.density_scale)
     step(f"density: falloff {applied.density_falloff:.4g}, {density.active_voxel_count} active voxels "
          f"({time.perf_counter() - t:.2f} s)")
     surface.name = "surface"

@@ -216,3 +216,40 @@ TEST_F(Model, VelocityGridIsTheFlowOnTheDensitysVoxelsAndDivergenceFree)
     ASSERT_GT(n, 1000u);
     EXPECT_LT(sd / sg, 0.05) << "mean |div v| " << sd / n << ", mean |∇v| " << sg / n;
 }
+
+TEST_F(Model, LinearWindIsDivergenceFreeAndStretchesAlongTheWind)
+{
+    // A pure strain along x (stretch e^(ε t) along x, e^(−ε t / 2) across
+    // and up): the curl noise off, so the sphere becomes an ellipsoid.
+    Advection adv = advection(0.f);
+    const double eps = std::log(2.0);
+    adv.linear = openvdb::Mat3d::zero();
+    adv.linear(0, 0) = eps;
+    adv.linear(1, 1) = adv.linear(2, 2) = -0.5 * eps;
+    adv.linear_origin = kCenter;
+    const CurlNoiseVelocity v = make_velocity(adv);
+    ASSERT_TRUE(v.linear);
+    const float x[3] = {float(kCenter.x() + 1.0), float(kCenter.y() + 0.5), float(kCenter.z())};
+    float w[3];
+    v.eval(x, w);
+    EXPECT_NEAR(w[0], eps * 1.0, 1e-5);
+    EXPECT_NEAR(w[1], -0.5 * eps * 0.5, 1e-5);
+    EXPECT_NEAR(w[2], 0.0, 1e-5);
+    auto s = sphere();
+    auto e = advect(*s, adv);
+    // Volume kept (divergence-free), the ends moved to 2 and 1/√2 of the radius.
+    EXPECT_NEAR(interior_voxels(*e) / interior_voxels(*s), 1.0, 0.03);
+    EXPECT_LT(sample(*e, kCenter + Vec3d(1.9, 0, 0)), 0.f);
+    EXPECT_GT(sample(*e, kCenter + Vec3d(2.1, 0, 0)), 0.f);
+    EXPECT_LT(sample(*e, kCenter + Vec3d(0, 0.65, 0)), 0.f);
+    EXPECT_GT(sample(*e, kCenter + Vec3d(0, 0.78, 0)), 0.f);
+    EXPECT_GT(sample(*e, kCenter + Vec3d(0, 0, 0.78)), 0.f);
+    // A shear is traceless too; a flow with a trace is refused.
+    adv.linear = openvdb::Mat3d::zero();
+    adv.linear(0, 1) = 0.3;
+    EXPECT_NO_THROW(make_velocity(adv));
+    adv.linear(0, 0) = 0.3;
+    EXPECT_THROW(make_velocity(adv), cumulo::InputError);
+    adv.linear(0, 0) = std::nan("");
+    EXPECT_THROW(make_velocity(adv), cumulo::InputError);
+}

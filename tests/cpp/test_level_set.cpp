@@ -474,3 +474,56 @@ TEST_F(Model, BadVoxelSizesAreInputErrors)
     EXPECT_THROW(sphere_cluster_level_set(bad, 0.1), cumulo::InputError);
     EXPECT_THROW(mesh_to_level_set(Mesh{}, 0.1), cumulo::InputError);
 }
+
+TEST_F(Model, CutBelowLeavesAFlatBaseAndKeepsTheRest)
+{
+    auto s = sphere();
+    const double base = kCenter.y() - 0.4; // through the sphere's lower part
+    auto cut = cut_below(*s, base);
+    EXPECT_EQ(cut->getName(), s->getName());
+    EXPECT_EQ(cut->getGridClass(), openvdb::GRID_LEVEL_SET);
+    // Below the plane: outside everywhere (a voxel and a half of slack).
+    size_t below = 0;
+    for (auto it = cut->cbeginValueAll(); it; ++it) {
+        const Vec3d w = cut->transform().indexToWorld(it.getCoord());
+        if (w.y() < base - 1.5 * kVs) {
+            ++below;
+            ASSERT_GT(*it, 0.f) << "inside below the base at " << w;
+        }
+    }
+    EXPECT_GT(below, 100u);
+    // The base is a plane: φ ≈ base − y just above it inside the sphere's section.
+    for (double r : {0.0, 0.3, 0.6}) {
+        const Vec3d p = kCenter + Vec3d(r, base - kCenter.y(), 0.0);
+        EXPECT_NEAR(sample(*cut, p + Vec3d(0, 2 * kVs, 0)), -2.0 * kVs, 0.5 * kVs) << r;
+        EXPECT_NEAR(sample(*cut, p - Vec3d(0, 2 * kVs, 0)), 2.0 * kVs, 0.5 * kVs) << r;
+    }
+    // Above the plane the sphere is untouched (its own distance).
+    std::mt19937 rng(3);
+    std::normal_distribution<double> nd;
+    for (int i = 0; i < 200; ++i) {
+        Vec3d dir = Vec3d(nd(rng), std::abs(nd(rng)), nd(rng)).unitSafe();
+        const Vec3d p = kCenter + dir * (kRadius + 1.5 * kVs * (i % 3 - 1));
+        EXPECT_NEAR(sample(*cut, p), sphere_sdf(p), 0.3 * kVs) << p;
+    }
+    // A plane under the whole sphere changes nothing; one above it leaves nothing.
+    EXPECT_EQ(content_hash(*cut_below(*s, kCenter.y() - 2.0)), content_hash(*s));
+    EXPECT_THROW(cut_below(*s, kCenter.y() + 2.0), cumulo::InputError);
+    EXPECT_THROW(cut_below(*s, std::nan("")), cumulo::InputError);
+}
+
+TEST_F(Model, FogScaleScalesEveryValue)
+{
+    auto s = sphere();
+    auto one = fog_from_level_set(*s, 0.3);
+    auto tenth = fog_from_level_set(*s, 0.3, 0.1);
+    std::mt19937 rng(4);
+    std::uniform_real_distribution<double> u(-1.2, 1.2);
+    for (int i = 0; i < 300; ++i) {
+        const Vec3d p = kCenter + Vec3d(u(rng), u(rng), u(rng));
+        EXPECT_NEAR(sample(*tenth, p), 0.1 * sample(*one, p), 1e-6) << p;
+    }
+    EXPECT_NEAR(sample(*tenth, kCenter), 0.1f, 1e-7);
+    EXPECT_THROW(fog_from_level_set(*s, 0.3, 0.0), cumulo::InputError);
+    EXPECT_THROW(fog_from_level_set(*s, 0.3, std::nan("")), cumulo::InputError);
+}

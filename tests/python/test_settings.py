@@ -214,7 +214,7 @@ def test_unknown_name_far_from_any_lists_valid(tmp_path):
 # ---- presets and load_settings -----------------------------------------------
 
 def test_presets_are_what_they_say():
-    assert set(model.PRESETS) == {"thesis", "none"}
+    assert set(model.PRESETS) == {"thesis", "none", "cumulus", "congestus", "stratocumulus", "stratus", "cirrus"}
     t = model.preset("thesis")
     assert len(t.layers) == 3 and t.advection.enabled
     assert [L.amplitude for L in t.layers] == [1.8, 0.6, 0.2]

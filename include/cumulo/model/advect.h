@@ -20,6 +20,12 @@ namespace cumulo::model {
 /// optional ramp mask m(x) = clamp((x − from)·(to − from)/|to − from|², 0, 1)
 /// grows from 0 at @c mask_from to 1 at @c mask_to (multiplying by a mask
 /// makes div v = ∇m·v, non-zero only across the ramp).
+///
+/// Plus an optional linear flow L·(x − origin), the large-scale wind: a
+/// vertical shear (the wind growing with height: towers lean, fall streaks
+/// trail) or a horizontal strain (a jet stream pulling cirrus into fibres).
+/// A linear flow is divergence-free exactly when trace L = 0, which
+/// make_velocity checks; it is not masked.
 struct CurlNoiseVelocity {
     noise::FractalNoise a, b;
     float strength = 1.f;
@@ -27,6 +33,9 @@ struct CurlNoiseVelocity {
     bool masked = false;
     float from[3] = {0, 0, 0};
     float axis[3] = {0, 1, 0};  ///< (to − from) / |to − from|²
+    bool linear = false;
+    float L[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};  ///< row-major: v_i += L[3i+j]·(x_j − origin_j)
+    float origin[3] = {0, 0, 0};
 
     CUMULO_HOSTDEV float mask(const float x[3]) const
     {
@@ -44,6 +53,10 @@ struct CurlNoiseVelocity {
         v[0] = s * (ga[1] * gb[2] - ga[2] * gb[1]);
         v[1] = s * (ga[2] * gb[0] - ga[0] * gb[2]);
         v[2] = s * (ga[0] * gb[1] - ga[1] * gb[0]);
+        if (linear) {
+            const float d[3] = {x[0] - origin[0], x[1] - origin[1], x[2] - origin[2]};
+            for (int i = 0; i < 3; ++i) v[i] += L[3 * i] * d[0] + L[3 * i + 1] * d[1] + L[3 * i + 2] * d[2];
+        }
     }
 };
 
@@ -56,6 +69,10 @@ struct Advection {
     int substeps = 0;       ///< 0: chosen from speed, time and frequency
     bool masked = false;
     openvdb::Vec3d mask_from{0.0}, mask_to{0.0, 1.0, 0.0};
+    /// The linear flow L·(x − linear_origin), per unit time (see
+    /// CurlNoiseVelocity); zero: none. Must be traceless.
+    openvdb::Mat3d linear = openvdb::Mat3d::zero();
+    openvdb::Vec3d linear_origin{0.0};
 };
 
 /// @throw InputError for bad attributes (names the field).

@@ -78,8 +78,17 @@ openvdb::FloatGrid::Ptr widen_band(const openvdb::FloatGrid& level_set, double e
 
 /// Fog density in [0, 1] from a level set (openvdb::tools::sdfToFogVolume):
 /// 0 at the surface rising linearly to 1 at depth @a falloff (world units),
-/// 1 beyond (active). Named "density".
-openvdb::FloatGrid::Ptr fog_from_level_set(const openvdb::FloatGrid& surface, double falloff);
+/// 1 beyond (active), all times @a scale (thin ice clouds are a fraction of
+/// a cumulus's extinction). Named "density".
+/// @throw InputError falloff <= 0, scale <= 0 or not finite
+openvdb::FloatGrid::Ptr fog_from_level_set(const openvdb::FloatGrid& surface, double falloff, double scale = 1.0);
+
+/// The level set with everything below the plane y = @a height removed
+/// (csgIntersection with a box above it, then redistanced): the flat base a
+/// cumulus has at its condensation level, cut *after* the noise and the
+/// advection so that neither can bulge it. Keeps name and metadata.
+/// @throw InputError height not finite; the cut leaves nothing
+openvdb::FloatGrid::Ptr cut_below(const openvdb::FloatGrid& surface, double height, double half_width_voxels = 3.0);
 
 /// Rough bytes needed to hold a narrow band of @a band_voxels total width
 /// over @a area world units² of surface at @a voxel_size, with the few copies

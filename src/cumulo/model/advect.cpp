@@ -42,6 +42,25 @@ CurlNoiseVelocity make_velocity(const Advection& adv)
             v.axis[i] = float(d[i] / l2);
         }
     }
+    double norm = 0.0, trace = 0.0;
+    for (int i = 0; i < 3; ++i) {
+        trace += adv.linear(i, i);
+        for (int j = 0; j < 3; ++j) {
+            if (!std::isfinite(adv.linear(i, j))) throw InputError("advection: the linear flow must be finite");
+            norm = std::max(norm, std::abs(adv.linear(i, j)));
+        }
+    }
+    if (!adv.linear_origin.isFinite()) throw InputError("advection: the linear flow's origin must be finite");
+    if (std::abs(trace) > 1e-6 * norm)
+        throw InputError("advection: the linear flow must be divergence-free (trace 0), got trace " +
+                         std::to_string(trace));
+    if (norm > 0.0) {
+        v.linear = true;
+        for (int i = 0; i < 3; ++i) {
+            v.origin[i] = float(adv.linear_origin[i]);
+            for (int j = 0; j < 3; ++j) v.L[3 * i + j] = float(adv.linear(i, j));
+        }
+    }
     return v;
 }
 
@@ -65,7 +84,7 @@ float max_speed(const std::vector<openvdb::Vec3s>& points, const CurlNoiseVeloci
 openvdb::FloatGrid::Ptr advect(const openvdb::FloatGrid& surface, const Advection& adv, double half_width)
 {
     const CurlNoiseVelocity vel = make_velocity(adv);
-    if (adv.strength == 0.f || adv.time == 0.f) return surface.deepCopy();
+    if ((adv.strength == 0.f && !vel.linear) || adv.time == 0.f) return surface.deepCopy();
     // Front tracking: the zero surface is extracted (volumeToMesh), each of
     // its points follows the flow for `time` (RK2 substeps), and the level set
     // is rebuilt from the moved mesh (meshToLevelSet). A steady

@@ -5,6 +5,7 @@
 #include "cumulo/memory.h"
 #include "stencil.h"
 
+#include <openvdb/tools/Composite.h>
 #include <openvdb/tools/FastSweeping.h>
 #include <openvdb/tools/Interpolation.h>
 #include <openvdb/tools/LevelSetRebuild.h>
@@ -537,10 +538,12 @@ openvdb::FloatGrid::Ptr widen_band(const openvdb::FloatGrid& level_set, double e
     return out;
 }
 
-openvdb::FloatGrid::Ptr fog_from_level_set(const openvdb::FloatGrid& surface, double falloff)
+openvdb::FloatGrid::Ptr fog_from_level_set(const openvdb::FloatGrid& surface, double falloff, double scale)
 {
     const double vs = surface.voxelSize().x();
     if (!(falloff > 0.0) || !std::isfinite(falloff)) throw InputError("density falloff must be > 0 (world units)");
+    if (!(scale > 0.0) || !std::isfinite(scale)) throw InputError("density scale must be a finite number > 0");
+    const float k = float(scale);
     // sdfToFogVolume ramps over min(cutoff, interior band): make the band
     // at least as deep as the falloff.
     const int in_voxels = int(std::max(1.0, std::ceil(falloff / vs) + 1.0));
@@ -558,20 +561,49 @@ openvdb::FloatGrid::Ptr fog_from_level_set(const openvdb::FloatGrid& surface, do
     // leaves the interior's inactive leaf voxels at background/falloff:
     // clamp to [0, 1] and make every inside voxel an active 1.
     openvdb::tree::LeafManager<openvdb::FloatTree> leaves(fog->tree());
-    leaves.foreach([](openvdb::FloatTree::LeafNodeType& leaf, size_t) {
+    leaves.foreach([k](openvdb::FloatTree::LeafNodeType& leaf, size_t) {
         for (auto it = leaf.beginValueAll(); it; ++it) {
             const float v = *it;
             if (v >= 1.f || (!it.isValueOn() && v > 0.f)) {
-                it.setValue(1.f);
+                it.setValue(k);
                 it.setValueOn(true);
             } else if (v < 0.f) {
                 it.setValue(0.f);
+            } else if (k != 1.f) {
+                it.setValue(v * k);
             }
         }
     });
+    if (k != 1.f) {
+        // Interior tiles (sdfToFogVolume made them active 1s).
+        for (auto it = fog->tree().beginValueOn(); it; ++it)
+            if (!it.isVoxelValue() && *it > 0.f) it.setValue(k);
+    }
     fog->setName("density");
     fog->setGridClass(openvdb::GRID_FOG_VOLUME);
     return fog;
+}
+
+openvdb::FloatGrid::Ptr cut_below(const openvdb::FloatGrid& surface, double height, double half_width_voxels)
+{
+    if (!std::isfinite(height)) throw InputError("base height must be a finite number");
+    const openvdb::CoordBBox ib = surface.evalActiveVoxelBoundingBox();
+    if (ib.empty()) throw InputError("base cut: the level set is empty");
+    const openvdb::math::Transform& xf = surface.transform();
+    const double vs = surface.voxelSize().x();
+    const openvdb::BBoxd wb = xf.indexToWorld(ib);
+    if (height <= wb.min().y()) return surface.deepCopy();  // nothing below the plane
+    const double pad = vs * (4.0 + half_width_voxels);
+    const openvdb::BBoxd keep(openvdb::Vec3d(wb.min().x() - pad, height, wb.min().z() - pad),
+                              wb.max() + openvdb::Vec3d(pad));
+    if (!(keep.max().y() > height)) throw InputError("base cut: the base is above the whole cloud");
+    openvdb::FloatGrid::Ptr grid = surface.deepCopy();
+    auto box = openvdb::tools::createLevelSetBox<openvdb::FloatGrid>(keep, xf, float(half_width_voxels));
+    openvdb::tools::csgIntersection(*grid, *box);
+    // CSG leaves a valid sign but not a distance near the seam: redistance.
+    openvdb::FloatGrid::Ptr out = redistance(*grid, half_width_voxels, half_width_voxels);
+    if (out->activeVoxelCount() == 0) throw InputError("base cut: the base is above the whole cloud");
+    return as_level_set_of(out, surface);
 }
 
 } // namespace cumulo::model
