@@ -26,19 +26,26 @@ from cumulo import render as rn  # noqa: E402
 
 
 def views(lo, hi, width, height):
-    """Side, below and above cameras framing the box lo–hi."""
-    c = 0.5 * (np.asarray(lo) + np.asarray(hi))
-    ext = np.asarray(hi) - np.asarray(lo)
-    R = 0.5 * float(np.linalg.norm(ext))
+    """Side, below and above cameras framing the box lo–hi: the nearest
+    distance at which all eight corners fit the frame, with a margin."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    c = 0.5 * (lo + hi)
+    corners = np.array([[(lo, hi)[(i >> a) & 1][a] for a in range(3)] for i in range(8)])
     fov = 40.0
-    d = R / math.tan(math.radians(0.5 * fov)) * 1.05
+    tx = math.tan(math.radians(0.5 * fov)) * 1.05
+    ty = tx * height / width
     out = []
-    for name, elev, azim, aim_dy in (("side", 4.0, 25.0, 0.0), ("below", -32.0, 35.0, 0.0),
-                                     ("above", 40.0, 20.0, 0.0)):
+    for name, elev, azim in (("side", 4.0, 25.0), ("below", -30.0, 35.0), ("above", 40.0, 20.0)):
         e, a = math.radians(elev), math.radians(azim)
-        dirv = np.array([math.sin(a) * math.cos(e), math.sin(e), math.cos(a) * math.cos(e)])
-        pos = c + d * dirv
-        out.append((name, rn.Camera(position=tuple(pos), aim=tuple(c + np.array([0, aim_dy, 0])), fov=fov,
+        back = np.array([math.sin(a) * math.cos(e), math.sin(e), math.cos(a) * math.cos(e)])
+        right = np.cross([0.0, 1.0, 0.0], back)
+        right /= np.linalg.norm(right)
+        up = np.cross(back, right)
+        rel = corners - c
+        x, y, z = rel @ right, rel @ up, rel @ back
+        # corner k fits at distance d when |x| ≤ tx (d − z) and |y| ≤ ty (d − z)
+        d = float(np.max(np.maximum(np.abs(x) / tx, np.abs(y) / ty) + z))
+        out.append((name, rn.Camera(position=tuple(c + d * back), aim=tuple(c), fov=fov,
                                     width=width, height=height)))
     return out
 
@@ -55,10 +62,12 @@ def main() -> int:
     out.mkdir(parents=True, exist_ok=True)
     vdbs.mkdir(parents=True, exist_ok=True)
     w, h = a.width, a.width * 9 // 16
-    sun = rn.Light("sun", direction=(-0.5, -0.6, -0.35), color=(1.0, 0.95, 0.85), intensity=0.35)
+    sun = rn.Light("sun", direction=(-0.5, -0.6, -0.35), color=(1.0, 0.95, 0.85), intensity=0.25)
     sky = rn.Light("sky", type="environment", samples=16)
     for t in a.types.split(","):
         vdb = vdbs / f"{t}.vdb"
+        if not vdb.exists() and t == "field":
+            sys.exit("model the field first: bench/field_bench.py writes out/types/field.vdb")
         if not vdb.exists():
             t0 = time.perf_counter()
             src, s = cloudtypes.builtin(cloudtypes.CloudShape(type=t))

@@ -255,6 +255,46 @@ void bind_model(nb::module_& m)
         },
         arg("a"), arg("b"), "Per-voxel maximum of two float grids (openvdb::tools::compMax), e.g. fog densities.");
     m.def(
+        "merge_grids",
+        [](const std::vector<Grid>& grids, const std::string& op) {
+            if (grids.empty()) throw InputError("merge_grids: no grids");
+            if (op != "max" && op != "min" && op != "replace")
+                throw InputError("merge_grids: op must be 'max', 'min' or 'replace', got '" + op + "'");
+            for (const Grid& g : grids) {
+                if (!g.ptr) throw InputError("merge_grids: empty grid handle");
+                if (g.ptr->transform() != grids[0].ptr->transform())
+                    throw InputError("merge_grids: the grids need the same transform (voxel size and offset)");
+                if (g.ptr->type() != grids[0].ptr->type())
+                    throw InputError("merge_grids: the grids hold different value types");
+            }
+            nb::gil_scoped_release release;
+            // OpenVDB's composites (each steals the second grid's tree, so
+            // it gets a copy): compMax for fog densities, compMin for level
+            // sets (the union of their interiors), compReplace for the rest.
+            auto merge = [&](auto typed) -> openvdb::GridBase::Ptr {
+                using GridT = typename decltype(typed)::element_type;
+                typename GridT::Ptr out = openvdb::gridPtrCast<GridT>(grids[0].ptr)->deepCopy();
+                for (size_t i = 1; i < grids.size(); ++i) {
+                    typename GridT::Ptr other = openvdb::gridPtrCast<GridT>(grids[i].ptr)->deepCopy();
+                    if constexpr (std::is_same_v<GridT, openvdb::FloatGrid>) {
+                        if (op == "max") openvdb::tools::compMax(*out, *other);
+                        else if (op == "min") openvdb::tools::compMin(*out, *other);
+                        else openvdb::tools::compReplace(*out, *other);
+                    } else {
+                        if (op != "replace") throw InputError("merge_grids: vector grids merge only by 'replace'");
+                        openvdb::tools::compReplace(*out, *other);
+                    }
+                }
+                return out;
+            };
+            if (openvdb::gridPtrCast<openvdb::FloatGrid>(grids[0].ptr)) return Grid{merge(openvdb::FloatGrid::Ptr())};
+            if (openvdb::gridPtrCast<openvdb::Vec3SGrid>(grids[0].ptr)) return Grid{merge(openvdb::Vec3SGrid::Ptr())};
+            throw InputError("merge_grids: float or vec3s grids only, got " + grids[0].ptr->valueType());
+        },
+        arg("grids"), arg("op"),
+        "One grid from several of the same transform: 'max' (fog densities), 'min' (level sets: the union), "
+        "'replace' (later grids' active values win; vec3 velocity grids).");
+    m.def(
         "default_voxel_size", [](V3 lo, V3 hi, double n) { return default_voxel_size(to_vec(lo), to_vec(hi), n); },
         arg("lo"), arg("hi"), arg("voxels_across") = 200.0);
     m.def("check_voxel_size", &check_voxel_size, arg("value"), arg("field"));

@@ -38,7 +38,8 @@ import numpy as np
 from . import _core
 from ._core import InputError
 
-__all__ = ["TYPES", "DEFAULT_SIZE", "CloudShape", "proxy", "type_settings", "builtin", "properties"]
+__all__ = ["TYPES", "DEFAULT_SIZE", "CloudShape", "proxy", "type_settings", "builtin", "properties",
+           "FIELD_TYPES", "FieldShape", "field_clouds", "build_field", "merge_field", "field_voxel_size"]
 
 Vec3 = Tuple[float, float, float]
 
@@ -69,7 +70,7 @@ class CloudShape:
     base_height: float = 0.0
     puff_scale: float = 1.0
     wind: Vec3 = (1.0, 0.0, 0.0)     # horizontal direction
-    coverage: float = 0.55           # stratocumulus: fraction of the area under cells
+    coverage: float = 0.75           # stratocumulus: fraction of the area under cells
     seed: int = 1
 
     def resolved_size(self) -> Vec3:
@@ -209,23 +210,31 @@ def _congestus(shape: CloudShape, rng, below: float):
     y = B - below - 0.2 * r_core
     while True:
         h = (y - B) / H
-        R = R0 * (1.0 - 0.25 * max(h, 0.0))
-        rc = r_core * (1.0 - 0.25 * max(h, 0.0))
+        # widest a third of the way up, narrowing by a third to the head
+        R = R0 * (0.85 + 0.45 * h * (1 - h) * 4 / 3 - 0.3 * max(h, 0.0))
+        rc = r_core * (1.0 - 0.3 * max(h, 0.0))
         if y + rc > B + H:
             break
-        lobes.add((rng.uniform(-0.1, 0.1) * R, y, rng.uniform(-0.1, 0.1) * R), rc)
-        n = int(rng.integers(3, 5))
+        lobes.add((rng.uniform(-0.2, 0.2) * R, y, rng.uniform(-0.2, 0.2) * R), rc)
+        n = int(rng.integers(3, 6))
         for t in np.linspace(0, 2 * np.pi, n + 1)[:-1] + rng.uniform(0, 2 * np.pi):
-            rr = rc * rng.uniform(0.7, 0.85)
-            d = R - rr
-            lobes.add((d * np.cos(t), y + rng.uniform(-0.2, 0.2) * rr, d * np.sin(t)), rr)
-        y += rc * rng.uniform(0.9, 1.1)
-    # The head: a cauliflower of lobes round the top.
+            rr = rc * rng.uniform(0.55, 0.9)
+            d = (R - rr) * rng.uniform(0.8, 1.05)
+            lobes.add((d * np.cos(t), y + rng.uniform(-0.35, 0.35) * rr, d * np.sin(t)), rr)
+        y += rc * rng.uniform(0.8, 1.15)
+    # The head: a cauliflower of lobes round the top, and turrets — smaller
+    # towers rising off the upper shoulders to different heights.
     rh = 0.45 * R0 * P * 0.8
     yt = B + H - rh
     lobes.add((0.0, yt, 0.0), rh)
     for t in np.linspace(0, 2 * np.pi, 6)[:-1] + rng.uniform(0, 2 * np.pi):
         lobes.add((0.5 * rh * np.cos(t), yt - 0.35 * rh, 0.5 * rh * np.sin(t)), 0.8 * rh)
+    for t in np.linspace(0, 2 * np.pi, 4)[:-1] + rng.uniform(0, 2 * np.pi):
+        rt = 0.32 * R0 * P * rng.uniform(0.8, 1.1)
+        d = 0.55 * R0 * rng.uniform(0.8, 1.0)
+        top = B + H * rng.uniform(0.72, 0.9) - rt
+        for y in np.arange(B + 0.5 * H, top + 1e-9, 0.8 * rt):
+            lobes.add((d * np.cos(t), y, d * np.sin(t)), rt)
     mid = lobes.cascade(range(len(lobes.c)), (4, 6), 0.42, -0.45, B - 0.5 * below)
     lobes.cascade(mid, (2, 4), 0.42, -0.4, B)
     return lobes.cluster(B - below - 2 * r_core)
@@ -424,9 +433,9 @@ def type_settings(name: str):
             preset=name, reference_size=H, fit_by="height", flat_base=True, density_falloff=0.7 * k,
             layers=[
                 # broad swells, then a fine soft texture (no billows: stratus has no cells)
-                Layer(octaves=3, fjump=2.2, roughness=0.5, frequency=0.3 / k, gamma=1.0, amplitude=0.5 * k,
+                Layer(octaves=2, fjump=2.2, roughness=0.5, frequency=0.3 / k, gamma=1.0, amplitude=0.35 * k,
                       seed=1),
-                Layer(octaves=3, fjump=2.3, roughness=0.5, frequency=2.0 / k, gamma=1.0, amplitude=0.08 * k,
+                Layer(octaves=3, fjump=2.3, roughness=0.5, frequency=2.0 / k, gamma=1.0, amplitude=0.025 * k,
                       billow=0.0, scale=0.3 * k, seed=2),
             ],
             advection=AdvectionSettings(
@@ -437,7 +446,7 @@ def type_settings(name: str):
     k = H / 1.2
     return ModelSettings(
         preset=name, reference_size=H, fit_by="height", flat_base=False, density_falloff=0.35 * k,
-        density_scale=0.12,
+        density_scale=0.6,
         layers=[
             Layer(octaves=3, fjump=2.2, roughness=0.55, frequency=0.9 / k, gamma=0.9, amplitude=0.3 * k, seed=1),
             Layer(octaves=3, fjump=2.4, roughness=0.5, frequency=3.0 / k, gamma=1.0, amplitude=0.1 * k,
@@ -503,6 +512,148 @@ def builtin(shape: CloudShape):
         f.seed = int(f.seed) + 104729 * (int(shape.seed) - 1)
     s.preset = shape.type
     return proxy(shape, s), s
+
+
+# ---- fields ----------------------------------------------------------------
+
+FIELD_TYPES = ("cumulus", "congestus")
+
+
+@dataclasses.dataclass
+class FieldShape:
+    """A field of clouds of one type over an area (the thesis's "sea of
+    cumulus"): sizes from a power law N(D) ∝ D^-exponent between
+    ``size_range`` × the type's size (cumulus fields' sizes follow one:
+    Cahalan & Joseph 1989, exponent ~1.7 below a kilometre), placed by dart
+    throwing without overlapping footprints, as many as ``coverage`` of the
+    area needs (or ``count``)."""
+    type: str = "cumulus"
+    area: Tuple[float, float] = (150.0, 150.0)
+    coverage: float = 0.2
+    count: Optional[int] = None
+    size: Optional[Vec3] = None          # the scale-1 cloud (default: the type's)
+    size_range: Tuple[float, float] = (0.4, 1.6)
+    exponent: float = 1.7
+    base_height: float = 0.0
+    puff_scale: float = 1.0
+    wind: Vec3 = (1.0, 0.0, 0.0)
+    seed: int = 1
+
+    def validate(self) -> None:
+        if self.type not in FIELD_TYPES:
+            raise InputError(f"field type must be one of {', '.join(FIELD_TYPES)}, got '{self.type}'")
+        if len(self.area) != 2 or not all(math.isfinite(v) and v > 0 for v in self.area):
+            raise InputError(f"area must be two finite numbers > 0 (W,D), got {tuple(self.area)}")
+        if not (math.isfinite(self.coverage) and 0 < self.coverage <= 1):
+            raise InputError(f"coverage must be in (0, 1], got {self.coverage}")
+        if self.count is not None and not (1 <= self.count <= 10000):
+            raise InputError(f"count must be in [1, 10000], got {self.count}")
+        lo, hi = self.size_range
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
+            raise InputError(f"size_range must be 0 < smallest <= largest, got {tuple(self.size_range)}")
+        if not (math.isfinite(self.exponent) and self.exponent >= 0):
+            raise InputError(f"exponent must be a finite number >= 0, got {self.exponent}")
+        CloudShape(type=self.type, size=self.size, base_height=self.base_height, puff_scale=self.puff_scale,
+                   wind=self.wind, seed=self.seed).validate()
+
+
+def field_clouds(field: FieldShape) -> List[Tuple[CloudShape, Tuple[float, float]]]:
+    """The field's clouds: (shape, (x, z) centre), largest first. Seeded."""
+    field.validate()
+    rng = np.random.default_rng(np.random.SeedSequence([int(field.seed), 977]))
+    W0, H0, D0 = (field.size if field.size is not None else DEFAULT_SIZE[field.type])
+    A = field.area[0] * field.area[1]
+    lo, hi, b = field.size_range[0], field.size_range[1], field.exponent
+
+    def draw() -> float:
+        # inverse CDF of p(f) ∝ f^-b on [lo, hi]
+        u = rng.uniform()
+        if hi == lo:
+            return lo
+        if abs(b - 1) < 1e-9:
+            return lo * (hi / lo) ** u
+        e = 1 - b
+        return (lo ** e + u * (hi ** e - lo ** e)) ** (1 / e)
+
+    scales: List[float] = []
+    covered = 0.0
+    while (len(scales) < field.count) if field.count else (covered < field.coverage * A):
+        f = draw()
+        scales.append(f)
+        covered += math.pi / 4 * W0 * D0 * f * f
+        if len(scales) > 10000:
+            raise InputError(f"coverage {field.coverage} of a {field.area[0]:g}x{field.area[1]:g} area needs "
+                             f"more than 10000 clouds; use larger clouds (size) or a smaller area")
+    scales.sort(reverse=True)
+    placed: List[Tuple[float, float, float]] = []
+    out = []
+    for i, f in enumerate(scales):
+        r = 0.5 * max(W0, D0) * f * 1.05
+        for _ in range(400):
+            x = rng.uniform(-0.5, 0.5) * field.area[0]
+            z = rng.uniform(-0.5, 0.5) * field.area[1]
+            if all((x - px) ** 2 + (z - pz) ** 2 >= (r + pr) ** 2 for px, pz, pr in placed):
+                break
+        else:
+            raise InputError(f"coverage {field.coverage}: could not place cloud {i + 1} of {len(scales)} without "
+                             f"overlapping the others; lower the coverage or enlarge the area")
+        placed.append((x, z, r))
+        shape = CloudShape(type=field.type, size=(W0 * f, H0 * f, D0 * f), base_height=field.base_height,
+                           puff_scale=field.puff_scale, wind=field.wind, seed=int(field.seed) * 100003 + i + 1)
+        out.append((shape, (x, z)))
+    return out
+
+
+def _translated(src, dx: float, dz: float):
+    if isinstance(src, _core.SphereCluster):
+        src.spheres = [_core.Sphere((s.center[0] + dx, s.center[1], s.center[2] + dz), s.radius)
+                       for s in src.spheres]
+        return src
+    return src.scaled(1.0, (dx, 0.0, dz))
+
+
+def field_voxel_size(field: FieldShape) -> float:
+    """Default voxel of a field: the scale-1 cloud's longest side / 100 (a
+    field is seen from afar; half a single cloud's resolution)."""
+    return max(field.size if field.size is not None else DEFAULT_SIZE[field.type]) / 100.0
+
+
+def build_field(field: FieldShape, voxel_size: Optional[float] = None, *, velocity_name: str = "vel",
+                progress=None):
+    """Models every cloud of the field at one voxel size (one index space,
+    so they merge exactly). Returns the list of (shape, centre, Cloud)."""
+    from . import model
+    vs = voxel_size or field_voxel_size(field)
+    _core.check_voxel_size(vs, "voxel_size")
+    clouds = []
+    items = field_clouds(field)
+    for i, (shape, (x, z)) in enumerate(items):
+        src, s = builtin(shape)
+        s.voxel_size = vs
+        s.velocity_name = velocity_name
+        # the flat base's height and the wind's centre move with the proxy
+        cloud = model.build(_translated(src, x, z), s)
+        clouds.append((shape, (x, z), cloud))
+        if progress:
+            progress(f"cloud {i + 1}/{len(items)}: {shape.size[0]:.3g}x{shape.size[1]:.3g}x{shape.size[2]:.3g} "
+                     f"at ({x:.4g}, {z:.4g}), {cloud.density.active_voxel_count:,} voxels")
+    return clouds
+
+
+def merge_field(clouds) -> List["_core.Grid"]:
+    """One density, surface (and velocity) grid of a built field."""
+    import json
+    dens = _core.merge_grids([c.density for _, _, c in clouds], "max")
+    surf = _core.merge_grids([c.surface for _, _, c in clouds], "min")
+    out = [dens, surf]
+    if all(c.velocity is not None for _, _, c in clouds):
+        out.append(_core.merge_grids([c.velocity for _, _, c in clouds], "replace"))
+    desc = json.dumps([{"size": list(s.size), "centre": [x, z], "seed": s.seed} for s, (x, z), _ in clouds])
+    for g in out:
+        g.set_metadata("cumulo_source", f"field of {len(clouds)} {clouds[0][0].type}")
+        g.set_metadata("cumulo_field", desc)
+    dens.name, surf.name = "density", "surface"
+    return out
 
 
 # ---- what a modelled cloud measures ---------------------------------------

@@ -177,3 +177,61 @@ def test_xml_settings_for_the_new_attributes(tmp_path):
         model.load_settings(str(bad))
     assert "fit_by" in str(e.value)
     assert math.isfinite(model.preset("cirrus").density_scale)
+
+
+# ---- fields (item 2) -----------------------------------------------------------
+
+def test_field_layout_covers_the_area_without_overlaps_and_follows_the_power_law():
+    f = ct.FieldShape(area=(300.0, 300.0), coverage=0.2, seed=5)
+    items = ct.field_clouds(f)
+    W0, _, D0 = ct.DEFAULT_SIZE["cumulus"]
+    areas = [math.pi / 4 * s.size[0] * s.size[2] for s, _ in items]
+    assert 0.2 * 300 * 300 <= sum(areas) < 0.2 * 300 * 300 + max(areas)   # just enough clouds for the coverage
+    assert len(items) >= 50
+    for i, (a, (xa, za)) in enumerate(items):
+        assert abs(xa) <= 150 and abs(za) <= 150
+        assert 0.4 - 1e-9 <= a.size[0] / W0 <= 1.6 + 1e-9
+        for b, (xb, zb) in items[:i]:
+            assert math.hypot(xa - xb, za - zb) >= 0.5 * (max(a.size) + max(b.size)) * 0.99   # footprints apart
+    # N(D) ∝ D^-1.7: the smaller half of the size range holds most of the clouds
+    small = sum(s.size[0] / W0 < 1.0 for s, _ in items)
+    assert small > 0.6 * len(items)
+    assert [s.size for s, _ in ct.field_clouds(f)] == [s.size for s, _ in items]   # seeded
+    assert [s.seed for s, _ in items] == sorted(set(s.seed for s, _ in items))      # each cloud its own seed
+
+
+def test_a_field_as_one_grid_and_as_chunks(cli, tmp_path):
+    one = tmp_path / "field.vdb"
+    args = ["--count", "4", "--area", "40,40", "--voxel-size", "0.3", "--base-height", "2", "--seed", "3"]
+    p = cli("model", "builtin:field", "-o", str(one), *args)
+    assert p.returncode == 0, p.stderr
+    grids = io.read_vdb(str(one))
+    assert set(grids) == {"density", "surface", "vel"}
+    q = ct.properties(grids["density"], base_height=2.0)
+    assert q["cells"] == 4 and q["max_below_base"] < 1e-3        # four separate clouds, all on the base
+    assert "field of 4 cumulus" in grids["density"].metadata()["cumulo_source"]
+    p = cli("model", "builtin:field", "-o", str(tmp_path / "chunk.####.vdb"), "--chunks", *args)
+    assert p.returncode == 0, p.stderr
+    chunks = sorted(x for x in listing(tmp_path) if x.startswith("chunk."))
+    assert chunks == [f"chunk.{i:04d}.vdb" for i in range(1, 5)]
+    # the chunks are the one grid's clouds: their voxel counts add up to its own
+    n = sum(io.read_vdb(str(tmp_path / c))["density"].active_voxel_count for c in chunks)
+    assert n == grids["density"].active_voxel_count
+
+
+@pytest.mark.parametrize("args, field", [
+    (["--chunks"], "#### token"),
+    (["-o_token"], "needs --chunks"),
+    (["--coverage", "0"], "--coverage"),
+    (["--area=-1,5"], "--area"),
+    (["--field-type", "stratus"], "--field-type"),
+    (["--count", "0"], "--count"),
+    (["--size-range", "2,1"], "--size-range"),
+    (["--coverage", "0.95", "--area", "20,20"], "could not place"),
+])
+def test_bad_field_input(cli, tmp_path, args, field):
+    out = tmp_path / ("f.####.vdb" if args == ["-o_token"] else "f.vdb")
+    args = [] if args == ["-o_token"] else args
+    line = error_line(cli("model", "builtin:field", "-o", str(out), "--voxel-size", "0.5", *args))
+    assert field in line, line
+    assert listing(tmp_path) == []

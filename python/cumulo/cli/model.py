@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 
 from .. import InputError, IoError, io, model
 
@@ -23,8 +24,16 @@ def add_parser(sub):
     g.add_argument("--base-height", type=float, default=0.0, help="y of the flat base (default 0)")
     g.add_argument("--puff-scale", type=float, default=1.0, help="lobes and puffs × this (default 1)")
     g.add_argument("--wind", help="wind direction x,z or x,y,z (horizontal part used; default 1,0)")
-    g.add_argument("--coverage", type=float, default=0.55, help="stratocumulus: fraction of the area under "
-                   "cells, in [0, 1] (default 0.55)")
+    g.add_argument("--coverage", type=float, help="stratocumulus: fraction of the area under cells, in [0, 1] "
+                   "(default 0.75); builtin:field: under clouds (default 0.2)")
+    f = p.add_argument_group("cloud fields (builtin:field)")
+    f.add_argument("--field-type", default="cumulus", help="the clouds' type: cumulus or congestus")
+    f.add_argument("--area", help="W,D of the field in world units (default 150,150)")
+    f.add_argument("--count", type=int, help="this many clouds (default: as many as --coverage needs)")
+    f.add_argument("--size-range", help="smallest,largest cloud × --size (default 0.4,1.6; sizes drawn from a "
+                   "power law N(D) ∝ D^-1.7)")
+    f.add_argument("--chunks", action="store_true", help="one VDB per cloud (-o with a #### token) for deep "
+                   "compositing, instead of one grid")
     p.add_argument("--voxel-size", type=float, help="world units (default: longest side / 200)")
     p.add_argument("--half", action="store_true", help="save as half float")
     p.add_argument("--velocity-name", help="the advection's velocity grid: vel (default; Houdini, Karma, "
@@ -67,24 +76,20 @@ def shape_from_args(args, type_name: str):
     """A CloudShape from builtin:TYPE and the generator's options."""
     from .. import cloudtypes
     if type_name not in cloudtypes.TYPES:
-        raise InputError(f"builtin:{type_name}: unknown cloud type (types: cloud, {', '.join(cloudtypes.TYPES)})")
+        raise InputError(f"builtin:{type_name}: unknown cloud type (types: cloud, field, "
+                         f"{', '.join(cloudtypes.TYPES)})")
     size = _floats(args.size, (3,), "--size") if args.size else None
     wind = (1.0, 0.0, 0.0)
     if args.wind:
         w = _floats(args.wind, (2, 3), "--wind")
         wind = (w[0], 0.0, w[1]) if len(w) == 2 else w
+    cov = {} if args.coverage is None else {"coverage": args.coverage}
     shape = cloudtypes.CloudShape(type=type_name, size=size, base_height=args.base_height,
-                                  puff_scale=args.puff_scale, wind=wind, coverage=args.coverage, seed=args.seed)
+                                  puff_scale=args.puff_scale, wind=wind, seed=args.seed, **cov)
     try:
         shape.validate()
     except InputError as e:
-        flag = {"size": "--size", "puff_scale": "--puff-scale", "base_height": "--base-height",
-                "coverage": "--coverage", "wind": "--wind"}
-        msg = str(e)
-        for k, v in flag.items():
-            if msg.startswith(k + " "):
-                msg = v + msg[len(k):]
-        raise InputError(msg) from None
+        raise _flagged(e) from None
     return shape
 
 
@@ -98,6 +103,59 @@ def resolve_source(text: str):
     return text
 
 
+def _flagged(e: InputError) -> InputError:
+    flag = {"size": "--size", "puff_scale": "--puff-scale", "base_height": "--base-height", "coverage": "--coverage",
+            "wind": "--wind", "area": "--area", "count": "--count", "size_range": "--size-range",
+            "field type": "--field-type"}
+    msg = str(e)
+    for k, v in flag.items():
+        if msg.startswith(k + " "):
+            return InputError(v + msg[len(k):])
+    return e
+
+
+def run_field(args) -> int:
+    from .. import cloudtypes, frames
+    out = args.output
+    if args.chunks and not frames.has_frame_token(out):
+        raise InputError(f"{out}: --chunks writes one file per cloud: -o needs a #### token (field.####.vdb)")
+    if not args.chunks and frames.has_frame_token(out):
+        raise InputError(f"{out}: a #### token in -o needs --chunks (one file per cloud)")
+    for flag in ("settings", "preset"):
+        if getattr(args, flag):
+            raise InputError(f"--{flag}: a field uses its type's preset (--field-type)")
+    shape = shape_from_args(args, args.field_type if args.field_type in cloudtypes.TYPES else "cumulus")
+    kw = {}
+    if args.area:
+        kw["area"] = _floats(args.area, (2,), "--area")
+    if args.size_range:
+        kw["size_range"] = _floats(args.size_range, (2,), "--size-range")
+    field = cloudtypes.FieldShape(type=args.field_type, coverage=0.2 if args.coverage is None else args.coverage,
+                                  count=args.count, size=shape.size, base_height=shape.base_height,
+                                  puff_scale=shape.puff_scale, wind=shape.wind, seed=shape.seed, **kw)
+    try:
+        field.validate()
+    except InputError as e:
+        raise _flagged(e) from None
+    if args.voxel_size is not None and not args.voxel_size > 0:
+        raise InputError(f"--voxel-size must be > 0, got {args.voxel_size}")
+    say = lambda m: print(f"cumulo model: {m}", file=sys.stderr)  # noqa: E731
+    t0 = time.perf_counter()
+    clouds = cloudtypes.build_field(field, args.voxel_size, velocity_name="vel" if args.velocity_name is None
+                                    else args.velocity_name, progress=say)
+    if args.chunks:
+        for i, (_, _, c) in enumerate(clouds):
+            io.write_vdb(frames.frame_file(out, i + 1), c.grids())
+        print(f"wrote {len(clouds)} chunks {out}: {sum(c.density.active_voxel_count for *_, c in clouds):,} "
+              f"density voxels in all ({time.perf_counter() - t0:.1f} s)")
+        return 0
+    grids = cloudtypes.merge_field(clouds)
+    io.write_vdb(out, grids)
+    print(f"wrote {out}: a field of {len(clouds)} {field.type}, density {grids[0].active_voxel_count:,} active "
+          f"voxels ({time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
 def run(args) -> int:
     out = args.output
     if not out.lower().endswith(".vdb"):
@@ -105,6 +163,8 @@ def run(args) -> int:
     folder = os.path.dirname(os.path.abspath(out))
     if not os.path.isdir(folder):
         raise IoError(f"{out}: folder '{folder}' does not exist")
+    if args.input == "builtin:field":
+        return run_field(args)
     if args.input.startswith("builtin:") and args.input != "builtin:cloud":
         from .. import cloudtypes
         shape = shape_from_args(args, args.input[len("builtin:"):])
