@@ -48,6 +48,7 @@ add_library(cumulo_core STATIC
   src/cumulo/model/mesh_io.cpp
   src/cumulo/model/displace.cpp
   src/cumulo/model/advect.cpp
+  src/cumulo/model/evolve.cpp
   src/cumulo/noise/perlin.cpp
   src/cumulo/light/frustum.cpp
   src/cumulo/light/dsm.cpp

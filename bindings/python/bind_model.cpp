@@ -5,6 +5,7 @@
 #include "cumulo/error.h"
 #include "cumulo/model/advect.h"
 #include "cumulo/model/displace.h"
+#include "cumulo/model/evolve.h"
 #include "cumulo/memory.h"
 #include "cumulo/model/level_set.h"
 #include "cumulo/model/mesh.h"
@@ -84,6 +85,52 @@ void bind_model(nb::module_& m)
         .def_prop_rw(
             "linear_origin", [](const Advection& a) { return from_vec(a.linear_origin); },
             [](Advection& a, V3 v) { a.linear_origin = to_vec(v); });
+
+    nb::class_<Evolution>(m, "Evolution")
+        .def(nb::init<>())
+        .def_rw("flow", &Evolution::flow)
+        .def_prop_rw(
+            "drift", [](const Evolution& e) { return from_vec(e.drift); },
+            [](Evolution& e, V3 v) { e.drift = to_vec(v); })
+        .def_rw("flat_base", &Evolution::flat_base)
+        .def_rw("base_height", &Evolution::base_height);
+
+    nb::class_<CharacteristicMap>(m, "CharacteristicMap")
+        .def(
+            "__init__",
+            [](CharacteristicMap* self, const Grid& density, const Grid& surface, const Evolution& e, double reach) {
+                auto d = float_grid(density, "CharacteristicMap density");
+                auto s = float_grid(surface, "CharacteristicMap surface");
+                nb::gil_scoped_release release;
+                new (self) CharacteristicMap(d, s, e, reach);
+            },
+            arg("density"), arg("surface"), arg("evolution"), arg("reach"))
+        .def(
+            "step",
+            [](CharacteristicMap& c, double dt) {
+                nb::gil_scoped_release release;
+                c.step(dt);
+            },
+            arg("dt"))
+        .def_prop_ro("time", &CharacteristicMap::time)
+        .def("density",
+             [](const CharacteristicMap& c) {
+                 nb::gil_scoped_release release;
+                 return Grid{c.density()};
+             })
+        .def("surface",
+             [](const CharacteristicMap& c) {
+                 nb::gil_scoped_release release;
+                 return Grid{c.surface()};
+             })
+        .def(
+            "velocity",
+            [](const CharacteristicMap& c, const Grid& density, const std::string& name) {
+                auto d = float_grid(density, "velocity");
+                nb::gil_scoped_release release;
+                return Grid{c.velocity(*d, name)};
+            },
+            arg("density"), arg("name") = "vel");
 
     nb::class_<Sphere>(m, "Sphere")
         .def(nb::init<>())

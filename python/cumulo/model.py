@@ -27,7 +27,8 @@ from typing import Callable, List, Optional, Tuple, Union
 from . import _core, settings as xmlset
 from ._core import Grid, InputError, IoError
 
-__all__ = ["Layer", "Field", "AdvectionSettings", "ModelSettings", "preset", "PRESETS",
+__all__ = ["Layer", "Field", "AdvectionSettings", "EvolutionSettings", "ModelSettings", "build_frames",
+           "preset", "PRESETS", "wind_flow",
            "load_settings", "Cloud", "build", "default_source", "level_set_from_source",
            "layer_to_core", "advection_to_core"]
 
@@ -89,6 +90,17 @@ class AdvectionSettings:
 
 
 @dataclasses.dataclass
+class EvolutionSettings:
+    """How a cloud evolves over a shot (``cumulo model --frames``,
+    :func:`build_frames`): the advection's two noise fields (unmasked, no
+    wind) at ``speed`` reference units per second, their pattern moving by
+    ``drift`` reference units per second; the first frame's cloud carried
+    by its characteristic map (evolve.h)."""
+    speed: float = 0.08
+    drift: Vec3 = (0.12, 0.0, 0.06)
+
+
+@dataclasses.dataclass
 class ModelSettings:
     voxel_size: Optional[float] = None   # world units; None: longest side / voxels_across
     voxels_across: float = 200.0
@@ -111,6 +123,7 @@ class ModelSettings:
     # units per second (the advection's time in seconds): "vel" (Houdini,
     # Karma, Arnold), "velocity" (Blender); "" for none. Only with advection.
     velocity_name: str = "vel"
+    evolution: EvolutionSettings = dataclasses.field(default_factory=EvolutionSettings)
     preset: str = "none"
 
     def scaled(self, s: float) -> "ModelSettings":
@@ -129,6 +142,8 @@ class ModelSettings:
             f.translate = tuple(t * s for t in f.translate)
         if a.mask_space == "world":
             pass  # world points are the user's: never rescaled
+        out.evolution.speed *= s
+        out.evolution.drift = tuple(d * s for d in out.evolution.drift)
         out.density_falloff *= s
         return out
 
@@ -210,6 +225,7 @@ MODEL_SCHEMA = xmlset.Schema(
                                              "space": xmlset.choice_attr("bounds", "world"),
                                              "enabled": xmlset.bool_attr()}),
             }),
+        "evolution": xmlset.Schema(attrs={"speed": _F(0), "drift": xmlset.vec3_attr()}),
     })
 
 
@@ -240,6 +256,9 @@ def load_settings(path: Union[str, os.PathLike], base: Optional[ModelSettings] =
             new.append(L)
         s.layers = new
     for c in root.children:
+        if c.tag == "evolution":
+            for k, val in c.values.items():
+                setattr(s.evolution, k, val)
         if c.tag != "advection":
             continue
         a = s.advection
@@ -538,3 +557,62 @@ def build(source: Source, settings: Optional[ModelSettings] = None, *,
     step(f"model done in {time.perf_counter() - t0:.2f} s")
     return Cloud(surface=surface, density=density, settings=applied, scale_factor=s,
                  voxel_size=vs, log=log, velocity=velocity)
+
+
+# ---- evolution over a shot -------------------------------------------------
+
+def build_frames(source: Source, settings: Optional[ModelSettings] = None, frames=(1,), fps: float = 24.0, *,
+                 progress: Optional[Progress] = None):
+    """Model the first of ``frames`` and evolve it through the others
+    (``EvolutionSettings``): yields ``(frame, grids, seconds)`` in frame
+    order, each frame's density, surface and (unless velocity_name is "")
+    the flow that moves it, world units per second. Frame f is at time
+    (f − first) / fps. The first costs a full model; each later one a
+    step of the characteristic map and three samplings (evolve.h)."""
+    frames = sorted(int(f) for f in frames)
+    if not frames:
+        raise InputError("no frames to model")
+    if not (math.isfinite(fps) and fps > 0):
+        raise InputError(f"fps must be a finite number > 0, got {fps}")
+    say = progress or (lambda msg: None)
+    t0 = time.perf_counter()
+    cloud = build(source, settings, progress=progress)
+    a, e = cloud.settings.advection, cloud.settings.evolution
+    if not (math.isfinite(e.speed) and e.speed >= 0):
+        raise InputError(f"evolution speed must be a finite number >= 0, got {e.speed}")
+    if not all(math.isfinite(d) for d in e.drift):
+        raise InputError(f"evolution drift must be finite, got {tuple(e.drift)}")
+    flow = advection_to_core(dataclasses.replace(a, mask=False, shear=0.0, stretch=0.0))
+    flow.strength, flow.time = float(e.speed), 1.0
+    ev = _core.Evolution()
+    ev.flow, ev.drift = flow, tuple(e.drift)
+    ev.flat_base = bool(cloud.settings.flat_base)
+    if ev.flat_base:
+        ev.base_height = float(cloud.settings.base_height if cloud.settings.base_height is not None
+                               else cloud.density.info()["world_bbox"][0][1])
+    if len(frames) == 1:
+        yield frames[0], cloud.grids(), time.perf_counter() - t0
+        return
+    span = (frames[-1] - frames[0]) / fps
+    reach = 2.0 * e.speed * span + 2.0 * cloud.voxel_size
+    cmap = _core.CharacteristicMap(cloud.density, cloud.surface, ev, reach)
+    name = cloud.settings.velocity_name
+    # Every frame's velocity is the evolving flow (frame 1's too), so motion
+    # blur matches the change from frame to frame.
+    first = [cloud.density, cloud.surface] + ([cmap.velocity(cloud.density, name)] if name else [])
+    for g in first:
+        g.set_metadata("cumulo_frame", int(frames[0]))
+        g.set_metadata("cumulo_time", 0.0)
+    yield frames[0], first, time.perf_counter() - t0
+    for f in frames[1:]:
+        t = time.perf_counter()
+        cmap.step((f - frames[0]) / fps - cmap.time)
+        density, surface = cmap.density(), cmap.surface()
+        grids = [density, surface] + ([cmap.velocity(density, name)] if name else [])
+        for g in grids:
+            g.set_metadata("cumulo_frame", int(f))
+            g.set_metadata("cumulo_time", float(cmap.time))
+            g.save_float_as_half = bool(cloud.settings.half_float)
+        dt = time.perf_counter() - t
+        say(f"frame {f}: evolved to t = {cmap.time:.4g} s, {density.active_voxel_count:,} voxels ({dt:.2f} s)")
+        yield f, grids, dt

@@ -272,7 +272,8 @@ def _load_density(scene: Scene) -> Grid:
     elif scene.volume is None:
         raise InputError("scene has no volume")
     else:
-        path = os.fspath(scene.volume)
+        # A sequence (cloud.####.vdb: cumulo model --frames) reads the frame's file.
+        path = frame_path(os.fspath(scene.volume), scene.settings.frame)
         g = _core.read_vdb_grid(path, scene.grid)  # the file's other grids are not read
         if g.value_type != "float":
             raise InputError(f"{path}: grid '{scene.grid}' holds {g.value_type} values, not float")
@@ -433,7 +434,7 @@ def render(scene: Scene, progress: Optional[Callable[[int, int], None]] = None,
                 raise InputError(f"rgb_pack names light '{n}', which the scene does not have ({', '.join(names)})")
     t0 = time.perf_counter()
     density = _load_density(scene)
-    where = scene.volume if isinstance(scene.volume, str) else "volume"
+    where = frame_path(scene.volume, s.frame) if isinstance(scene.volume, str) else "volume"
     try:
         vol = _core.make_volume(density)
     except InputError as e:

@@ -329,8 +329,10 @@ class ShotReport:
 def _precheck(frame: int, scene: rn.Scene) -> None:
     """What can be refused before any frame is rendered: the volume file, the
     gobo frames and the environment maps' frames."""
-    if isinstance(scene.volume, str) and not os.path.isfile(scene.volume):
-        raise IoError(f"frame {frame}: {scene.volume}: no such file")
+    if isinstance(scene.volume, str):
+        path = rn.frame_path(scene.volume, scene.settings.frame)   # a sequence: the frame's file
+        if not os.path.isfile(path):
+            raise IoError(f"frame {frame}: {path}: no such file")
     for L in scene.lights:
         if L.gobo:
             path = rn.frame_path(L.gobo, scene.settings.frame)

@@ -36,6 +36,9 @@ def add_parser(sub):
                    "compositing, instead of one grid")
     p.add_argument("--voxel-size", type=float, help="world units (default: longest side / 200)")
     p.add_argument("--half", action="store_true", help="save as half float")
+    p.add_argument("--frames", help="a frame range (1-48): model the first frame, evolve it through the rest "
+                   "(-o with a #### token)")
+    p.add_argument("--fps", type=float, default=24.0, help="frames per second for --frames (default 24)")
     p.add_argument("--velocity-name", help="the advection's velocity grid: vel (default; Houdini, Karma, "
                    "Arnold), velocity (Blender), or '' for none")
     p.set_defaults(run=run)
@@ -163,7 +166,18 @@ def run(args) -> int:
     folder = os.path.dirname(os.path.abspath(out))
     if not os.path.isdir(folder):
         raise IoError(f"{out}: folder '{folder}' does not exist")
+    frames = None
+    if args.frames is not None:
+        from .. import frames as fr
+        frames = fr.parse_frames(args.frames)
+        if len(frames) > 1 and not fr.has_frame_token(out):
+            raise InputError(f"{out}: --frames {args.frames} writes {len(frames)} files: -o needs a frame token "
+                             "(cloud.####.vdb)")
+        if not (args.fps > 0 and args.fps < 1e6):
+            raise InputError(f"--fps must be a number > 0, got {args.fps}")
     if args.input == "builtin:field":
+        if frames is not None:
+            raise InputError("--frames: a field evolves cloud by cloud; model its chunks instead")
         return run_field(args)
     if args.input.startswith("builtin:") and args.input != "builtin:cloud":
         from .. import cloudtypes
@@ -180,6 +194,16 @@ def run(args) -> int:
     else:
         s = settings_from_args(args)
         src = resolve_source(args.input)
+    if frames is not None:
+        from .. import frames as fr
+        say = lambda m: print(f"cumulo model: {m}", file=sys.stderr)  # noqa: E731
+        costs = []
+        for f, grids, seconds in model.build_frames(src, s, frames, args.fps, progress=say):
+            io.write_vdb(fr.frame_file(out, f), grids)
+            costs.append(seconds)
+        later = f"; each later frame {sum(costs[1:]) / len(costs[1:]):.2f} s" if len(costs) > 1 else ""
+        print(f"wrote {len(frames)} frames {out}: the first modelled in {costs[0]:.2f} s{later}")
+        return 0
     cloud = model.build(src, s, progress=lambda m: print(f"cumulo model: {m}", file=sys.stderr))
     io.write_vdb(out, cloud.grids())
     vel = f", {cloud.velocity.name} (the advection's flow)" if cloud.velocity is not None else ""
