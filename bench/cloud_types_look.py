@@ -1,5 +1,7 @@
 """The cloud types' gallery (docs/gallery/types_<type>.png, three views each:
-from the side near the ground, looking up from below, from above at 40°).
+from the side near the ground, looking up from below, from above at 40°;
+the field, ``--types field`` after bench/field_bench.py, from under its
+bases across it instead of from below).
 
     .venv/bin/python bench/cloud_types_look.py [--width 480] [--types cumulus,...] [--vdb-dir DIR] [OUT_DIR]
 
@@ -77,7 +79,14 @@ def main() -> int:
         dens = [g for g in _core.read_vdb(str(vdb)) if g.name == "density"][0]
         lo, hi = dens.info()["world_bbox"]
         tiles = []
-        for name, cam in views(lo, hi, w, h):
+        cams = views(lo, hi, w, h)
+        if t == "field":
+            # the sea of cumulus from under it: a camera below the bases near one
+            # edge, looking across the field to the other
+            y0, depth = lo[1], hi[2] - lo[2]
+            cams[1] = ("ground", rn.Camera(position=(0.0, y0 - 0.03 * depth, lo[2] - 0.1 * depth),
+                                           aim=(0.0, y0 + 0.03 * depth, hi[2]), fov=55, width=w, height=h))
+        for name, cam in cams:
             scene = rn.Scene(volume=str(vdb), camera=cam, lights=[sun, sky],
                              settings=rn.RenderSettings(K=8.0, multiple_scattering=a.ms,
                                                         background=(0.32, 0.45, 0.68)))

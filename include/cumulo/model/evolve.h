@@ -29,7 +29,8 @@ Advection flow_at(const Evolution& e, double t);
 /// ρ_0(X_t(x)) and its surface φ_0(X_t(x)): the rest state is sampled once,
 /// never resampled frame after frame, so nothing blurs; only the map,
 /// which is smooth where the density is not, is carried by semi-Lagrangian
-/// steps (RK2 backtrace, trilinear lookups):
+/// steps (an RK2 backtrace, or Euler's when a substep goes under half a
+/// voxel; trilinear lookups):
 ///
 ///     X_{t+dt}(x) = X_t(y),  y = x − dt · v(x − ½dt·v(x, t+½dt), t+½dt)
 ///

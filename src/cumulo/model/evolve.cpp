@@ -66,6 +66,11 @@ void CharacteristicMap::step(double dt)
     const double vmax = 2.0 * evolution_.flow.strength + lin * 0.5 * extent;
     const int n = std::max(1, std::min(256, int(std::ceil(vmax * dt / (2.0 * vs)))));
     const double h = dt / n;
+    // RK2 where a substep goes far enough for the flow to turn along it;
+    // under half a voxel (a frame of a subtly evolving cloud) Euler's
+    // backtrace differs from it by |∇v|·|v|·h²/2, far below a voxel, for
+    // half the flow evaluations.
+    const bool rk2 = vmax * h > 0.5 * vs;
     for (int s = 0; s < n; ++s) {
         const CurlNoiseVelocity v = make_velocity(flow_at(evolution_, t_ + 0.5 * h));
         const float fh = float(h);
@@ -80,8 +85,12 @@ void CharacteristicMap::step(double dt)
                 const float x[3] = {float(X.x()), float(X.y()), float(X.z())};
                 float v1[3], mid[3], v2[3];
                 v.eval(x, v1);
-                for (int a = 0; a < 3; ++a) mid[a] = x[a] - 0.5f * fh * v1[a];
-                v.eval(mid, v2);
+                if (rk2) {
+                    for (int a = 0; a < 3; ++a) mid[a] = x[a] - 0.5f * fh * v1[a];
+                    v.eval(mid, v2);
+                } else {
+                    for (int a = 0; a < 3; ++a) v2[a] = v1[a];
+                }
                 const openvdb::Vec3d y(x[0] - fh * v2[0], x[1] - fh * v2[1], x[2] - fh * v2[2]);
                 // X_new(x) = X_old(y) = y + D_old(y)
                 it.setValue(openvdb::Vec3s(y - X) + old.wsSample(y));
