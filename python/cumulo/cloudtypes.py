@@ -383,10 +383,18 @@ _GENERATORS = {"cumulus": _cumulus, "congestus": _congestus, "stratocumulus": _s
 
 # ---- presets ---------------------------------------------------------------
 
+def _flow(strength: float, freq_a: float, freq_b: float, **kw):
+    """The types' advection: two 2-octave curl-noise fields (advect.h)."""
+    from .model import AdvectionSettings, Field
+    return AdvectionSettings(enabled=True, strength=strength, time=1.0,
+                             field_a=Field(octaves=2, fjump=2.2, roughness=0.5, frequency=freq_a, seed=11),
+                             field_b=Field(octaves=2, fjump=2.2, roughness=0.5, frequency=freq_b, seed=12), **kw)
+
+
 def type_settings(name: str):
     """The model preset of a type, written for its DEFAULT_SIZE (its longest
     side, or for layered types its height, is ``reference_size``)."""
-    from .model import AdvectionSettings, Field, Layer, ModelSettings
+    from .model import Layer, ModelSettings
     if name not in TYPES:
         raise InputError(f"unknown cloud type '{name}' (types: {', '.join(TYPES)})")
     W, H, D = DEFAULT_SIZE[name]
@@ -404,12 +412,9 @@ def type_settings(name: str):
                 Layer(octaves=3, fjump=2.4, roughness=0.5, frequency=7.0 / k, gamma=0.8, amplitude=0.07 * k,
                       billow=0.5, scale=0.1 * k, seed=3),
             ],
-            advection=AdvectionSettings(
-                enabled=True, strength=0.18 * k, time=1.0,
-                field_a=Field(octaves=2, fjump=2.2, roughness=0.5, frequency=0.9 / k, seed=11),
-                field_b=Field(octaves=2, fjump=2.2, roughness=0.5, frequency=1.1 / k, seed=12),
-                mask=True, mask_from=(0.5, 1.0, 0.5), mask_to=(0.5, 0.0, 0.5), mask_space="bounds",
-                shear=0.04 if name == "cumulus" else 0.06))
+            advection=_flow(0.18 * k, 0.9 / k, 1.1 / k, mask=True, mask_from=(0.5, 1.0, 0.5),
+                            mask_to=(0.5, 0.0, 0.5), mask_space="bounds",
+                            shear=0.04 if name == "cumulus" else 0.06))
         return s
     if name == "stratocumulus":
         k = H / 2.5
@@ -423,10 +428,7 @@ def type_settings(name: str):
                 Layer(octaves=3, fjump=2.4, roughness=0.5, frequency=6.5 / k, gamma=0.8, amplitude=0.05 * k,
                       billow=0.5, scale=0.07 * k, seed=3),
             ],
-            advection=AdvectionSettings(
-                enabled=True, strength=0.12 * k, time=1.0,
-                field_a=Field(octaves=2, fjump=2.2, roughness=0.5, frequency=0.5 / k, seed=11),
-                field_b=Field(octaves=2, fjump=2.2, roughness=0.5, frequency=0.6 / k, seed=12)))
+            advection=_flow(0.12 * k, 0.5 / k, 0.6 / k))
     if name == "stratus":
         k = H / 1.5
         return ModelSettings(
@@ -438,10 +440,7 @@ def type_settings(name: str):
                 Layer(octaves=3, fjump=2.3, roughness=0.5, frequency=2.0 / k, gamma=1.0, amplitude=0.025 * k,
                       billow=0.0, scale=0.3 * k, seed=2),
             ],
-            advection=AdvectionSettings(
-                enabled=True, strength=0.3 * k, time=1.0,
-                field_a=Field(octaves=2, fjump=2.2, roughness=0.5, frequency=0.3 / k, seed=11),
-                field_b=Field(octaves=2, fjump=2.2, roughness=0.5, frequency=0.35 / k, seed=12)))
+            advection=_flow(0.3 * k, 0.3 / k, 0.35 / k))
     # cirrus: ice, a few percent of a cumulus's extinction, stretched along the wind
     k = H / 1.2
     return ModelSettings(
@@ -452,10 +451,7 @@ def type_settings(name: str):
             Layer(octaves=3, fjump=2.4, roughness=0.5, frequency=3.0 / k, gamma=1.0, amplitude=0.1 * k,
                   billow=0.3, scale=0.2 * k, seed=2),
         ],
-        advection=AdvectionSettings(
-            enabled=True, strength=0.25 * k, time=1.0, stretch=math.log(_CIRRUS_STRETCH),
-            field_a=Field(octaves=2, fjump=2.2, roughness=0.5, frequency=0.6 / k, seed=11),
-            field_b=Field(octaves=2, fjump=2.2, roughness=0.5, frequency=0.7 / k, seed=12)))
+        advection=_flow(0.25 * k, 0.6 / k, 0.7 / k, stretch=math.log(_CIRRUS_STRETCH)))
 
 
 def _voxel_size(shape: CloudShape) -> float:
