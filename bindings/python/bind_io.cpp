@@ -197,6 +197,9 @@ void bind_io(nb::module_& m)
         .def("metadata", &metadata, "Grid metadata as a dict of Python values.")
         .def("set_metadata", &set_meta, nb::arg("key"), nb::arg("value"))
         .def(
+            "remove_metadata", [](Grid& g, const std::string& key) { g.ptr->removeMeta(key); }, nb::arg("key"),
+            "Drops a metadata item (no error when absent).")
+        .def(
             "copy", [](const Grid& g) { return Grid{g.ptr->deepCopyGrid()}; }, "A deep copy.")
         .def(
             "content_hash", [](const Grid& g) { return cumulo::content_hash(*float_grid(g, "content_hash")); },

@@ -646,6 +646,10 @@ def merge_field(clouds) -> List["_core.Grid"]:
         out.append(_core.merge_grids([c.velocity for _, _, c in clouds], "replace"))
     desc = json.dumps([{"size": list(s.size), "centre": [x, z], "seed": s.seed} for s, (x, z), _ in clouds])
     for g in out:
+        # the first cloud's own model description is not the field's
+        for k in list(g.metadata()):
+            if k.startswith("cumulo_layer") or k in ("cumulo_model", "cumulo_scale_factor", "cumulo_source_sha256"):
+                g.remove_metadata(k)
         g.set_metadata("cumulo_source", f"field of {len(clouds)} {clouds[0][0].type}")
         g.set_metadata("cumulo_field", desc)
     dens.name, surf.name = "density", "surface"

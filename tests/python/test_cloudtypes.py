@@ -5,6 +5,7 @@ input is refused (item 7). Coarse voxels keep it fast; the gallery
 (bench/cloud_types_look.py) renders them at the defaults."""
 from __future__ import annotations
 
+import json
 import math
 
 import pytest
@@ -209,7 +210,9 @@ def test_a_field_as_one_grid_and_as_chunks(cli, tmp_path):
     assert set(grids) == {"density", "surface", "vel"}
     q = ct.properties(grids["density"], base_height=2.0)
     assert q["cells"] == 4 and q["max_below_base"] < 1e-3        # four separate clouds, all on the base
-    assert "field of 4 cumulus" in grids["density"].metadata()["cumulo_source"]
+    meta = grids["density"].metadata()
+    assert "field of 4 cumulus" in meta["cumulo_source"] and len(json.loads(meta["cumulo_field"])) == 4
+    assert "cumulo_model" not in meta and not any(k.startswith("cumulo_layer") for k in meta)
     p = cli("model", "builtin:field", "-o", str(tmp_path / "chunk.####.vdb"), "--chunks", *args)
     assert p.returncode == 0, p.stderr
     chunks = sorted(x for x in listing(tmp_path) if x.startswith("chunk."))
