@@ -154,6 +154,7 @@ def test_cli_builtin_type_and_a_mesh_with_a_type_preset(cli, tmp_path, shared_da
     (["builtin:cumulus", "--puff-scale", "-1"], "--puff-scale"),
     (["builtin:cumulus", "--wind", "0,0"], "--wind"),
     (["builtin:cumulus", "--base-height", "inf"], "--base-height"),
+    (["builtin:cloud", "--seed", "3"], "--seed: only for a generated cloud"),
 ])
 def test_bad_input_names_the_field_and_writes_nothing(cli, tmp_path, args, field):
     out = tmp_path / "x.vdb"

@@ -192,6 +192,13 @@ def run(args) -> int:
             s = settings_from_args(args)
             src = cloudtypes.proxy(shape)
     else:
+        used = [f for f, v in (("--seed", args.seed != 1), ("--size", args.size),
+                               ("--puff-scale", args.puff_scale != 1), ("--wind", args.wind),
+                               ("--coverage", args.coverage is not None), ("--base-height", args.base_height != 0))
+                if v]
+        if used:
+            raise InputError(f"{', '.join(used)}: only for a generated cloud (builtin:TYPE or builtin:field), not "
+                             f"{args.input}")
         s = settings_from_args(args)
         src = resolve_source(args.input)
     if frames is not None:
