@@ -527,3 +527,43 @@ TEST_F(Model, FogScaleScalesEveryValue)
     EXPECT_THROW(fog_from_level_set(*s, 0.3, 0.0), cumulo::InputError);
     EXPECT_THROW(fog_from_level_set(*s, 0.3, std::nan("")), cumulo::InputError);
 }
+
+TEST_F(Model, SmallPuffsAndLargeLobesMakeOneUnion)
+{
+    // Puffs under 12 voxels across go through OpenVDB's particle
+    // rasterizer, larger lobes through CSG; the union is the same surface.
+    SphereCluster c;
+    c.flatten_base = false;
+    c.spheres = {{{0.0, 0.0, 0.0}, 0.8}}; // 20 voxels: a lobe
+    std::mt19937 rng(21);
+    std::normal_distribution<double> nd;
+    for (int i = 0; i < 40; ++i) {
+        const Vec3d dir = Vec3d(nd(rng), nd(rng), nd(rng)).unitSafe();
+        c.spheres.push_back({dir * 0.85, 0.12 + 0.1 * (i % 3)}); // 3-8 voxels: puffs
+    }
+    auto g = sphere_cluster_level_set(c, kVs);
+    EXPECT_NEAR(voxel(*g), kVs, 1e-12);
+    auto sdf = [&](const Vec3d& p) {
+        double d = 1e9;
+        for (const Sphere& s : c.spheres) d = std::min(d, (p - s.center).length() - s.radius);
+        return d;
+    };
+    // Inside every sphere is inside; away from them, outside; just outside
+    // the surface φ is the union's distance within a voxel (there min_i φ_i
+    // is the exact distance; inside it is only a bound).
+    int near = 0;
+    for (int i = 0; i < 3000; ++i) {
+        const Vec3d p(1.4 * (2 * (i % 17) / 16.0 - 1), 1.4 * (2 * ((i / 17) % 13) / 12.0 - 1),
+                      1.4 * (2 * (i / 221) / 13.0 - 1));
+        const double d = sdf(p);
+        const float v = sample(*g, p);
+        if (d < -2 * kVs) EXPECT_LT(v, 0.f) << p;
+        if (d > 2 * kVs) EXPECT_GT(v, 0.f) << p;
+        if (d > 0.0 && d < 1.5 * kVs) {
+            ++near;
+            EXPECT_NEAR(v, d, kVs) << p;
+        }
+    }
+    EXPECT_GT(near, 20);
+    for (size_t i = 1; i < c.spheres.size(); ++i) EXPECT_LT(sample(*g, c.spheres[i].center), 0.f) << i;
+}

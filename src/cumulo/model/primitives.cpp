@@ -8,6 +8,7 @@
 #include <openvdb/tools/LevelSetRebuild.h>
 #include <openvdb/tools/LevelSetSphere.h>
 #include <openvdb/tools/MeshToVolume.h>
+#include <openvdb/tools/ParticlesToLevelSet.h>
 
 #include <cmath>
 
@@ -48,13 +49,43 @@ openvdb::FloatGrid::Ptr sphere_cluster_level_set(const SphereCluster& cluster, d
             throw InputError("sphere cluster: sphere " + std::to_string(i) + " needs a finite centre and a radius > 0");
     }
     const float hw = float(half_width_voxels);
-    openvdb::FloatGrid::Ptr grid;
+    // Large lobes one by one (createLevelSetSphere + csgUnion, ~16 ms each
+    // whatever the size); the many small puffs of the generated types and
+    // fields in one parallel pass of OpenVDB's particle rasterizer (the
+    // union is the minimum of their distances), which would instead walk
+    // every voxel of a large sphere's box.
+    constexpr double kRasterMaxVoxels = 12.0;
+    struct Puffs {
+        using PosType = openvdb::Vec3R;  // what the rasterizer's PointPartitioner reads
+        std::vector<Sphere> s;
+        size_t size() const { return s.size(); }
+        void getPos(size_t n, openvdb::Vec3R& p) const { p = s[n].center; }
+        void getPosRad(size_t n, openvdb::Vec3R& p, openvdb::Real& r) const
+        {
+            p = s[n].center;
+            r = s[n].radius;
+        }
+    } puffs;
+    openvdb::FloatGrid::Ptr grid = openvdb::createLevelSet<openvdb::FloatGrid>(voxel_size, hw);
     for (const Sphere& s : cluster.spheres) {
+        if (s.radius <= kRasterMaxVoxels * voxel_size) {
+            puffs.s.push_back(s);
+            continue;
+        }
         auto sphere = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(
             float(s.radius), openvdb::Vec3f(s.center), float(voxel_size), hw);
-        if (!grid) grid = sphere;
-        else openvdb::tools::csgUnion(*grid, *sphere);
+        sphere->setTransform(grid->transform().copy());  // the exact (double) voxel size
+        openvdb::tools::csgUnion(*grid, *sphere);
     }
+    if (!puffs.s.empty()) {
+        openvdb::FloatGrid::Ptr small = openvdb::createLevelSet<openvdb::FloatGrid>(voxel_size, hw);
+        openvdb::tools::ParticlesToLevelSet<openvdb::FloatGrid> raster(*small);
+        raster.setRmin(0.5);  // voxels: a puff under a voxel across still leaves its mark
+        raster.rasterizeSpheres(puffs);
+        raster.finalize(true);
+        openvdb::tools::csgUnion(*grid, *small);
+    }
+    if (grid->activeVoxelCount() == 0) throw InputError("sphere cluster: every sphere is under half a voxel across");
     if (cluster.flatten_base) {
         auto [lo, hi] = cluster.bounds();
         const double pad = 4.0 * voxel_size * (1.0 + half_width_voxels);
@@ -63,11 +94,8 @@ openvdb::FloatGrid::Ptr sphere_cluster_level_set(const SphereCluster& cluster, d
         auto box = openvdb::tools::createLevelSetBox<openvdb::FloatGrid>(keep, grid->transform(), hw);
         openvdb::tools::csgIntersection(*grid, *box);
     }
-    // CSG of SDFs is not an SDF near the seams; redistance (fast sweeping
-    // from the zero crossing) makes it one. The transform first gets the
-    // exact (double) voxel size: createLevelSetSphere takes a float, and
-    // grids of equal voxel size should share a transform.
-    grid->setTransform(openvdb::math::Transform::createLinearTransform(voxel_size));
+    // A union (or a CSG cut) of SDFs is not an SDF near the seams;
+    // redistance (fast sweeping from the zero crossing) makes it one.
     openvdb::FloatGrid::Ptr out = redistance(*grid, hw, hw);
     if (out->activeVoxelCount() == 0) throw InputError("sphere cluster: the base plane removes every sphere");
     out->setGridClass(openvdb::GRID_LEVEL_SET);
