@@ -35,7 +35,7 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
-from . import _core
+from . import _core, model
 from ._core import InputError
 
 __all__ = ["TYPES", "DEFAULT_SIZE", "CloudShape", "proxy", "type_settings", "builtin", "properties",
@@ -43,22 +43,10 @@ __all__ = ["TYPES", "DEFAULT_SIZE", "CloudShape", "proxy", "type_settings", "bui
 
 Vec3 = Tuple[float, float, float]
 
-TYPES = ("cumulus", "congestus", "stratocumulus", "stratus", "cirrus")
-
-# W, H, D in world units: the sizes the presets' lengths are written for.
-DEFAULT_SIZE = {
-    "cumulus": (10.0, 5.5, 8.0),
-    "congestus": (8.0, 13.0, 8.0),
-    "stratocumulus": (40.0, 2.5, 40.0),
-    "stratus": (40.0, 1.5, 40.0),
-    "cirrus": (30.0, 1.2, 30.0),
-}
-
-# Layered types scale their noise with their thickness, not their area.
-_LAYERED = ("stratocumulus", "stratus", "cirrus")
-
-# Cirrus: the strain's total stretch along the wind, e^(stretch·time).
-_CIRRUS_STRETCH = 4.0
+# The types, their default sizes, and their presets live with the other
+# presets in model.py (cumulo.model.preset("cumulus")); the cirrus's stretch
+# is shared by its preset and its generator.
+TYPES, DEFAULT_SIZE, _CIRRUS_STRETCH = model.CLOUD_TYPES, model.CLOUD_TYPE_SIZE, model.CIRRUS_STRETCH
 
 
 @dataclasses.dataclass
@@ -383,75 +371,9 @@ _GENERATORS = {"cumulus": _cumulus, "congestus": _congestus, "stratocumulus": _s
 
 # ---- presets ---------------------------------------------------------------
 
-def _flow(strength: float, freq_a: float, freq_b: float, **kw):
-    """The types' advection: two 2-octave curl-noise fields (advect.h)."""
-    from .model import AdvectionSettings, Field
-    return AdvectionSettings(enabled=True, strength=strength, time=1.0,
-                             field_a=Field(octaves=2, fjump=2.2, roughness=0.5, frequency=freq_a, seed=11),
-                             field_b=Field(octaves=2, fjump=2.2, roughness=0.5, frequency=freq_b, seed=12), **kw)
-
-
 def type_settings(name: str):
-    """The model preset of a type, written for its DEFAULT_SIZE (its longest
-    side, or for layered types its height, is ``reference_size``)."""
-    from .model import Layer, ModelSettings
-    if name not in TYPES:
-        raise InputError(f"unknown cloud type '{name}' (types: {', '.join(TYPES)})")
-    W, H, D = DEFAULT_SIZE[name]
-    if name in ("cumulus", "congestus"):
-        ref = max(W, H, D)
-        k = ref / 10.0     # lengths below are for a 10-unit cloud
-        s = ModelSettings(
-            preset=name, reference_size=ref, flat_base=True, density_falloff=0.2 * k,
-            layers=[
-                # big billows over the lobes, puffs on them, then voxel-level detail
-                Layer(octaves=2, fjump=2.1, roughness=0.45, frequency=0.9 / k, gamma=0.45, amplitude=0.55 * k,
-                      billow=0.0, scale=1, seed=1),
-                Layer(octaves=2, fjump=2.3, roughness=0.4, frequency=2.6 / k, gamma=0.5, amplitude=0.22 * k,
-                      billow=0.7, scale=0.4 * k, seed=2),
-                Layer(octaves=3, fjump=2.4, roughness=0.5, frequency=7.0 / k, gamma=0.8, amplitude=0.07 * k,
-                      billow=0.5, scale=0.1 * k, seed=3),
-            ],
-            advection=_flow(0.18 * k, 0.9 / k, 1.1 / k, mask=True, mask_from=(0.5, 1.0, 0.5),
-                            mask_to=(0.5, 0.0, 0.5), mask_space="bounds",
-                            shear=0.04 if name == "cumulus" else 0.06))
-        return s
-    if name == "stratocumulus":
-        k = H / 2.5
-        return ModelSettings(
-            preset=name, reference_size=H, fit_by="height", flat_base=True, density_falloff=0.12 * k,
-            layers=[
-                Layer(octaves=2, fjump=2.2, roughness=0.45, frequency=0.8 / k, gamma=0.5, amplitude=0.35 * k,
-                      seed=1),
-                Layer(octaves=2, fjump=2.3, roughness=0.4, frequency=2.4 / k, gamma=0.55, amplitude=0.14 * k,
-                      billow=0.6, scale=0.25 * k, seed=2),
-                Layer(octaves=3, fjump=2.4, roughness=0.5, frequency=6.5 / k, gamma=0.8, amplitude=0.05 * k,
-                      billow=0.5, scale=0.07 * k, seed=3),
-            ],
-            advection=_flow(0.12 * k, 0.5 / k, 0.6 / k))
-    if name == "stratus":
-        k = H / 1.5
-        return ModelSettings(
-            preset=name, reference_size=H, fit_by="height", flat_base=True, density_falloff=0.7 * k,
-            layers=[
-                # broad swells, then a fine soft texture (no billows: stratus has no cells)
-                Layer(octaves=2, fjump=2.2, roughness=0.5, frequency=0.3 / k, gamma=1.0, amplitude=0.35 * k,
-                      seed=1),
-                Layer(octaves=3, fjump=2.3, roughness=0.5, frequency=2.0 / k, gamma=1.0, amplitude=0.025 * k,
-                      billow=0.0, scale=0.3 * k, seed=2),
-            ],
-            advection=_flow(0.3 * k, 0.3 / k, 0.35 / k))
-    # cirrus: ice, a few percent of a cumulus's extinction, stretched along the wind
-    k = H / 1.2
-    return ModelSettings(
-        preset=name, reference_size=H, fit_by="height", flat_base=False, density_falloff=0.35 * k,
-        density_scale=0.6,
-        layers=[
-            Layer(octaves=3, fjump=2.2, roughness=0.55, frequency=0.9 / k, gamma=0.9, amplitude=0.3 * k, seed=1),
-            Layer(octaves=3, fjump=2.4, roughness=0.5, frequency=3.0 / k, gamma=1.0, amplitude=0.1 * k,
-                  billow=0.3, scale=0.2 * k, seed=2),
-        ],
-        advection=_flow(0.25 * k, 0.6 / k, 0.7 / k, stretch=math.log(_CIRRUS_STRETCH)))
+    """The model preset of a type (model.py), written for its DEFAULT_SIZE."""
+    return model.type_preset(name)
 
 
 def _voxel_size(shape: CloudShape) -> float:
@@ -618,7 +540,6 @@ def build_field(field: FieldShape, voxel_size: Optional[float] = None, *, veloci
                 progress=None):
     """Models every cloud of the field at one voxel size (one index space,
     so they merge exactly). Returns the list of (shape, centre, Cloud)."""
-    from . import model
     vs = voxel_size or field_voxel_size(field)
     _core.check_voxel_size(vs, "voxel_size")
     clouds = []

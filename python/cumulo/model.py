@@ -28,6 +28,7 @@ from . import _core, settings as xmlset
 from ._core import Grid, InputError, IoError
 
 __all__ = ["Layer", "Field", "AdvectionSettings", "EvolutionSettings", "ModelSettings", "build_frames",
+           "CLOUD_TYPES", "CLOUD_TYPE_SIZE", "type_preset",
            "preset", "PRESETS", "wind_flow",
            "load_settings", "Cloud", "build", "default_source", "level_set_from_source",
            "layer_to_core", "advection_to_core"]
@@ -177,13 +178,95 @@ def _smooth() -> ModelSettings:
     return ModelSettings(preset="none")
 
 
-def _type_preset(name: str) -> Callable[[], ModelSettings]:
-    from . import cloudtypes
-    return lambda: cloudtypes.type_settings(name)
+# ---- cloud types (cloudtypes.py generates their proxies) --------------------
+
+CLOUD_TYPES = ("cumulus", "congestus", "stratocumulus", "stratus", "cirrus")
+
+# W, H, D in world units: the sizes the types' presets are written for.
+CLOUD_TYPE_SIZE = {
+    "cumulus": (10.0, 5.5, 8.0),
+    "congestus": (8.0, 13.0, 8.0),
+    "stratocumulus": (40.0, 2.5, 40.0),
+    "stratus": (40.0, 1.5, 40.0),
+    "cirrus": (30.0, 1.2, 30.0),
+}
+
+# Cirrus: the strain's total stretch along the wind, e^(stretch·time).
+CIRRUS_STRETCH = 4.0
+
+
+def _flow(strength: float, freq_a: float, freq_b: float, **kw):
+    """The types' advection: two 2-octave curl-noise fields (advect.h)."""
+    return AdvectionSettings(enabled=True, strength=strength, time=1.0,
+                             field_a=Field(octaves=2, fjump=2.2, roughness=0.5, frequency=freq_a, seed=11),
+                             field_b=Field(octaves=2, fjump=2.2, roughness=0.5, frequency=freq_b, seed=12), **kw)
+
+
+def type_preset(name: str) -> ModelSettings:
+    """The model preset of a cloud type (cloudtypes.py builds its proxy),
+    written for its CLOUD_TYPE_SIZE: its longest side, or for layered types
+    its height, is ``reference_size``."""
+    if name not in CLOUD_TYPES:
+        raise InputError(f"unknown cloud type '{name}' (types: {', '.join(CLOUD_TYPES)})")
+    W, H, D = CLOUD_TYPE_SIZE[name]
+    if name in ("cumulus", "congestus"):
+        ref = max(W, H, D)
+        k = ref / 10.0     # lengths below are for a 10-unit cloud
+        s = ModelSettings(
+            preset=name, reference_size=ref, flat_base=True, density_falloff=0.2 * k,
+            layers=[
+                # big billows over the lobes, puffs on them, then voxel-level detail
+                Layer(octaves=2, fjump=2.1, roughness=0.45, frequency=0.9 / k, gamma=0.45, amplitude=0.55 * k,
+                      billow=0.0, scale=1, seed=1),
+                Layer(octaves=2, fjump=2.3, roughness=0.4, frequency=2.6 / k, gamma=0.5, amplitude=0.22 * k,
+                      billow=0.7, scale=0.4 * k, seed=2),
+                Layer(octaves=3, fjump=2.4, roughness=0.5, frequency=7.0 / k, gamma=0.8, amplitude=0.07 * k,
+                      billow=0.5, scale=0.1 * k, seed=3),
+            ],
+            advection=_flow(0.18 * k, 0.9 / k, 1.1 / k, mask=True, mask_from=(0.5, 1.0, 0.5),
+                            mask_to=(0.5, 0.0, 0.5), mask_space="bounds",
+                            shear=0.04 if name == "cumulus" else 0.06))
+        return s
+    if name == "stratocumulus":
+        k = H / 2.5
+        return ModelSettings(
+            preset=name, reference_size=H, fit_by="height", flat_base=True, density_falloff=0.12 * k,
+            layers=[
+                Layer(octaves=2, fjump=2.2, roughness=0.45, frequency=0.8 / k, gamma=0.5, amplitude=0.35 * k,
+                      seed=1),
+                Layer(octaves=2, fjump=2.3, roughness=0.4, frequency=2.4 / k, gamma=0.55, amplitude=0.14 * k,
+                      billow=0.6, scale=0.25 * k, seed=2),
+                Layer(octaves=3, fjump=2.4, roughness=0.5, frequency=6.5 / k, gamma=0.8, amplitude=0.05 * k,
+                      billow=0.5, scale=0.07 * k, seed=3),
+            ],
+            advection=_flow(0.12 * k, 0.5 / k, 0.6 / k))
+    if name == "stratus":
+        k = H / 1.5
+        return ModelSettings(
+            preset=name, reference_size=H, fit_by="height", flat_base=True, density_falloff=0.7 * k,
+            layers=[
+                # broad swells, then a fine soft texture (no billows: stratus has no cells)
+                Layer(octaves=2, fjump=2.2, roughness=0.5, frequency=0.3 / k, gamma=1.0, amplitude=0.35 * k,
+                      seed=1),
+                Layer(octaves=3, fjump=2.3, roughness=0.5, frequency=2.0 / k, gamma=1.0, amplitude=0.025 * k,
+                      billow=0.0, scale=0.3 * k, seed=2),
+            ],
+            advection=_flow(0.3 * k, 0.3 / k, 0.35 / k))
+    # cirrus: ice, a few percent of a cumulus's extinction, stretched along the wind
+    k = H / 1.2
+    return ModelSettings(
+        preset=name, reference_size=H, fit_by="height", flat_base=False, density_falloff=0.35 * k,
+        density_scale=0.6,
+        layers=[
+            Layer(octaves=3, fjump=2.2, roughness=0.55, frequency=0.9 / k, gamma=0.9, amplitude=0.3 * k, seed=1),
+            Layer(octaves=3, fjump=2.4, roughness=0.5, frequency=3.0 / k, gamma=1.0, amplitude=0.1 * k,
+                  billow=0.3, scale=0.2 * k, seed=2),
+        ],
+        advection=_flow(0.25 * k, 0.6 / k, 0.7 / k, stretch=math.log(CIRRUS_STRETCH)))
 
 
 PRESETS = {"thesis": _thesis, "none": _smooth,
-           **{t: _type_preset(t) for t in ("cumulus", "congestus", "stratocumulus", "stratus", "cirrus")}}
+           **{t: (lambda t=t: type_preset(t)) for t in CLOUD_TYPES}}
 
 
 def preset(name: str) -> ModelSettings:
