@@ -251,7 +251,8 @@ def type_preset(name: str) -> ModelSettings:
                 Layer(octaves=3, fjump=2.3, roughness=0.5, frequency=2.0 / k, gamma=1.0, amplitude=0.025 * k,
                       billow=0.0, scale=0.3 * k, seed=2),
             ],
-            advection=_flow(0.3 * k, 0.3 / k, 0.35 / k))
+            # gentle: a stronger flow folds the top into wrinkles (0.3 did)
+            advection=_flow(0.1 * k, 0.3 / k, 0.35 / k))
     # cirrus: ice, a few percent of a cumulus's extinction, stretched along the wind
     k = H / 1.2
     return ModelSettings(
