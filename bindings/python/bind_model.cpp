@@ -290,18 +290,6 @@ void bind_model(nb::module_& m)
         arg("surface"), arg("exterior_voxels") = 3.0, arg("interior_voxels") = 3.0, arg("isovalue") = 0.0,
         arg("voxel_size") = 0.0, "levelSetRebuild; voxel_size > 0 resamples to it.");
     m.def(
-        "combine_max",
-        [](const Grid& a, const Grid& b) {
-            auto fa = float_grid(a, "combine_max"), fb = float_grid(b, "combine_max");
-            if (fa->transform() != fb->transform())
-                throw InputError("combine_max: the grids need the same transform (voxel size and offset)");
-            nb::gil_scoped_release release;
-            openvdb::FloatGrid::Ptr out = fa->deepCopy(), other = fb->deepCopy();
-            openvdb::tools::compMax(*out, *other);  // OpenVDB's composite: per-voxel max
-            return Grid{out};
-        },
-        arg("a"), arg("b"), "Per-voxel maximum of two float grids (openvdb::tools::compMax), e.g. fog densities.");
-    m.def(
         "merge_grids",
         [](const std::vector<Grid>& grids, const std::string& op) {
             if (grids.empty()) throw InputError("merge_grids: no grids");

@@ -57,15 +57,16 @@ def build_sea(path: str, voxels_across: float, seed: int = 7) -> str:
     rng = np.random.default_rng(seed)
     layout = [(-14.0, -6.0, 7.0), (-4.0, -2.0, 9.0), (7.0, -8.0, 8.0), (16.0, 0.0, 6.0), (2.0, 8.0, 6.5)]
     vs = 9.0 / voxels_across  # one voxel size for all (a 9-unit cloud gets voxels_across)
-    density = None
+    densities = []
     for i, (x, z, size) in enumerate(layout):
         s = model.preset("thesis")
         s.voxel_size = vs
         for L in s.layers:
             L.seed += 10 * i
         cloud = model.build(cluster(rng, x, z, size), s)
-        density = cloud.density if density is None else _core.combine_max(density, cloud.density)
+        densities.append(cloud.density)
         print(f"kun: cloud {i + 1}/{len(layout)}: {cloud.density.active_voxel_count:,} voxels", file=sys.stderr)
+    density = _core.merge_grids(densities, "max")   # OpenVDB's compMax: one index space, so exact
     density.name = "density"
     io.write_vdb(path, [density])
     return path

@@ -38,7 +38,7 @@ import numpy as np
 from . import _core, model
 from ._core import InputError
 
-__all__ = ["TYPES", "DEFAULT_SIZE", "CloudShape", "proxy", "type_settings", "builtin", "properties",
+__all__ = ["TYPES", "DEFAULT_SIZE", "CloudShape", "proxy", "builtin", "properties",
            "FIELD_TYPES", "FieldShape", "field_clouds", "build_field", "merge_field", "field_voxel_size"]
 
 Vec3 = Tuple[float, float, float]
@@ -371,11 +371,6 @@ _GENERATORS = {"cumulus": _cumulus, "congestus": _congestus, "stratocumulus": _s
 
 # ---- presets ---------------------------------------------------------------
 
-def type_settings(name: str):
-    """The model preset of a type (model.py), written for its DEFAULT_SIZE."""
-    return model.type_preset(name)
-
-
 def _voxel_size(shape: CloudShape) -> float:
     """Default voxel size: 200 across a cumulus or congestus's longest side;
     a layer's thickness in 20 voxels (stratus 16, cirrus strands ~8 across)."""
@@ -401,7 +396,7 @@ def proxy(shape: CloudShape, settings=None):
 
 
 def _applied(shape: CloudShape):
-    s = type_settings(shape.type)
+    s = model.type_preset(shape.type)
     W, H, D = shape.resolved_size()
     f = (H if s.fit_by == "height" else max(W, H, D)) / s.reference_size
     return s.scaled(f)

@@ -609,7 +609,9 @@ def build(source: Source, settings: Optional[ModelSettings] = None, *,
         step(f"advection: strength {a.strength:.4g}, time {a.time:g}{wind} ({time.perf_counter() - t:.2f} s)")
     if applied.flat_base:
         t = time.perf_counter()
-        base = lo[1] if applied.base_height is None else applied.base_height
+        if applied.base_height is None:
+            applied.base_height = lo[1]   # the proxy's lowest point, kept for build_frames
+        base = applied.base_height
         surface = _core.cut_below(surface, base, applied.half_width)
         step(f"flat base at y = {base:.4g}, {surface.active_voxel_count} voxels ({time.perf_counter() - t:.2f} s)")
     t = time.perf_counter()
@@ -658,22 +660,22 @@ def build_frames(source: Source, settings: Optional[ModelSettings] = None, frame
         raise InputError("no frames to model")
     if not (math.isfinite(fps) and fps > 0):
         raise InputError(f"fps must be a finite number > 0, got {fps}")
-    say = progress or (lambda msg: None)
-    t0 = time.perf_counter()
-    cloud = build(source, settings, progress=progress)
-    a, e = cloud.settings.advection, cloud.settings.evolution
-    if not (math.isfinite(e.speed) and e.speed >= 0):
+    e = (settings or ModelSettings()).evolution
+    if not (math.isfinite(e.speed) and e.speed >= 0):   # refused before the model is built
         raise InputError(f"evolution speed must be a finite number >= 0, got {e.speed}")
     if not all(math.isfinite(d) for d in e.drift):
         raise InputError(f"evolution drift must be finite, got {tuple(e.drift)}")
-    flow = advection_to_core(dataclasses.replace(a, mask=False, shear=0.0, stretch=0.0))
+    say = progress or (lambda msg: None)
+    t0 = time.perf_counter()
+    cloud = build(source, settings, progress=progress)
+    e = cloud.settings.evolution   # as applied (scaled)
+    flow = advection_to_core(dataclasses.replace(cloud.settings.advection, mask=False, shear=0.0, stretch=0.0))
     flow.strength, flow.time = float(e.speed), 1.0
     ev = _core.Evolution()
     ev.flow, ev.drift = flow, tuple(e.drift)
     ev.flat_base = bool(cloud.settings.flat_base)
     if ev.flat_base:
-        ev.base_height = float(cloud.settings.base_height if cloud.settings.base_height is not None
-                               else cloud.density.info()["world_bbox"][0][1])
+        ev.base_height = float(cloud.settings.base_height)   # build() resolved it
     if len(frames) == 1:
         yield frames[0], cloud.grids(), time.perf_counter() - t0
         return

@@ -7,7 +7,6 @@
 #include <openvdb/tools/Morphology.h>
 #include <openvdb/tools/Prune.h>
 #include <openvdb/tree/LeafManager.h>
-#include <tbb/parallel_reduce.h>
 
 #include <cmath>
 
