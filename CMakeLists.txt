@@ -64,10 +64,15 @@ target_include_directories(cumulo_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/includ
 target_link_libraries(cumulo_core PUBLIC OpenVDB::openvdb OpenEXR::OpenEXR Threads::Threads)
 target_compile_options(cumulo_core PRIVATE -Wall -Wextra -Wno-unused-parameter)
 if(CUMULO_ARCH AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
-  # It changes float rounding (FMA contraction, vector widths), so never
-  # compare bit-exact values across builds of different CUMULO_ARCH; results
-  # stay bit-identical across thread counts within one build.
-  target_compile_options(cumulo_core PUBLIC -march=${CUMULO_ARCH})
+  # -march changes float rounding (vector widths), so never compare bit-exact
+  # values across builds of different CUMULO_ARCH. -ffp-contract=off: GCC's
+  # default (fast) fuses a*b+c into an FMA wherever it likes, and with it the
+  # advection's points came out 1-3 ulp apart in 2-5 of 30 two-thread runs
+  # (the same inputs and ranges; test_build_is_deterministic_across_thread_counts
+  # caught it in CI); with it off, 0 of 130, and the demo render and model
+  # take the same time (BENCHMARKS.md). Results are bit-identical across
+  # thread counts within one build.
+  target_compile_options(cumulo_core PUBLIC -march=${CUMULO_ARCH} -ffp-contract=off)
 endif()
 
 # ---- what needs OpenImageIO -------------------------------------------------
