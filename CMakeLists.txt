@@ -16,21 +16,7 @@ option(CUMULO_BUILD_PYTHON "Build the nanobind module cumulo._core" ON)
 # default, x86-64: SSE2 only). docs/building.md has what each costs.
 set(CUMULO_ARCH "x86-64-v3" CACHE STRING "-march= for the core: x86-64-v3 (default), x86-64-v2, native, or empty")
 
-# Debian ships only FindOpenVDB.cmake (docs/building.md, pitfall 2). APPEND: scikit-build-core
-# already sets the variable. FindOpenVDB makes TBB::tbb itself (docs/building.md, pitfall 3).
-list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB)
-find_package(OpenVDB REQUIRED)
-find_package(Threads REQUIRED)
-# CONFIG: without it the old FindOpenEXR.cmake on the module path wins (docs/building.md, pitfall 4).
-find_package(OpenEXR 3 CONFIG REQUIRED)
-find_package(OpenImageIO CONFIG REQUIRED)
-# Debian's OpenImageIO target lists /usr/include/opencv4, which does not
-# exist: CMake would fail at generate time (docs/building.md, pitfall 5).
-get_target_property(_oiio_inc OpenImageIO::OpenImageIO INTERFACE_INCLUDE_DIRECTORIES)
-if(_oiio_inc)
-  list(FILTER _oiio_inc EXCLUDE REGEX "opencv")
-  set_target_properties(OpenImageIO::OpenImageIO PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${_oiio_inc}")
-endif()
+include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/CumuloDependencies.cmake)
 
 # ---- the C++ core -----------------------------------------------------------
 add_library(cumulo_core STATIC

@@ -2,7 +2,7 @@
 PY      := .venv/bin/python
 BUILD   := build/cmake
 
-.PHONY: deps build demo test test-cpp test-python lint format check-kernels clean
+.PHONY: deps build demo test test-cpp test-python lint format check-kernels fuzz clean
 
 deps:
 	@bash scripts/install-deps.sh
@@ -34,7 +34,7 @@ test-python:
 # the C++ (`make format` applies it), no trailing whitespace (.editorconfig).
 CLANG_FORMAT ?= clang-format-19
 lint: deps
-	@$(PY) -m ruff check python tests bench examples
+	@$(PY) -m ruff check python tests bench examples fuzz
 	@$(CLANG_FORMAT) --dry-run --Werror $$(git ls-files '*.cpp' '*.h')
 	@if git grep -nI '[[:space:]]$$' -- ':!*.md'; then echo "make lint: trailing whitespace (above)"; exit 1; fi
 	@echo "make lint: clean"
@@ -43,6 +43,12 @@ lint: deps
 # to build/kernels.ptx with clang-19 (no CUDA toolkit, no GPU needed).
 check-kernels: deps
 	@bash scripts/check-kernels.sh
+
+# Coverage-guided fuzzing of every parser (fuzz/: libFuzzer targets built with
+# clang-19, ASan and UBSan; atheris for the Python ones), FUZZ_SECONDS each.
+FUZZ_SECONDS ?= 10
+fuzz: build
+	@FUZZ_SECONDS=$(FUZZ_SECONDS) FUZZ_SEED=$(FUZZ_SEED) FUZZ_TARGETS="$(FUZZ_TARGETS)" bash scripts/fuzz.sh
 
 format:
 	@$(CLANG_FORMAT) -i $$(git ls-files '*.cpp' '*.h')

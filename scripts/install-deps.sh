@@ -10,7 +10,7 @@ PKGS=(
   libopenvdb-dev libboost-iostreams-dev libblosc-dev zlib1g-dev
   libtbb-dev libopenexr-dev libimath-dev libopenimageio-dev
   openimageio-tools libopenvdb-tools libgtest-dev
-  libllvm19 clang-format-19 clang-19
+  libllvm19 clang-format-19 clang-19 libclang-rt-19-dev
 )
 missing=()
 for p in "${PKGS[@]}"; do

@@ -76,11 +76,21 @@ def _read_ply(path: str) -> Dict[str, np.ndarray]:
 
 def _read_csv(path: str) -> Dict[str, np.ndarray]:
     import numpy as np
-    with open(path, newline="") as f:
-        rows = list(csv.reader(f))
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as f:
+            rows = list(csv.reader(f))
+    except UnicodeDecodeError as e:
+        raise ParseError(f"{path}: not UTF-8 text (byte {e.start})") from None
+    except csv.Error as e:
+        raise ParseError(f"{path}: not a CSV file ({e})") from None
     if not rows:
         raise ParseError(f"{path}: empty CSV")
     head = [h.strip().lower() for h in rows[0]]
+    if not head or not all(head):
+        raise ParseError(f"{path}:1: the header needs a name for every column, got {rows[0]!r:.80}")
+    dup = sorted({h for h in head if head.count(h) > 1})
+    if dup:
+        raise ParseError(f"{path}:1: column {dup[0]!r} is named twice")
     vals = []
     for i, r in enumerate(rows[1:], 2):
         if not r or all(not c.strip() for c in r):

@@ -39,6 +39,17 @@ struct ExrAttribute {
     ExrValue value;
 };
 
+/// Walks the header(s) of the OpenEXR file @a path as the file layout
+/// defines them (magic, version; per part, attributes `name\0 type\0
+/// int32 size, size bytes`, ended by an empty name; a multi-part file's
+/// headers one after another, ended by an empty header) and checks every
+/// size field against the bytes left in the file before anything reads it:
+/// OpenEXR 3.1 allocates what an attribute claims, 2 GiB for a 2 KB file
+/// (found by fuzz_deep_exr). Called before every OpenEXR or OpenImageIO read
+/// of an EXR. A file that is not OpenEXR passes.
+/// @throw ParseError naming the file, the attribute and the byte offset
+void check_exr_structure(const std::string& path);
+
 /// The attributes of the header of the OpenEXR file @a path (its first
 /// part; flat or deep) whose types ExrValue holds, in the header's (name)
 /// order. The attributes OpenEXR itself sets (channels, compression,

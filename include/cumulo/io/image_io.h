@@ -18,6 +18,15 @@ namespace cumulo::io {
 ///        InputError if R, G or B is missing, or for an unknown display/view
 void write_png(const std::string& path, const Image& image, const float background[3], const Preview& preview);
 
+/// Checks an EXR's headers with OpenEXR before OpenImageIO opens it (every
+/// reader here calls it; other formats pass untouched): OIIO 2.4 aborts the
+/// process — an assertion that release builds keep — on a channel of an
+/// unknown pixel type, which OpenEXR reads without complaint (found by
+/// fuzz_deep_exr; fuzz/regressions/).
+/// @throw ParseError a channel of an unknown pixel type (names the file, the
+///        part and the channel); IoError an EXR OpenEXR cannot read
+void check_exr_header(const std::string& path);
+
 /// Reads an image (PNG, EXR, TIFF, JPEG... anything OIIO reads) as float,
 /// channels named as in the file (OIIO's names: R,G,B,A or Y...), values as
 /// stored (8-bit files / 255), colour premultiplied by alpha.

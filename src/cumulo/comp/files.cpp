@@ -8,6 +8,7 @@
 #include "cumulo/comp/merge.h"
 #include "cumulo/comp/tidy.h"
 #include "cumulo/error.h"
+#include "cumulo/memory.h"
 #include "cumulo/io/exr_attributes.h"
 #include "cumulo/io/image_io.h"
 #include "detail.h"
@@ -60,6 +61,7 @@ Loaded load(const std::string& path)
     std::error_code ec;
     if (!fs::exists(path, ec)) throw IoError(file_message(path, "no such file"));
     if (fs::is_directory(path, ec)) throw IoError(file_message(path, "is a directory, not an image"));
+    io::check_exr_header(path);
     auto in = OIIO::ImageInput::open(path);
     if (!in) throw IoError(file_message(path, "cannot read image: " + oiio_message(OIIO::geterror())));
     Loaded L;
@@ -73,6 +75,21 @@ Loaded load(const std::string& path)
     if (L.spec.depth > 1) {
         in->close();
         throw IoError(file_message(path, "volume images are not supported"));
+    }
+    // What the read will take must fit in memory (io::check_exr_header
+    // has already refused a deep window its file could not hold).
+    const std::uint64_t pixels = std::uint64_t(L.spec.width) * std::uint64_t(L.spec.height);
+    const std::uint64_t per_pixel =
+        L.deep ? 16 + 8 * std::uint64_t(L.spec.nchannels) : 4 * std::uint64_t(L.spec.nchannels);
+    try {
+        check_memory(
+            double(pixels) * double(per_pixel),
+            file_message(path,
+                         "reading " + std::to_string(L.spec.width) + "x" + std::to_string(L.spec.height) + " pixels"),
+            "is the file's data window right?");
+    } catch (...) {
+        in->close();
+        throw;
     }
     bool ok;
     if (L.deep) {

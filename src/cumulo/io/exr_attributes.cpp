@@ -18,7 +18,9 @@
 #include <OpenEXR/ImfVecAttribute.h>
 
 #include <algorithm>
+#include <cstdint>
 #include <filesystem>
+#include <fstream>
 #include <iterator>
 #include <set>
 
@@ -117,11 +119,71 @@ void add_attributes(Imf::Header& header, const std::vector<std::pair<std::string
 
 } // namespace detail
 
+void check_exr_structure(const std::string& path)
+{
+    std::ifstream in(path, std::ios::binary);
+    if (!in) return;  // the reader that follows names the missing file
+    std::error_code ec;
+    const std::uint64_t file_size = std::filesystem::file_size(path, ec);
+    if (ec) return;
+    unsigned char head[8];
+    if (!in.read(reinterpret_cast<char*>(head), 8)) return;
+    if (!(head[0] == 0x76 && head[1] == 0x2f && head[2] == 0x31 && head[3] == 0x01)) return;
+    // The version field (little-endian int32): the version in its low byte,
+    // flags above it.
+    const std::uint32_t version = std::uint32_t(head[4]) | std::uint32_t(head[5]) << 8 | std::uint32_t(head[6]) << 16 |
+        std::uint32_t(head[7]) << 24;
+    const bool multipart = version & 0x1000;              // bit 12
+    const size_t max_name = (version & 0x400) ? 255 : 31;  // bit 10: long names
+    std::uint64_t pos = 8;
+    auto fail = [&](const std::string& what) {
+        throw ParseError(file_message(path, "EXR header, byte " + std::to_string(pos) + ": " + what));
+    };
+    // A NUL-terminated name of at most max_name characters; "" ends a header.
+    auto read_name = [&](const char* what) {
+        std::string s;
+        for (;;) {
+            const int c = in.get();
+            if (c == std::char_traits<char>::eof()) fail(std::string("the file ends inside an attribute ") + what);
+            ++pos;
+            if (c == 0) return s;
+            if (s.size() == max_name)
+                fail(std::string("an attribute ") + what + " longer than " + std::to_string(max_name) + " characters");
+            s.push_back(char(c));
+        }
+    };
+    constexpr int max_attributes = 100000;  // far beyond any real header
+    for (int part = 0;; ++part) {
+        int count = 0;
+        for (;; ++count) {
+            const std::string name = read_name("name");
+            if (name.empty()) break;
+            if (count == max_attributes) fail("more than " + std::to_string(max_attributes) + " attributes");
+            const std::string type = read_name("type");
+            unsigned char b[4];
+            if (!in.read(reinterpret_cast<char*>(b), 4)) fail("the file ends inside attribute '" + name + "'");
+            pos += 4;
+            const std::int32_t size = std::int32_t(std::uint32_t(b[0]) | std::uint32_t(b[1]) << 8 |
+                                                   std::uint32_t(b[2]) << 16 | std::uint32_t(b[3]) << 24);
+            if (size < 0 || std::uint64_t(size) > file_size - pos)
+                fail("attribute '" + name + "' (" + type + ") claims " + std::to_string(size) + " bytes, " +
+                     std::to_string(file_size - pos) + " are left in the file");
+            in.seekg(std::streamoff(size), std::ios::cur);
+            pos += std::uint64_t(size);
+        }
+        // Single-part: one header. Multi-part: headers until an empty one.
+        if (!multipart || (count == 0 && part > 0)) break;
+        if (count == 0) fail("a multi-part file whose first header is empty");
+        if (in.peek() == 0) break;  // the empty header that ends the list
+    }
+}
+
 std::vector<ExrAttribute> read_exr_attributes(const std::string& path)
 {
     std::error_code ec;
     if (!std::filesystem::is_regular_file(path, ec)) throw IoError(file_message(path, "no such file"));
     if (!Imf::isOpenExrFile(path.c_str())) return {};
+    check_exr_structure(path);
     std::vector<ExrAttribute> out;
     try {
         // Opening reads the headers (and the offset tables), no pixels.

@@ -6,10 +6,16 @@
 ///        load): a render that writes only EXRs never loads it.
 #include "cumulo/io/image_io.h"
 #include "cumulo/io/atomic_file.h"
+#include "cumulo/io/exr_attributes.h"
 #include "cumulo/error.h"
 #include "oiio_message.h"
 #include "pixels.h"
 
+#include <OpenEXR/Iex.h>
+#include <OpenEXR/ImfChannelList.h>
+#include <OpenEXR/ImfHeader.h>
+#include <OpenEXR/ImfMultiPartInputFile.h>
+#include <OpenEXR/ImfPartType.h>
 #include <OpenImageIO/imageio.h>
 #include <tbb/parallel_for.h>
 
@@ -17,6 +23,7 @@
 #include <cctype>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <filesystem>
 #include <memory>
 
@@ -132,6 +139,55 @@ struct RawImage {
     std::string colorspace;     ///< oiio:ColorSpace, as the file or OIIO's reader says
 };
 
+} // namespace
+
+void check_exr_header(const std::string& path)
+{
+    unsigned char magic[4] = {0, 0, 0, 0};
+    if (std::FILE* f = std::fopen(path.c_str(), "rb")) {
+        const size_t n = std::fread(magic, 1, 4, f);
+        std::fclose(f);
+        if (n < 4) return;
+    }
+    if (!(magic[0] == 0x76 && magic[1] == 0x2f && magic[2] == 0x31 && magic[3] == 0x01)) return;
+    check_exr_structure(path);  // before OpenEXR allocates what the header claims
+    try {
+        Imf::MultiPartInputFile in(path.c_str());
+        std::error_code ec;
+        const std::uint64_t file_size = fs::file_size(path, ec);
+        for (int part = 0; part < in.parts(); ++part) {
+            const Imf::Header& header = in.header(part);
+            // A deep part stores each chunk's sample-count table compressed, at
+            // most 1032:1 (deflate's limit; RLE and none pack less): a data
+            // window whose counts the file could not hold is a lie, refused
+            // before OIIO and OpenEXR allocate for it (fuzz_deep_exr: a 1 KB
+            // file claiming 200 M pixels).
+            const Imath::Box2i& dw = header.dataWindow();
+            const std::uint64_t w = std::uint64_t(std::int64_t(dw.max.x) - dw.min.x + 1);
+            const std::uint64_t h = std::uint64_t(std::int64_t(dw.max.y) - dw.min.y + 1);
+            if (!ec && header.hasType() && Imf::isDeepData(header.type()) && dw.max.x >= dw.min.x &&
+                dw.max.y >= dw.min.y && w * h * 4 > 1032 * file_size + 65536)
+                throw ParseError(file_message(path,
+                                              "deep data window " + std::to_string(w) + "x" + std::to_string(h) +
+                                                  " is more than a " + std::to_string(file_size) +
+                                                  "-byte file can hold"));
+            const Imf::ChannelList& channels = header.channels();
+            for (auto c = channels.begin(); c != channels.end(); ++c) {
+                const int type = int(c.channel().type);
+                if (type != Imf::UINT && type != Imf::HALF && type != Imf::FLOAT)
+                    throw ParseError(file_message(path,
+                                                  "part " + std::to_string(part) + ", channel '" +
+                                                      std::string(c.name()) + "': unknown pixel type " +
+                                                      std::to_string(type) + " (not uint, half or float)"));
+            }
+        }
+    } catch (const Iex::BaseExc& e) {
+        throw IoError(file_message(path, std::string("not a readable EXR: ") + e.what()));
+    }
+}
+
+namespace {
+
 RawImage read_raw(const std::string& path)
 {
     std::error_code ec;
@@ -143,6 +199,7 @@ RawImage read_raw(const std::string& path)
     // colour is converted first and premultiplied after.
     OIIO::ImageSpec config;
     config.attribute("oiio:UnassociatedAlpha", 1);
+    check_exr_header(path);
     auto in = OIIO::ImageInput::open(path, &config);
     if (!in) throw IoError(file_message(path, "cannot read image: " + oiio_message({})));
     const OIIO::ImageSpec& spec = in->spec();
@@ -305,6 +362,7 @@ std::string read_attribute(const std::string& path, const std::string& name)
 {
     std::error_code ec;
     if (!fs::is_regular_file(path, ec)) throw IoError(file_message(path, "no such file"));
+    check_exr_header(path);
     auto in = OIIO::ImageInput::open(path);
     if (!in) throw IoError(file_message(path, "cannot read image: " + oiio_message({})));
     const OIIO::ParamValue* p = in->spec().find_attribute(name);

@@ -76,6 +76,97 @@ struct Damaged : std::runtime_error {
     using std::runtime_error::runtime_error;
 };
 
+/// The lengths a VDB file's header region claims, checked against the file
+/// before OpenVDB reads them: OpenVDB 10 allocates every string and metadata
+/// value at the length its prefix claims (an 11 KB file made it allocate
+/// and zero 2 GiB; found by fuzz_vdb). Walks what OpenVDB's own readers
+/// would (Archive::readHeader for the fixed header; then the file's MetaMap,
+/// the grid count, each descriptor: unique name, type, instance parent,
+/// three offsets; and, at each grid's offset, its compression flags and
+/// MetaMap) with the same layouts (MetaMap::readMeta, Metadata::read,
+/// readString, GridDescriptor::read), only checking. The grids' transforms
+/// and trees are OpenVDB's to read; an impossible block size there throws
+/// std::bad_alloc, which the readers report as an unreadable file.
+class SizeChecker : public openvdb::io::Archive {
+public:
+    void check(std::istream& is, std::int64_t file_size)
+    {
+        size_ = file_size;
+        readHeader(is);
+        meta_map(is, "the file's metadata");
+        if (!inputHasGridOffsets()) return;  // grids inline: nothing more to walk without decoding
+        const std::int32_t count = get<std::int32_t>(is, "the grid count");
+        if (count < 0 || count > left(is) / 28) fail(is, "a grid count of " + std::to_string(count));
+        std::vector<std::int64_t> grid_pos;
+        for (std::int32_t i = 0; i < count; ++i) {
+            const std::string grid = "grid " + std::to_string(i + 1);
+            string(is, grid + "'s name");
+            string(is, grid + "'s type");
+            if (fileVersion() >= openvdb::OPENVDB_FILE_VERSION_GRID_INSTANCING) string(is, grid + "'s parent");
+            const auto pos = get<std::int64_t>(is, grid + "'s offset");
+            const auto block = get<std::int64_t>(is, grid + "'s block offset");
+            const auto end = get<std::int64_t>(is, grid + "'s end offset");
+            const std::int64_t here = std::int64_t(is.tellg());
+            if (!(here <= pos && pos <= block && block <= end && end <= size_))
+                fail(is,
+                     grid + "'s offsets " + std::to_string(pos) + ", " + std::to_string(block) + ", " +
+                         std::to_string(end) + " do not fit a " + std::to_string(size_) + "-byte file");
+            grid_pos.push_back(pos);
+            is.seekg(end);
+        }
+        for (std::int32_t i = 0; i < count; ++i) {
+            is.seekg(grid_pos[size_t(i)]);
+            if (fileVersion() >= openvdb::OPENVDB_FILE_VERSION_NODE_MASK_COMPRESSION)
+                get<std::uint32_t>(is, "a grid's compression");
+            meta_map(is, "grid " + std::to_string(i + 1) + "'s metadata");
+        }
+    }
+
+private:
+    std::int64_t size_ = 0;
+
+    std::int64_t left(std::istream& is) const { return size_ - std::int64_t(is.tellg()); }
+
+    [[noreturn]] void fail(std::istream& is, const std::string& what) const
+    {
+        is.clear();
+        throw Damaged("corrupt VDB file: " + what + " (at byte " + std::to_string(std::int64_t(is.tellg())) + " of " +
+                      std::to_string(size_) + ")");
+    }
+
+    template <class T>
+    T get(std::istream& is, const std::string& what) const
+    {
+        T v{};
+        if (left(is) < std::int64_t(sizeof(T)) || !is.read(reinterpret_cast<char*>(&v), sizeof(T)))
+            fail(is, "the file ends inside " + what);
+        return v;
+    }
+
+    /// A length-prefixed block (readString, Metadata::read): skipped.
+    void block(std::istream& is, const std::string& what) const
+    {
+        const auto n = get<std::uint32_t>(is, what + "'s length");
+        if (std::int64_t(n) > left(is))
+            fail(is, what + " claims " + std::to_string(n) + " bytes, " + std::to_string(left(is)) + " are left");
+        is.seekg(std::streamoff(n), std::ios::cur);
+    }
+    void string(std::istream& is, const std::string& what) const { block(is, what); }
+
+    void meta_map(std::istream& is, const std::string& what) const
+    {
+        const auto count = get<std::int32_t>(is, what + "'s count");
+        // Each entry is at least three 4-byte lengths.
+        if (count < 0 || count > left(is) / 12) fail(is, what + ": a count of " + std::to_string(count));
+        for (std::int32_t i = 0; i < count; ++i) {
+            const std::string entry = what + ", entry " + std::to_string(i + 1);
+            string(is, entry + " name");
+            string(is, entry + " type");
+            block(is, entry + " value");
+        }
+    }
+};
+
 /// io::Stream's sequential read of a file, for one grid: the others are
 /// skipped by the end offsets their descriptors hold instead of decoded.
 /// Archive's protected readers do the reading (header, metadata, grid count,
@@ -152,6 +243,8 @@ openvdb::GridPtrVec read_vdb(const std::string& path)
         // later in a render).
         std::ifstream in(path, std::ios::binary);
         if (!in) throw IoError(file_message(path, "cannot open for reading"));
+        SizeChecker().check(in, std::int64_t(fs::file_size(path)));
+        in.seekg(0);
         openvdb::io::Stream stream(in, /*delayLoad=*/false);
         openvdb::GridPtrVecPtr all = stream.getGrids();
         if (!all) throw IoError(file_message(path, "no grids"));
@@ -159,6 +252,8 @@ openvdb::GridPtrVec read_vdb(const std::string& path)
         grids = *all;
     } catch (const Error&) {
         throw;
+    } catch (const Damaged& e) {
+        throw IoError(file_message(path, e.what()));
     } catch (const std::exception& e) {
         rethrow_as_io_error(path, e);
     }
@@ -176,6 +271,8 @@ openvdb::GridBase::Ptr read_vdb_grid(const std::string& path, const std::string&
     try {
         std::ifstream in(path, std::ios::binary);
         if (!in) throw IoError(file_message(path, "cannot open for reading"));
+        SizeChecker().check(in, std::int64_t(fs::file_size(path)));
+        in.seekg(0);
         grid = OneGridReader().read(in, std::int64_t(fs::file_size(path)), name, names, fallback);
         if (in.fail()) throw IoError(file_message(path, "truncated VDB file (read past its end)"));
     } catch (const Error&) {
