@@ -1,7 +1,7 @@
 # Coverage-guided fuzz targets (libFuzzer) for the inputs cumulo parses in
-# its own C++ code: meshes (OBJ, PLY, OFF), PLY points files, VDB files and
-# deep EXRs as the compositing verbs read them. A project of its own (not an
-# option of the main build) because every object here is compiled by clang
+# its own C++ code: meshes (OBJ, PLY, OFF), PLY points files, VDB files,
+# deep EXRs as the compositing verbs read them, and gobo images. A project
+# of its own (not an option of the main build) because every object here is compiled by clang
 # with -fsanitize=fuzzer-no-link,address,undefined: the main build stays GCC.
 # `make fuzz` (scripts/fuzz.sh) configures, builds and runs it.
 cmake_minimum_required(VERSION 3.18)
@@ -91,4 +91,7 @@ cumulo_fuzz_target(fuzz_ply asan cpp/fuzz_mesh.cpp CUMULO_FUZZ_EXT=".ply")
 cumulo_fuzz_target(fuzz_off asan cpp/fuzz_mesh.cpp CUMULO_FUZZ_EXT=".off")
 cumulo_fuzz_target(fuzz_points_ply asan cpp/fuzz_mesh.cpp CUMULO_FUZZ_EXT=".ply" CUMULO_FUZZ_POINTS=1)
 cumulo_fuzz_target(fuzz_deep_exr asan cpp/fuzz_deep_exr.cpp)
+set(OCIO_CONFIG CUMULO_OCIO_CONFIG="${ROOT}/python/cumulo/ocio/config.ocio")
+cumulo_fuzz_target(fuzz_gobo_png asan cpp/fuzz_gobo.cpp CUMULO_FUZZ_EXT=".png" ${OCIO_CONFIG})
+cumulo_fuzz_target(fuzz_gobo_exr asan cpp/fuzz_gobo.cpp CUMULO_FUZZ_EXT=".exr" ${OCIO_CONFIG})
 cumulo_fuzz_target(fuzz_vdb ubsan cpp/fuzz_vdb.cpp)

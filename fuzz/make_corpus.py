@@ -103,6 +103,19 @@ def exr_seeds(tmp: str) -> None:
         shutil.copy(small, os.path.join(CORPUS, "fuzz_deep_exr", "oiio_tinydeep.exr"))
 
 
+def gobo_seeds(tmp: str) -> None:
+    # oiiotool (openimageio-tools) writes them: 8-bit grey, RGB and RGBA PNGs,
+    # a half-float RGBA EXR.
+    import subprocess
+    for name, args in (("grey.png", ["--pattern", "checker:width=2:height=2", "8x8", "1", "-d", "uint8"]),
+                       ("rgb.png", ["--pattern", "fill:top=0,0,0:bottom=1,1,1", "8x8", "3", "-d", "uint8"]),
+                       ("rgba.png", ["--pattern", "constant:color=1,0.5,0.2,0.5", "4x4", "4", "-d", "uint8"]),
+                       ("rgba.exr", ["--pattern", "fill:top=1,1,1,1:bottom=0,0,0,0", "8x8", "4", "-d", "half"])):
+        out = os.path.join(tmp, name)
+        subprocess.run(["oiiotool", *args, "-o", out], check=True)
+        put("fuzz_gobo_" + name.rsplit(".", 1)[1], name, open(out, "rb").read())
+
+
 def text_seeds() -> None:
     ex = os.path.join(HERE, "..", "examples")
     put("fuzz_model_xml", "model_thesis.xml", open(os.path.join(ex, "model_thesis.xml"), "rb").read())
@@ -128,6 +141,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         vdb_seeds(tmp)
         exr_seeds(tmp)
+        gobo_seeds(tmp)
     for t in sorted(os.listdir(CORPUS)):
         files = os.listdir(os.path.join(CORPUS, t))
         print(f"{t}: {len(files)} seeds, {sum(os.path.getsize(os.path.join(CORPUS, t, f)) for f in files)} bytes")

@@ -11,7 +11,7 @@ cd "$(dirname "$0")/.."
 SECONDS_EACH=${FUZZ_SECONDS:-10}
 PY=${PY:-.venv/bin/python}
 B=build/fuzz
-CPP_TARGETS="fuzz_obj fuzz_ply fuzz_off fuzz_points_ply fuzz_vdb fuzz_deep_exr"
+CPP_TARGETS="fuzz_obj fuzz_ply fuzz_off fuzz_points_ply fuzz_vdb fuzz_deep_exr fuzz_gobo_png fuzz_gobo_exr"
 PY_TARGETS="fuzz_model_xml fuzz_scene_xml fuzz_track fuzz_chan fuzz_points_csv"
 TARGETS=${FUZZ_TARGETS:-"$CPP_TARGETS $PY_TARGETS"}
 
@@ -35,6 +35,10 @@ failed=()
 printf '%-18s %10s %8s %8s %8s  %s\n' target execs exec/s cov corpus result
 for t in $TARGETS; do
   if [[ " $CPP_TARGETS " == *" $t "* ]]; then cmd=("$B/$t"); else cmd=("$PY" fuzz/python/fuzz_text.py "$t"); fi
+  # libpng reports a bad PNG by longjmp, past OIIO's C++ strings: a few bytes
+  # leak in OIIO per refused PNG (docs/hardening.md), with stacks too short
+  # (libstdc++ has no frame pointers) for a suppression to match.
+  if [ "$t" = fuzz_gobo_png ]; then cmd=(env ASAN_OPTIONS="$ASAN_OPTIONS:detect_leaks=0" "${cmd[@]}"); fi
   work="$B/work/$t"
   mkdir -p "$work"
   log="$B/work/$t.log"

@@ -19,12 +19,13 @@ def _inputs(target):
 
 
 # The reader each target fuzzes, as Python calls it.
-READERS = {"fuzz_vdb": "io.read_vdb", "fuzz_deep_exr": "comp.read_deep", "fuzz_points_csv": "points.read_points"}
+READERS = {"fuzz_vdb": "io.read_vdb", "fuzz_deep_exr": "comp.read_deep", "fuzz_points_csv": "points.read_points",
+           "fuzz_gobo_png": "color.read_image"}
 
 
 def _read(target, path):
-    from cumulo import comp, io, points
-    return eval(READERS[target], {"io": io, "comp": comp, "points": points})(path)
+    from cumulo import color, comp, io, points
+    return eval(READERS[target], {"io": io, "comp": comp, "points": points, "color": color})(path)
 
 
 CASES = [(t, p) for t in READERS for p in _inputs(t)]
@@ -41,11 +42,12 @@ EXPECTED = {
     "metadata_type_700mb.vdb": "entry 7 type claims 724238341 bytes",
     "not_utf8.csv": "not UTF-8 text (byte 20)",
     "empty_header.csv": "the header needs a name for every column",
+    "text_chunk_1_9gb.png": "PNG chunk 'tEXt' at byte 54 claims 1919221867 bytes",
 }
 
 
 def test_there_are_regression_inputs():
-    assert len(CASES) >= 7
+    assert len(CASES) >= 8
 
 
 @pytest.mark.parametrize("target,path", CASES, ids=[os.path.basename(p) for _, p in CASES])
@@ -63,7 +65,7 @@ def test_found_input_allocates_nothing_large(target, path):
     the checks, these made OpenVDB or OpenEXR allocate up to 2 GiB, or made
     OpenImageIO abort the process."""
     code = (f"import resource; resource.setrlimit(resource.RLIMIT_AS, ({3 << 29}, {3 << 29}))\n"
-            f"import cumulo\nfrom cumulo import comp, io, points\n"
+            f"import cumulo\nfrom cumulo import color, comp, io, points\n"
             f"try:\n    {READERS[target]}({path!r})\n"
             f"except cumulo.Error as e:\n    print('refused:', e)\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)

@@ -7,6 +7,7 @@
 #include "cumulo/io/image_io.h"
 #include "cumulo/io/atomic_file.h"
 #include "cumulo/io/exr_attributes.h"
+#include "cumulo/memory.h"
 #include "cumulo/error.h"
 #include "oiio_message.h"
 #include "pixels.h"
@@ -25,6 +26,8 @@
 #include <cstdint>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
+#include <cstring>
 #include <memory>
 
 namespace fs = std::filesystem;
@@ -141,6 +144,42 @@ struct RawImage {
 
 } // namespace
 
+namespace {
+
+/// A PNG's chunks (8-byte signature; then big-endian length, type, data,
+/// CRC, up to IEND), each length checked against the bytes left before
+/// libpng reads it: Debian's libpng allocates what a chunk claims (a
+/// 367-byte file's tEXt chunk claimed 1.9 GB; found by fuzz_gobo_png).
+void check_png_structure(const std::string& path)
+{
+    std::ifstream in(path, std::ios::binary);
+    unsigned char sig[8];
+    if (!in || !in.read(reinterpret_cast<char*>(sig), 8)) return;
+    static const unsigned char png[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+    if (std::memcmp(sig, png, 8) != 0) return;
+    std::error_code ec;
+    const std::uint64_t size = fs::file_size(path, ec);
+    if (ec) return;
+    std::uint64_t pos = 8;
+    while (pos + 8 <= size) {
+        unsigned char h[8];
+        if (!in.read(reinterpret_cast<char*>(h), 8)) return;  // libpng reports the truncation
+        const std::uint64_t length =
+            std::uint64_t(h[0]) << 24 | std::uint64_t(h[1]) << 16 | std::uint64_t(h[2]) << 8 | std::uint64_t(h[3]);
+        const std::string type(reinterpret_cast<const char*>(h + 4), 4);
+        if (length + 4 > size - pos - 8)
+            throw ParseError(file_message(path,
+                                          "PNG chunk '" + type + "' at byte " + std::to_string(pos) + " claims " +
+                                              std::to_string(length) + " bytes, " + std::to_string(size - pos - 8) +
+                                              " are left in the file"));
+        if (type == "IEND") return;
+        pos += 12 + length;
+        in.seekg(std::streamoff(length + 4), std::ios::cur);
+    }
+}
+
+} // namespace
+
 void check_exr_header(const std::string& path)
 {
     unsigned char magic[4] = {0, 0, 0, 0};
@@ -200,6 +239,7 @@ RawImage read_raw(const std::string& path)
     OIIO::ImageSpec config;
     config.attribute("oiio:UnassociatedAlpha", 1);
     check_exr_header(path);
+    check_png_structure(path);
     auto in = OIIO::ImageInput::open(path, &config);
     if (!in) throw IoError(file_message(path, "cannot read image: " + oiio_message({})));
     const OIIO::ImageSpec& spec = in->spec();
@@ -214,6 +254,29 @@ RawImage read_raw(const std::string& path)
     if (spec.depth > 1) {
         in->close();
         throw IoError(file_message(path, "volume images are not supported"));
+    }
+    // Before the float image is allocated: a PNG's pixels are deflated, at
+    // most 1032:1, so a size its file could not hold is a lie (fuzz_gobo_png:
+    // a 200-byte file claiming gigapixels); then the floats must fit in memory.
+    const double pixels = double(spec.width) * double(spec.height);
+    std::error_code size_ec;
+    const double file_size = double(fs::file_size(path, size_ec));
+    if (!size_ec && std::string(in->format_name()) == "png" &&
+        pixels * double(spec.nchannels) * double(spec.format.size()) > 1032.0 * file_size + 65536.0) {
+        in->close();
+        throw ParseError(file_message(path,
+                                      "a " + std::to_string(spec.width) + "x" + std::to_string(spec.height) +
+                                          " PNG is more than a " + std::to_string(std::uint64_t(file_size)) +
+                                          "-byte file can hold"));
+    }
+    try {
+        check_memory(
+            pixels * double(spec.nchannels) * 4.0,
+            file_message(path, "reading " + std::to_string(spec.width) + "x" + std::to_string(spec.height) + " pixels"),
+            "is the image's size right?");
+    } catch (...) {
+        in->close();
+        throw;
     }
 
     std::vector<std::string> names = spec.channelnames;
@@ -363,6 +426,7 @@ std::string read_attribute(const std::string& path, const std::string& name)
     std::error_code ec;
     if (!fs::is_regular_file(path, ec)) throw IoError(file_message(path, "no such file"));
     check_exr_header(path);
+    check_png_structure(path);
     auto in = OIIO::ImageInput::open(path);
     if (!in) throw IoError(file_message(path, "cannot read image: " + oiio_message({})));
     const OIIO::ParamValue* p = in->spec().find_attribute(name);
