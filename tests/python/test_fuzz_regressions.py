@@ -38,7 +38,9 @@ EXPECTED = {
     "attribute_size_2gb.exr": "attribute 'capDate' (string) claims 1979711507 bytes",
     "data_window_50m_pixels.exr": "deep data window 50331652x4 is more than a 1092-byte file can hold",
     "unknown_pixel_type.exr": "channel 'A': unknown pixel type 3",
-    "grid_offsets_zero.vdb": "grid 2's offsets 0, 0, 0 do not fit",
+    # A block claiming 3e18 bytes: operator new throws (nothing is allocated)
+    # and read_vdb says so; under ASan this aborts (docs/hardening.md).
+    "blosc_block_3e18_bytes.vdb": "unreadable or truncated VDB file (std::bad_alloc)",
     "metadata_type_700mb.vdb": "entry 7 type claims 724238341 bytes",
     "not_utf8.csv": "not UTF-8 text (byte 20)",
     "empty_header.csv": "the header needs a name for every column",

@@ -47,7 +47,8 @@ struct ExrAttribute {
 /// OpenEXR 3.1 allocates what an attribute claims, 2 GiB for a 2 KB file
 /// (found by fuzz_deep_exr). Called before every OpenEXR or OpenImageIO read
 /// of an EXR. A file that is not OpenEXR passes.
-/// @throw ParseError naming the file, the attribute and the byte offset
+/// @throw IoError (a truncated or corrupt file) naming the file, the
+///        attribute and the byte offset
 void check_exr_structure(const std::string& path);
 
 /// The attributes of the header of the OpenEXR file @a path (its first

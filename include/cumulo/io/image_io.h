@@ -23,8 +23,9 @@ void write_png(const std::string& path, const Image& image, const float backgrou
 /// process — an assertion that release builds keep — on a channel of an
 /// unknown pixel type, which OpenEXR reads without complaint (found by
 /// fuzz_deep_exr; fuzz/regressions/).
-/// @throw ParseError a channel of an unknown pixel type (names the file, the
-///        part and the channel); IoError an EXR OpenEXR cannot read
+/// @throw IoError a channel of an unknown pixel type (names the file, the
+///        part and the channel), a deep data window larger than the file
+///        could hold, an EXR OpenEXR cannot read
 void check_exr_header(const std::string& path);
 
 /// Reads an image (PNG, EXR, TIFF, JPEG... anything OIIO reads) as float,

@@ -137,7 +137,7 @@ void check_exr_structure(const std::string& path)
     const size_t max_name = (version & 0x400) ? 255 : 31;  // bit 10: long names
     std::uint64_t pos = 8;
     auto fail = [&](const std::string& what) {
-        throw ParseError(file_message(path, "EXR header, byte " + std::to_string(pos) + ": " + what));
+        throw IoError(file_message(path, "EXR header, byte " + std::to_string(pos) + ": " + what));
     };
     // A NUL-terminated name of at most max_name characters; "" ends a header.
     auto read_name = [&](const char* what) {

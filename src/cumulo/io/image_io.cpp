@@ -168,10 +168,10 @@ void check_png_structure(const std::string& path)
             std::uint64_t(h[0]) << 24 | std::uint64_t(h[1]) << 16 | std::uint64_t(h[2]) << 8 | std::uint64_t(h[3]);
         const std::string type(reinterpret_cast<const char*>(h + 4), 4);
         if (length + 4 > size - pos - 8)
-            throw ParseError(file_message(path,
-                                          "PNG chunk '" + type + "' at byte " + std::to_string(pos) + " claims " +
-                                              std::to_string(length) + " bytes, " + std::to_string(size - pos - 8) +
-                                              " are left in the file"));
+            throw IoError(file_message(path,
+                                       "PNG chunk '" + type + "' at byte " + std::to_string(pos) + " claims " +
+                                           std::to_string(length) + " bytes, " + std::to_string(size - pos - 8) +
+                                           " are left in the file"));
         if (type == "IEND") return;
         pos += 12 + length;
         in.seekg(std::streamoff(length + 4), std::ios::cur);
@@ -206,18 +206,17 @@ void check_exr_header(const std::string& path)
             const std::uint64_t h = std::uint64_t(std::int64_t(dw.max.y) - dw.min.y + 1);
             if (!ec && header.hasType() && Imf::isDeepData(header.type()) && dw.max.x >= dw.min.x &&
                 dw.max.y >= dw.min.y && w * h * 4 > 1032 * file_size + 65536)
-                throw ParseError(file_message(path,
-                                              "deep data window " + std::to_string(w) + "x" + std::to_string(h) +
-                                                  " is more than a " + std::to_string(file_size) +
-                                                  "-byte file can hold"));
+                throw IoError(file_message(path,
+                                           "deep data window " + std::to_string(w) + "x" + std::to_string(h) +
+                                               " is more than a " + std::to_string(file_size) + "-byte file can hold"));
             const Imf::ChannelList& channels = header.channels();
             for (auto c = channels.begin(); c != channels.end(); ++c) {
                 const int type = int(c.channel().type);
                 if (type != Imf::UINT && type != Imf::HALF && type != Imf::FLOAT)
-                    throw ParseError(file_message(path,
-                                                  "part " + std::to_string(part) + ", channel '" +
-                                                      std::string(c.name()) + "': unknown pixel type " +
-                                                      std::to_string(type) + " (not uint, half or float)"));
+                    throw IoError(file_message(path,
+                                               "part " + std::to_string(part) + ", channel '" + std::string(c.name()) +
+                                                   "': unknown pixel type " + std::to_string(type) +
+                                                   " (not uint, half or float)"));
             }
         }
     } catch (const Iex::BaseExc& e) {
@@ -264,10 +263,10 @@ RawImage read_raw(const std::string& path)
     if (!size_ec && std::string(in->format_name()) == "png" &&
         pixels * double(spec.nchannels) * double(spec.format.size()) > 1032.0 * file_size + 65536.0) {
         in->close();
-        throw ParseError(file_message(path,
-                                      "a " + std::to_string(spec.width) + "x" + std::to_string(spec.height) +
-                                          " PNG is more than a " + std::to_string(std::uint64_t(file_size)) +
-                                          "-byte file can hold"));
+        throw IoError(file_message(path,
+                                   "a " + std::to_string(spec.width) + "x" + std::to_string(spec.height) +
+                                       " PNG is more than a " + std::to_string(std::uint64_t(file_size)) +
+                                       "-byte file can hold"));
     }
     try {
         check_memory(

@@ -99,23 +99,25 @@ public:
         if (count < 0 || count > left(is) / 28) fail(is, "a grid count of " + std::to_string(count));
         std::vector<std::int64_t> grid_pos;
         for (std::int32_t i = 0; i < count; ++i) {
-            const std::string grid = "grid " + std::to_string(i + 1);
-            string(is, grid + "'s name");
+            const std::string n = "grid " + std::to_string(i + 1);
+            std::string name = text(is, n + "'s name");
+            name = name.substr(0, name.find('\x1e'));  // a unique name's suffix (GridDescriptor::stripSuffix)
+            const std::string grid = "grid '" + name + "'";
             string(is, grid + "'s type");
             if (fileVersion() >= openvdb::OPENVDB_FILE_VERSION_GRID_INSTANCING) string(is, grid + "'s parent");
             const auto pos = get<std::int64_t>(is, grid + "'s offset");
             const auto block = get<std::int64_t>(is, grid + "'s block offset");
             const auto end = get<std::int64_t>(is, grid + "'s end offset");
+            // Offsets that do not fit (a truncated file's last grid, a corrupt
+            // descriptor) end the walk: the readers refuse those grids, and
+            // still read the whole ones before them.
             const std::int64_t here = std::int64_t(is.tellg());
-            if (!(here <= pos && pos <= block && block <= end && end <= size_))
-                fail(is,
-                     grid + "'s offsets " + std::to_string(pos) + ", " + std::to_string(block) + ", " +
-                         std::to_string(end) + " do not fit a " + std::to_string(size_) + "-byte file");
+            if (!(here <= pos && pos <= block && block <= end && end <= size_)) break;
             grid_pos.push_back(pos);
             is.seekg(end);
         }
-        for (std::int32_t i = 0; i < count; ++i) {
-            is.seekg(grid_pos[size_t(i)]);
+        for (size_t i = 0; i < grid_pos.size(); ++i) {
+            is.seekg(grid_pos[i]);
             if (fileVersion() >= openvdb::OPENVDB_FILE_VERSION_NODE_MASK_COMPRESSION)
                 get<std::uint32_t>(is, "a grid's compression");
             meta_map(is, "grid " + std::to_string(i + 1) + "'s metadata");
@@ -130,8 +132,8 @@ private:
     [[noreturn]] void fail(std::istream& is, const std::string& what) const
     {
         is.clear();
-        throw Damaged("corrupt VDB file: " + what + " (at byte " + std::to_string(std::int64_t(is.tellg())) + " of " +
-                      std::to_string(size_) + ")");
+        throw Damaged("truncated or corrupt VDB file: " + what + " (at byte " +
+                      std::to_string(std::int64_t(is.tellg())) + " of " + std::to_string(size_) + ")");
     }
 
     template <class T>
@@ -152,6 +154,16 @@ private:
         is.seekg(std::streamoff(n), std::ios::cur);
     }
     void string(std::istream& is, const std::string& what) const { block(is, what); }
+    /// A length-prefixed string, read (its length checked first).
+    std::string text(std::istream& is, const std::string& what) const
+    {
+        const auto n = get<std::uint32_t>(is, what + "'s length");
+        if (std::int64_t(n) > left(is))
+            fail(is, what + " claims " + std::to_string(n) + " bytes, " + std::to_string(left(is)) + " are left");
+        std::string s(n, '\0');
+        if (n && !is.read(&s[0], std::streamsize(n))) fail(is, "the file ends inside " + what);
+        return s;
+    }
 
     void meta_map(std::istream& is, const std::string& what) const
     {
