@@ -22,8 +22,8 @@ add_compile_options(-O1 -g -fno-omit-frame-pointer)
 # 16+ rejects by default in constant expressions; clang 19 still accepts it
 # as a warning.
 add_compile_options(-Wno-error=enum-constexpr-conversion -Wno-enum-constexpr-conversion)
-set(UBSAN -fsanitize=undefined -fno-sanitize-recover=undefined)
-set(ASAN -fsanitize=address ${UBSAN})
+set(FLAGS_ubsan -fsanitize=undefined -fno-sanitize-recover=undefined)
+set(FLAGS_asan -fsanitize=address ${FLAGS_ubsan})
 
 # The parsers' sources with ASan + UBSan (every target but fuzz_vdb), and
 # the VDB reader's with UBSan alone (fuzz_vdb). OpenVDB's stream readers allocate what a
@@ -33,7 +33,7 @@ set(ASAN -fsanitize=address ${UBSAN})
 # it instead of throwing, so under ASan every such input would be a "crash"
 # in OpenVDB, and the target would find nothing else. libFuzzer's RSS limit
 # still catches memory that is really used.
-set(CORE_SOURCES
+set(SOURCES_asan
   ${ROOT}/src/cumulo/error.cpp
   ${ROOT}/src/cumulo/memory.cpp
   ${ROOT}/src/cumulo/model/mesh_io.cpp
@@ -52,22 +52,15 @@ set(CORE_SOURCES
   ${ROOT}/src/cumulo/comp/regrade.cpp
   ${ROOT}/src/cumulo/comp/files.cpp
 )
-set(VDB_SOURCES
+set(SOURCES_ubsan
   ${ROOT}/src/cumulo/error.cpp
   ${ROOT}/src/cumulo/memory.cpp
   ${ROOT}/src/cumulo/io/atomic_file.cpp
   ${ROOT}/src/cumulo/io/vdb_file.cpp
 )
 foreach(kind asan ubsan)
-  if(kind STREQUAL asan)
-    set(flags ${ASAN})
-    set(sources ${CORE_SOURCES})
-  else()
-    set(flags ${UBSAN})
-    set(sources ${VDB_SOURCES})
-  endif()
-  add_library(cumulo_fuzz_${kind} STATIC ${sources})
-  target_compile_options(cumulo_fuzz_${kind} PRIVATE -fsanitize=fuzzer-no-link ${flags})
+  add_library(cumulo_fuzz_${kind} STATIC ${SOURCES_${kind}})
+  target_compile_options(cumulo_fuzz_${kind} PRIVATE -fsanitize=fuzzer-no-link ${FLAGS_${kind}})
   target_include_directories(cumulo_fuzz_${kind} PUBLIC ${ROOT}/include ${ROOT}/src)
   target_link_libraries(cumulo_fuzz_${kind} PUBLIC OpenVDB::openvdb OpenEXR::OpenEXR OpenImageIO::OpenImageIO
                         Threads::Threads)
@@ -75,14 +68,9 @@ endforeach()
 
 # One binary per input kind (each its own corpus in fuzz/corpus/<name>).
 function(cumulo_fuzz_target name kind src)
-  if(kind STREQUAL asan)
-    set(flags ${ASAN})
-  else()
-    set(flags ${UBSAN})
-  endif()
   add_executable(${name} ${src})
-  target_compile_options(${name} PRIVATE -fsanitize=fuzzer ${flags})
-  target_link_options(${name} PRIVATE -fsanitize=fuzzer ${flags})
+  target_compile_options(${name} PRIVATE -fsanitize=fuzzer ${FLAGS_${kind}})
+  target_link_options(${name} PRIVATE -fsanitize=fuzzer ${FLAGS_${kind}})
   target_link_libraries(${name} PRIVATE cumulo_fuzz_${kind})
   target_compile_definitions(${name} PRIVATE ${ARGN})
 endfunction()

@@ -28,8 +28,8 @@ export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:allocator_may_return_null=0}
 export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$PWD/fuzz/lsan.supp:print_suppressions=0}
 # The Python targets run the venv's interpreter and cumulo as installed
 # (atheris instruments the Python; the C++ they call is the C++ targets').
-FLAGS=(-max_total_time="$SECONDS_EACH" -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=2048 -print_final_stats=1
-       -seed="${FUZZ_SEED:-0}")
+LIMITS=(-timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=2048)
+FLAGS=("${LIMITS[@]}" -max_total_time="$SECONDS_EACH" -print_final_stats=1 -seed="${FUZZ_SEED:-0}")
 mkdir -p "$B/crashes" "$B/work"
 failed=()
 printf '%-18s %10s %8s %8s %8s  %s\n' target execs exec/s cov corpus result
@@ -45,7 +45,7 @@ for t in $TARGETS; do
   result=ok
   # Regression inputs first: each once, as a plain run over the files.
   if [ -d "fuzz/regressions/$t" ] && [ -n "$(ls -A "fuzz/regressions/$t")" ]; then
-    if ! "${cmd[@]}" -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=2048 fuzz/regressions/"$t"/* >"$log.regress" 2>&1; then
+    if ! "${cmd[@]}" "${LIMITS[@]}" fuzz/regressions/"$t"/* >"$log.regress" 2>&1; then
       result="REGRESSION (see $log.regress)"
     fi
   fi

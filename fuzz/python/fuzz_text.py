@@ -17,22 +17,15 @@ import tempfile
 
 import atheris
 
+# Every module imported in the block is instrumented, the ones these import
+# too (cumulo.settings, the XML layer of the two XML targets).
 with atheris.instrument_imports():
     import cumulo
-    from cumulo import model, points, render, settings, tracks
-
-
-def _model(path):
-    model.load_settings(path)
-
-
-def _scene(path):
-    render.load_scene(path)
-
+    from cumulo import model, points, render, tracks
 
 TARGETS = {
-    "fuzz_model_xml": (".xml", _model),
-    "fuzz_scene_xml": (".xml", _scene),
+    "fuzz_model_xml": (".xml", model.load_settings),
+    "fuzz_scene_xml": (".xml", render.load_scene),
     "fuzz_track": (".track", tracks.read_track),
     "fuzz_chan": (".chan", tracks.read_chan),
     "fuzz_points_csv": (".csv", points.read_points),
@@ -46,7 +39,6 @@ def main() -> None:
     fd, path = tempfile.mkstemp(suffix=ext, prefix="cumulo-fuzz-", dir="/dev/shm" if os.access("/dev/shm", os.W_OK)
                                 else None)
     os.close(fd)
-    assert settings  # the XML layer the two XML targets go through (instrumented above)
 
     def one(data: bytes) -> None:
         with open(path, "wb") as f:

@@ -18,15 +18,20 @@ namespace cumulo::io {
 ///        InputError if R, G or B is missing, or for an unknown display/view
 void write_png(const std::string& path, const Image& image, const float background[3], const Preview& preview);
 
-/// Checks an EXR's headers with OpenEXR before OpenImageIO opens it (every
-/// reader here calls it; other formats pass untouched): OIIO 2.4 aborts the
-/// process — an assertion that release builds keep — on a channel of an
-/// unknown pixel type, which OpenEXR reads without complaint (found by
-/// fuzz_deep_exr; fuzz/regressions/).
-/// @throw IoError a channel of an unknown pixel type (names the file, the
-///        part and the channel), a deep data window larger than the file
-///        could hold, an EXR OpenEXR cannot read
-void check_exr_header(const std::string& path);
+/// Checks an image file's structure before OpenImageIO opens it (every
+/// reader here calls it, and so does comp's; other formats pass untouched),
+/// where the libraries underneath trust the file too far (found by the fuzz
+/// targets; fuzz/regressions/):
+/// - EXR: the header's sizes (check_exr_structure), then its channels with
+///   OpenEXR: OIIO 2.4 aborts the process (an assertion release builds
+///   keep) on a channel of an unknown pixel type, which OpenEXR reads
+///   without complaint; and a deep data window larger than the file could
+///   hold the sample counts of.
+/// - PNG: each chunk's length against the bytes left (Debian's libpng
+///   allocates what a chunk claims).
+/// @throw IoError naming the file and what does not fit; an EXR OpenEXR
+///        cannot read
+void check_image_file(const std::string& path);
 
 /// Reads an image (PNG, EXR, TIFF, JPEG... anything OIIO reads) as float,
 /// channels named as in the file (OIIO's names: R,G,B,A or Y...), values as

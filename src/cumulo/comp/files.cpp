@@ -61,7 +61,7 @@ Loaded load(const std::string& path)
     std::error_code ec;
     if (!fs::exists(path, ec)) throw IoError(file_message(path, "no such file"));
     if (fs::is_directory(path, ec)) throw IoError(file_message(path, "is a directory, not an image"));
-    io::check_exr_header(path);
+    io::check_image_file(path);
     auto in = OIIO::ImageInput::open(path);
     if (!in) throw IoError(file_message(path, "cannot read image: " + oiio_message(OIIO::geterror())));
     Loaded L;
@@ -76,7 +76,7 @@ Loaded load(const std::string& path)
         in->close();
         throw IoError(file_message(path, "volume images are not supported"));
     }
-    // What the read will take must fit in memory (io::check_exr_header
+    // What the read will take must fit in memory (io::check_image_file
     // has already refused a deep window its file could not hold).
     const std::uint64_t pixels = std::uint64_t(L.spec.width) * std::uint64_t(L.spec.height);
     const std::uint64_t per_pixel =

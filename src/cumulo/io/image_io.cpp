@@ -17,6 +17,7 @@
 #include <OpenEXR/ImfHeader.h>
 #include <OpenEXR/ImfMultiPartInputFile.h>
 #include <OpenEXR/ImfPartType.h>
+#include <OpenEXR/ImfTestFile.h>
 #include <OpenImageIO/imageio.h>
 #include <tbb/parallel_for.h>
 
@@ -24,7 +25,6 @@
 #include <cctype>
 #include <cmath>
 #include <cstdint>
-#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <cstring>
@@ -142,9 +142,10 @@ struct RawImage {
     std::string colorspace;     ///< oiio:ColorSpace, as the file or OIIO's reader says
 };
 
-} // namespace
-
-namespace {
+/// Deflate's largest compression ratio: no deflated stream (a PNG's pixels,
+/// a ZIP-compressed EXR chunk) holds more than this many bytes per byte, so
+/// a header claiming more pixels than the file could hold is a lie.
+constexpr double kDeflateMaxRatio = 1032.0;
 
 /// A PNG's chunks (8-byte signature; then big-endian length, type, data,
 /// CRC, up to IEND), each length checked against the bytes left before
@@ -178,17 +179,11 @@ void check_png_structure(const std::string& path)
     }
 }
 
-} // namespace
-
+/// An EXR's headers checked with OpenEXR before OIIO opens it (see
+/// check_image_file).
 void check_exr_header(const std::string& path)
 {
-    unsigned char magic[4] = {0, 0, 0, 0};
-    if (std::FILE* f = std::fopen(path.c_str(), "rb")) {
-        const size_t n = std::fread(magic, 1, 4, f);
-        std::fclose(f);
-        if (n < 4) return;
-    }
-    if (!(magic[0] == 0x76 && magic[1] == 0x2f && magic[2] == 0x31 && magic[3] == 0x01)) return;
+    if (!Imf::isOpenExrFile(path.c_str())) return;
     check_exr_structure(path);  // before OpenEXR allocates what the header claims
     try {
         Imf::MultiPartInputFile in(path.c_str());
@@ -197,7 +192,7 @@ void check_exr_header(const std::string& path)
         for (int part = 0; part < in.parts(); ++part) {
             const Imf::Header& header = in.header(part);
             // A deep part stores each chunk's sample-count table compressed, at
-            // most 1032:1 (deflate's limit; RLE and none pack less): a data
+            // most kDeflateMaxRatio (ZIP; RLE and none pack less): a data
             // window whose counts the file could not hold is a lie, refused
             // before OIIO and OpenEXR allocate for it (fuzz_deep_exr: a 1 KB
             // file claiming 200 M pixels).
@@ -205,7 +200,7 @@ void check_exr_header(const std::string& path)
             const std::uint64_t w = std::uint64_t(std::int64_t(dw.max.x) - dw.min.x + 1);
             const std::uint64_t h = std::uint64_t(std::int64_t(dw.max.y) - dw.min.y + 1);
             if (!ec && header.hasType() && Imf::isDeepData(header.type()) && dw.max.x >= dw.min.x &&
-                dw.max.y >= dw.min.y && w * h * 4 > 1032 * file_size + 65536)
+                dw.max.y >= dw.min.y && double(w) * double(h) * 4.0 > kDeflateMaxRatio * double(file_size) + 65536.0)
                 throw IoError(file_message(path,
                                            "deep data window " + std::to_string(w) + "x" + std::to_string(h) +
                                                " is more than a " + std::to_string(file_size) + "-byte file can hold"));
@@ -224,6 +219,14 @@ void check_exr_header(const std::string& path)
     }
 }
 
+} // namespace
+
+void check_image_file(const std::string& path)
+{
+    check_exr_header(path);
+    check_png_structure(path);
+}
+
 namespace {
 
 RawImage read_raw(const std::string& path)
@@ -237,8 +240,7 @@ RawImage read_raw(const std::string& path)
     // colour is converted first and premultiplied after.
     OIIO::ImageSpec config;
     config.attribute("oiio:UnassociatedAlpha", 1);
-    check_exr_header(path);
-    check_png_structure(path);
+    check_image_file(path);
     auto in = OIIO::ImageInput::open(path, &config);
     if (!in) throw IoError(file_message(path, "cannot read image: " + oiio_message({})));
     const OIIO::ImageSpec& spec = in->spec();
@@ -254,14 +256,14 @@ RawImage read_raw(const std::string& path)
         in->close();
         throw IoError(file_message(path, "volume images are not supported"));
     }
-    // Before the float image is allocated: a PNG's pixels are deflated, at
-    // most 1032:1, so a size its file could not hold is a lie (fuzz_gobo_png:
+    // Before the float image is allocated: a PNG's pixels are deflated (at
+    // most kDeflateMaxRatio), so a size its file could not hold is a lie (fuzz_gobo_png:
     // a 200-byte file claiming gigapixels); then the floats must fit in memory.
     const double pixels = double(spec.width) * double(spec.height);
     std::error_code size_ec;
     const double file_size = double(fs::file_size(path, size_ec));
     if (!size_ec && std::string(in->format_name()) == "png" &&
-        pixels * double(spec.nchannels) * double(spec.format.size()) > 1032.0 * file_size + 65536.0) {
+        pixels * double(spec.nchannels) * double(spec.format.size()) > kDeflateMaxRatio * file_size + 65536.0) {
         in->close();
         throw IoError(file_message(path,
                                    "a " + std::to_string(spec.width) + "x" + std::to_string(spec.height) +
@@ -424,8 +426,7 @@ std::string read_attribute(const std::string& path, const std::string& name)
 {
     std::error_code ec;
     if (!fs::is_regular_file(path, ec)) throw IoError(file_message(path, "no such file"));
-    check_exr_header(path);
-    check_png_structure(path);
+    check_image_file(path);
     auto in = OIIO::ImageInput::open(path);
     if (!in) throw IoError(file_message(path, "cannot read image: " + oiio_message({})));
     const OIIO::ParamValue* p = in->spec().find_attribute(name);

@@ -103,8 +103,8 @@ public:
             std::string name = text(is, n + "'s name");
             name = name.substr(0, name.find('\x1e'));  // a unique name's suffix (GridDescriptor::stripSuffix)
             const std::string grid = "grid '" + name + "'";
-            string(is, grid + "'s type");
-            if (fileVersion() >= openvdb::OPENVDB_FILE_VERSION_GRID_INSTANCING) string(is, grid + "'s parent");
+            skip(is, grid + "'s type");
+            if (fileVersion() >= openvdb::OPENVDB_FILE_VERSION_GRID_INSTANCING) skip(is, grid + "'s parent");
             const auto pos = get<std::int64_t>(is, grid + "'s offset");
             const auto block = get<std::int64_t>(is, grid + "'s block offset");
             const auto end = get<std::int64_t>(is, grid + "'s end offset");
@@ -145,23 +145,25 @@ private:
         return v;
     }
 
-    /// A length-prefixed block (readString, Metadata::read): skipped.
-    void block(std::istream& is, const std::string& what) const
+    /// The length prefix of a block (readString, Metadata::read), checked
+    /// against the bytes left.
+    std::uint32_t length(std::istream& is, const std::string& what) const
     {
         const auto n = get<std::uint32_t>(is, what + "'s length");
         if (std::int64_t(n) > left(is))
             fail(is, what + " claims " + std::to_string(n) + " bytes, " + std::to_string(left(is)) + " are left");
-        is.seekg(std::streamoff(n), std::ios::cur);
+        return n;
     }
-    void string(std::istream& is, const std::string& what) const { block(is, what); }
-    /// A length-prefixed string, read (its length checked first).
+    /// A length-prefixed block, skipped.
+    void skip(std::istream& is, const std::string& what) const
+    {
+        is.seekg(std::streamoff(length(is, what)), std::ios::cur);
+    }
+    /// A length-prefixed string, read.
     std::string text(std::istream& is, const std::string& what) const
     {
-        const auto n = get<std::uint32_t>(is, what + "'s length");
-        if (std::int64_t(n) > left(is))
-            fail(is, what + " claims " + std::to_string(n) + " bytes, " + std::to_string(left(is)) + " are left");
-        std::string s(n, '\0');
-        if (n && !is.read(&s[0], std::streamsize(n))) fail(is, "the file ends inside " + what);
+        std::string s(length(is, what), '\0');
+        if (!s.empty() && !is.read(&s[0], std::streamsize(s.size()))) fail(is, "the file ends inside " + what);
         return s;
     }
 
@@ -172,9 +174,9 @@ private:
         if (count < 0 || count > left(is) / 12) fail(is, what + ": a count of " + std::to_string(count));
         for (std::int32_t i = 0; i < count; ++i) {
             const std::string entry = what + ", entry " + std::to_string(i + 1);
-            string(is, entry + " name");
-            string(is, entry + " type");
-            block(is, entry + " value");
+            skip(is, entry + " name");
+            skip(is, entry + " type");
+            skip(is, entry + " value");
         }
     }
 };
@@ -283,9 +285,10 @@ openvdb::GridBase::Ptr read_vdb_grid(const std::string& path, const std::string&
     try {
         std::ifstream in(path, std::ios::binary);
         if (!in) throw IoError(file_message(path, "cannot open for reading"));
-        SizeChecker().check(in, std::int64_t(fs::file_size(path)));
+        const auto size = std::int64_t(fs::file_size(path));
+        SizeChecker().check(in, size);
         in.seekg(0);
-        grid = OneGridReader().read(in, std::int64_t(fs::file_size(path)), name, names, fallback);
+        grid = OneGridReader().read(in, size, name, names, fallback);
         if (in.fail()) throw IoError(file_message(path, "truncated VDB file (read past its end)"));
     } catch (const Error&) {
         throw;
