@@ -18,6 +18,19 @@ set(CUMULO_ARCH "x86-64-v3" CACHE STRING "-march= for the core: x86-64-v3 (defau
 
 include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/CumuloDependencies.cmake)
 
+# ASan + UBSan on everything this tree compiles (core, modules, tests):
+# `make test-asan` (scripts/test-asan.sh) builds build/asan with it and runs
+# ctest and pytest against that build. -O1 (what ASan's documentation
+# recommends; -O3 with both sanitizers compiles the OpenVDB-heavy sources
+# several times slower), frame pointers and line tables, so reports have
+# stacks; UBSan findings are fatal.
+option(CUMULO_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+if(CUMULO_SANITIZE)
+  add_compile_options(-O1 -fsanitize=address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer -g1)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 # ---- the C++ core -----------------------------------------------------------
 add_library(cumulo_core STATIC
   src/cumulo/error.cpp
@@ -60,6 +73,17 @@ if(CUMULO_ARCH AND CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64")
   # thread counts within one build.
   target_compile_options(cumulo_core PUBLIC -march=${CUMULO_ARCH} -ffp-contract=off)
 endif()
+
+# Corrected definitions of OpenVDB 10's chunk readers, which write past their
+# buffer on a corrupt file (src/cumulo/io/openvdb_fixes.cpp). Nothing in
+# cumulo calls them by name, libopenvdb does (through its PLT), so an archive
+# member would never be linked: the object goes into every binary that links
+# the core, and the modules export its two symbols (bindings/python/*.map).
+add_library(cumulo_openvdb_fixes OBJECT src/cumulo/io/openvdb_fixes.cpp)
+target_link_libraries(cumulo_openvdb_fixes PRIVATE OpenVDB::openvdb)
+target_include_directories(cumulo_openvdb_fixes PRIVATE ${BLOSC_INCLUDE_DIR})
+target_sources(cumulo_core INTERFACE $<TARGET_OBJECTS:cumulo_openvdb_fixes>)
+target_link_libraries(cumulo_core PUBLIC ${BLOSC_LIBRARY} ZLIB::ZLIB)
 
 # ---- what needs OpenImageIO -------------------------------------------------
 # Apart from the core: OIIO brings ~260 shared libraries (0.2 s to load), and

@@ -2,7 +2,7 @@
 PY      := .venv/bin/python
 BUILD   := build/cmake
 
-.PHONY: deps build demo test test-cpp test-python lint format check-kernels fuzz clean
+.PHONY: deps build demo test test-cpp test-python test-asan lint format check-kernels fuzz clean
 
 deps:
 	@bash scripts/install-deps.sh
@@ -29,6 +29,11 @@ test-cpp:
 
 test-python:
 	@$(PY) -m pytest
+
+# The same tests against a build with ASan + UBSan (build/asan; pytest with
+# the sanitizer runtime preloaded): scripts/test-asan.sh.
+test-asan: deps
+	@bash scripts/test-asan.sh
 
 # The tree's style: ruff (pyproject.toml) for the Python, .clang-format for
 # the C++ (`make format` applies it), no trailing whitespace (.editorconfig).

@@ -15,3 +15,8 @@ if(_oiio_inc)
   list(FILTER _oiio_inc EXCLUDE REGEX "opencv")
   set_target_properties(OpenImageIO::OpenImageIO PROPERTIES INTERFACE_INCLUDE_DIRECTORIES "${_oiio_inc}")
 endif()
+# blosc and zlib directly, for the corrected OpenVDB chunk readers
+# (src/cumulo/io/openvdb_fixes.cpp); OpenVDB links both itself.
+find_path(BLOSC_INCLUDE_DIR blosc.h REQUIRED)
+find_library(BLOSC_LIBRARY blosc REQUIRED)
+find_package(ZLIB REQUIRED)

@@ -22,18 +22,10 @@ add_compile_options(-O1 -g -fno-omit-frame-pointer)
 # 16+ rejects by default in constant expressions; clang 19 still accepts it
 # as a warning.
 add_compile_options(-Wno-error=enum-constexpr-conversion -Wno-enum-constexpr-conversion)
-set(FLAGS_ubsan -fsanitize=undefined -fno-sanitize-recover=undefined)
-set(FLAGS_asan -fsanitize=address ${FLAGS_ubsan})
+set(SANITIZERS -fsanitize=address,undefined -fno-sanitize-recover=undefined)
 
-# The parsers' sources with ASan + UBSan (every target but fuzz_vdb), and
-# the VDB reader's with UBSan alone (fuzz_vdb). OpenVDB's stream readers allocate what a
-# block of the file claims (io::bloscFromStream): an impossible size throws
-# std::bad_alloc, which read_vdb turns into an IoError naming the file
-# (tests/python/test_fuzz_regressions.py), but ASan's operator new aborts on
-# it instead of throwing, so under ASan every such input would be a "crash"
-# in OpenVDB, and the target would find nothing else. libFuzzer's RSS limit
-# still catches memory that is really used.
-set(SOURCES_asan
+# The parsers' sources, compiled with ASan + UBSan for every target.
+add_library(cumulo_fuzz STATIC
   ${ROOT}/src/cumulo/error.cpp
   ${ROOT}/src/cumulo/memory.cpp
   ${ROOT}/src/cumulo/model/mesh_io.cpp
@@ -52,34 +44,42 @@ set(SOURCES_asan
   ${ROOT}/src/cumulo/comp/regrade.cpp
   ${ROOT}/src/cumulo/comp/files.cpp
 )
-set(SOURCES_ubsan
-  ${ROOT}/src/cumulo/error.cpp
-  ${ROOT}/src/cumulo/memory.cpp
-  ${ROOT}/src/cumulo/io/atomic_file.cpp
-  ${ROOT}/src/cumulo/io/vdb_file.cpp
-)
-foreach(kind asan ubsan)
-  add_library(cumulo_fuzz_${kind} STATIC ${SOURCES_${kind}})
-  target_compile_options(cumulo_fuzz_${kind} PRIVATE -fsanitize=fuzzer-no-link ${FLAGS_${kind}})
-  target_include_directories(cumulo_fuzz_${kind} PUBLIC ${ROOT}/include ${ROOT}/src)
-  target_link_libraries(cumulo_fuzz_${kind} PUBLIC OpenVDB::openvdb OpenEXR::OpenEXR OpenImageIO::OpenImageIO
-                        Threads::Threads)
-endforeach()
+target_compile_options(cumulo_fuzz PRIVATE -fsanitize=fuzzer-no-link ${SANITIZERS})
+target_include_directories(cumulo_fuzz PUBLIC ${ROOT}/include ${ROOT}/src)
+target_link_libraries(cumulo_fuzz PUBLIC OpenVDB::openvdb OpenEXR::OpenEXR OpenImageIO::OpenImageIO
+                      Threads::Threads)
+
+# The corrected OpenVDB chunk readers, as in the main build: an object in
+# every target (libopenvdb calls them; no archive member would be linked).
+add_library(cumulo_fuzz_openvdb_fixes OBJECT ${ROOT}/src/cumulo/io/openvdb_fixes.cpp)
+target_compile_options(cumulo_fuzz_openvdb_fixes PRIVATE -fsanitize=fuzzer-no-link ${SANITIZERS})
+target_link_libraries(cumulo_fuzz_openvdb_fixes PRIVATE OpenVDB::openvdb)
+target_include_directories(cumulo_fuzz_openvdb_fixes PRIVATE ${BLOSC_INCLUDE_DIR})
+target_sources(cumulo_fuzz INTERFACE $<TARGET_OBJECTS:cumulo_fuzz_openvdb_fixes>)
+target_link_libraries(cumulo_fuzz PUBLIC ${BLOSC_LIBRARY} ZLIB::ZLIB)
 
 # One binary per input kind (each its own corpus in fuzz/corpus/<name>).
-function(cumulo_fuzz_target name kind src)
+function(cumulo_fuzz_target name src)
   add_executable(${name} ${src})
-  target_compile_options(${name} PRIVATE -fsanitize=fuzzer ${FLAGS_${kind}})
-  target_link_options(${name} PRIVATE -fsanitize=fuzzer ${FLAGS_${kind}})
-  target_link_libraries(${name} PRIVATE cumulo_fuzz_${kind})
+  target_compile_options(${name} PRIVATE -fsanitize=fuzzer ${SANITIZERS})
+  target_link_options(${name} PRIVATE -fsanitize=fuzzer ${SANITIZERS})
+  target_link_libraries(${name} PRIVATE cumulo_fuzz)
   target_compile_definitions(${name} PRIVATE ${ARGN})
 endfunction()
-cumulo_fuzz_target(fuzz_obj asan cpp/fuzz_mesh.cpp CUMULO_FUZZ_EXT=".obj")
-cumulo_fuzz_target(fuzz_ply asan cpp/fuzz_mesh.cpp CUMULO_FUZZ_EXT=".ply")
-cumulo_fuzz_target(fuzz_off asan cpp/fuzz_mesh.cpp CUMULO_FUZZ_EXT=".off")
-cumulo_fuzz_target(fuzz_points_ply asan cpp/fuzz_mesh.cpp CUMULO_FUZZ_EXT=".ply" CUMULO_FUZZ_POINTS=1)
-cumulo_fuzz_target(fuzz_deep_exr asan cpp/fuzz_deep_exr.cpp)
+cumulo_fuzz_target(fuzz_obj cpp/fuzz_mesh.cpp CUMULO_FUZZ_EXT=".obj")
+cumulo_fuzz_target(fuzz_ply cpp/fuzz_mesh.cpp CUMULO_FUZZ_EXT=".ply")
+cumulo_fuzz_target(fuzz_off cpp/fuzz_mesh.cpp CUMULO_FUZZ_EXT=".off")
+cumulo_fuzz_target(fuzz_points_ply cpp/fuzz_mesh.cpp CUMULO_FUZZ_EXT=".ply" CUMULO_FUZZ_POINTS=1)
+cumulo_fuzz_target(fuzz_deep_exr cpp/fuzz_deep_exr.cpp)
 set(OCIO_CONFIG CUMULO_OCIO_CONFIG="${ROOT}/python/cumulo/ocio/config.ocio")
-cumulo_fuzz_target(fuzz_gobo_png asan cpp/fuzz_gobo.cpp CUMULO_FUZZ_EXT=".png" ${OCIO_CONFIG})
-cumulo_fuzz_target(fuzz_gobo_exr asan cpp/fuzz_gobo.cpp CUMULO_FUZZ_EXT=".exr" ${OCIO_CONFIG})
-cumulo_fuzz_target(fuzz_vdb ubsan cpp/fuzz_vdb.cpp)
+cumulo_fuzz_target(fuzz_gobo_png cpp/fuzz_gobo.cpp CUMULO_FUZZ_EXT=".png" ${OCIO_CONFIG})
+cumulo_fuzz_target(fuzz_gobo_exr cpp/fuzz_gobo.cpp CUMULO_FUZZ_EXT=".exr" ${OCIO_CONFIG})
+# fuzz_vdb: ASan too, with a standard (throwing) operator new in place of
+# ASan's aborting one (cpp/throwing_new.cpp): it links ASan's shared runtime
+# so that the executable's operator new interposes on it for libopenvdb.so.
+cumulo_fuzz_target(fuzz_vdb cpp/fuzz_vdb.cpp)
+target_sources(fuzz_vdb PRIVATE cpp/throwing_new.cpp)
+execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libclang_rt.asan-x86_64.so
+                OUTPUT_VARIABLE ASAN_RUNTIME OUTPUT_STRIP_TRAILING_WHITESPACE)
+get_filename_component(ASAN_RUNTIME_DIR ${ASAN_RUNTIME} DIRECTORY)
+target_link_options(fuzz_vdb PRIVATE -shared-libasan -Wl,-rpath,${ASAN_RUNTIME_DIR})

@@ -39,6 +39,15 @@ for t in $TARGETS; do
   # leak in OIIO per refused PNG (docs/hardening.md), with stacks too short
   # (libstdc++ has no frame pointers) for a suppression to match.
   if [ "$t" = fuzz_gobo_png ]; then cmd=(env ASAN_OPTIONS="$ASAN_OPTIONS:detect_leaks=0" "${cmd[@]}"); fi
+  # fuzz_vdb has the standard operator new (fuzz/cpp/throwing_new.cpp) over
+  # malloc: an allocation over 2 GiB returns null there, and OpenVDB sees
+  # std::bad_alloc as a normal build would; its shared ASan runtime is not
+  # first in the library list, which is harmless here (nothing allocates
+  # before it loads).
+  if [ "$t" = fuzz_vdb ]; then
+    cmd=(env ASAN_OPTIONS="$ASAN_OPTIONS:allocator_may_return_null=1:max_allocation_size_mb=2048:verify_asan_link_order=0"
+         "${cmd[@]}")
+  fi
   work="$B/work/$t"
   mkdir -p "$work"
   log="$B/work/$t.log"

@@ -12,6 +12,7 @@
 #include <gtest/gtest.h>
 
 #include <openvdb/openvdb.h>
+#include <openvdb/io/File.h>
 #include <openvdb/points/PointDataGrid.h>
 
 #include <algorithm>
@@ -19,6 +20,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -398,4 +400,129 @@ TEST_F(VdbFile, ReadGridByNameAndUnknownNameListsTheNames)
     const std::string msg2 = io_error_of([&] { read_vdb_grid(smoke, "heat"); }, "unknown name");
     EXPECT_TRUE(contains(msg2, "density")) << msg2;
     EXPECT_TRUE(contains(msg2, smoke)) << msg2;
+}
+
+namespace {
+
+/// A float grid of eight full leaves: four of noise (random bits, finite:
+/// zip stores those leaves uncompressed, they do not shrink) and four of a
+/// smooth ramp.
+openvdb::FloatGrid::Ptr noisy_and_smooth_grid()
+{
+    auto grid = openvdb::FloatGrid::create(0.0f);
+    grid->setName("density");
+    std::mt19937 rng(7);
+    auto noise = [&rng] {
+        const std::uint32_t bits = std::uint32_t(rng()) & 0xBFFFFFFFu;  // exponent < 128: finite
+        float f;
+        std::memcpy(&f, &bits, 4);
+        return f;
+    };
+    auto acc = grid->getAccessor();
+    for (int leaf = 0; leaf < 8; ++leaf)
+        for (int i = 0; i < 8; ++i)
+            for (int j = 0; j < 8; ++j)
+                for (int k = 0; k < 8; ++k)
+                    acc.setValue(openvdb::Coord(leaf * 8 + i, j, k), leaf < 4 ? noise() : 0.01f * float(i + j + k));
+    return grid;
+}
+
+void write_with_compression(const std::string& path, const openvdb::GridBase::Ptr& grid, std::uint32_t flags)
+{
+    openvdb::io::File f(path);
+    f.setCompression(flags);
+    f.write({grid});
+    f.close();
+}
+
+std::int64_t read_i64(const std::string& bytes, size_t at)
+{
+    std::int64_t v;
+    std::memcpy(&v, bytes.data() + at, 8);
+    return v;
+}
+
+} // namespace
+
+// The tree's value chunks are read by cumulo's corrected definitions of
+// OpenVDB 10's bloscFromStream and unzipFromStream (openvdb_fixes.cpp): every
+// compression OpenVDB writes still reads back exactly, through both readers.
+TEST_F(VdbFile, EveryCompressionReadsBackExactly)
+{
+    auto grid = noisy_and_smooth_grid();
+    const std::uint64_t want = cumulo::content_hash(*grid);
+    using namespace openvdb::io;
+    const std::vector<std::uint32_t> all_flags = {COMPRESS_NONE, COMPRESS_ZIP, COMPRESS_BLOSC,
+                                                  COMPRESS_ZIP | COMPRESS_ACTIVE_MASK,
+                                                  COMPRESS_BLOSC | COMPRESS_ACTIVE_MASK};
+    for (std::uint32_t flags : all_flags) {
+        const std::string path = (dir_ / ("c" + std::to_string(flags) + ".vdb")).string();
+        write_with_compression(path, grid, flags);
+        auto all = read_vdb(path);
+        ASSERT_EQ(all.size(), 1u) << flags;
+        EXPECT_EQ(cumulo::content_hash(*openvdb::gridPtrCast<openvdb::FloatGrid>(all[0])), want) << flags;
+        auto one = openvdb::gridPtrCast<openvdb::FloatGrid>(read_vdb_grid(path, "density"));
+        ASSERT_TRUE(one) << flags;
+        EXPECT_EQ(cumulo::content_hash(*one), want) << flags;
+    }
+}
+
+// OpenVDB 10.0.1 reads a stored (uncompressed) chunk's claimed length into
+// a buffer of the expected size before comparing the two: a heap overflow
+// with the file's own bytes (fuzz_vdb, under ASan). The corrected reader
+// compares first; its message is its own, so this also shows that
+// libopenvdb calls cumulo's definition.
+TEST_F(VdbFile, StoredChunkLongerThanItsBufferIsRefusedBeforeItIsRead)
+{
+    const std::string path = (dir_ / "zip.vdb").string();
+    write_with_compression(path, noisy_and_smooth_grid(), openvdb::io::COMPRESS_ZIP);
+    std::string bytes = slurp(path);
+    // A noise leaf's 512 floats, stored: the length field is -2048.
+    size_t at = std::string::npos;
+    for (size_t i = 0; i + 8 <= bytes.size(); ++i)
+        if (read_i64(bytes, i) == -2048) {
+            at = i;
+            break;
+        }
+    ASSERT_NE(at, std::string::npos) << "no stored chunk in the zip file";
+    const std::int64_t longer = -2048 - 64;
+    std::memcpy(&bytes[at], &longer, 8);
+    const std::string bad = (dir_ / "zip_overflow.vdb").string();
+    std::ofstream(bad, std::ios::binary) << bytes;
+    for (const std::string& msg : {io_error_of([&] { read_vdb(bad); }, "read_vdb"),
+                                   io_error_of([&] { read_vdb_grid(bad, "density"); }, "read_vdb_grid")}) {
+        EXPECT_TRUE(contains(msg, bad)) << msg;
+        EXPECT_TRUE(contains(msg, "a stored zip chunk of 2112 bytes where 2048 were expected")) << msg;
+    }
+}
+
+// A blosc chunk whose header claims more compressed bytes than the chunk
+// has: blosc would read past the chunk; the header is validated first.
+TEST_F(VdbFile, BloscHeaderClaimingMoreThanItsChunkIsRefused)
+{
+    const std::string path = (dir_ / "blosc.vdb").string();
+    write_with_compression(path, noisy_and_smooth_grid(), openvdb::io::COMPRESS_BLOSC);
+    std::string bytes = slurp(path);
+    // A chunk: its int64 length n, then blosc's 16-byte header, whose bytes
+    // 4-7 are the data's size (2048) and 12-15 the chunk's (n).
+    size_t at = std::string::npos;
+    for (size_t i = 0; i + 24 <= bytes.size(); ++i) {
+        const std::int64_t n = read_i64(bytes, i);
+        std::uint32_t nbytes, cbytes;
+        std::memcpy(&nbytes, bytes.data() + i + 12, 4);
+        std::memcpy(&cbytes, bytes.data() + i + 20, 4);
+        if (n > 16 && n < 4096 && nbytes == 2048 && cbytes == std::uint32_t(n)) {
+            at = i;
+            break;
+        }
+    }
+    ASSERT_NE(at, std::string::npos) << "no blosc chunk found";
+    std::uint32_t more;
+    std::memcpy(&more, bytes.data() + at + 20, 4);
+    more += 100;
+    std::memcpy(&bytes[at + 20], &more, 4);
+    const std::string bad = (dir_ / "blosc_header.vdb").string();
+    std::ofstream(bad, std::ios::binary) << bytes;
+    const std::string msg = io_error_of([&] { read_vdb(bad); }, "read_vdb");
+    EXPECT_TRUE(contains(msg, "a corrupt blosc chunk")) << msg;
 }

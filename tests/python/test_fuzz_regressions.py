@@ -38,10 +38,24 @@ EXPECTED = {
     "attribute_size_2gb.exr": "attribute 'capDate' (string) claims 1979711507 bytes",
     "data_window_50m_pixels.exr": "deep data window 50331652x4 is more than a 1092-byte file can hold",
     "unknown_pixel_type.exr": "channel 'A': unknown pixel type 3",
-    # A block claiming 3e18 bytes: operator new throws (nothing is allocated)
-    # and read_vdb says so; under ASan this aborts (docs/hardening.md).
-    "blosc_block_3e18_bytes.vdb": "unreadable or truncated VDB file (std::bad_alloc)",
+    # A 6x4 deep image in a display window of 4e10 pixels: no file size
+    # bounds a display window, the memory estimate does (found in review).
+    # Four pixels whose count table claims 10^8 samples (a 488-byte file;
+    # OIIO allocated 2 GB before OpenEXR found the data short).
+    "sample_counts_1e8.exr": "part 0: 100000000 deep samples of 20 bytes are more than a 488-byte file can hold",
+    "display_window_200000.exr": "reading 6x4 pixels over a 200000x200000 display window would need",
+    # A blosc chunk claiming 3e18 bytes, refused before it is allocated (by
+    # cumulo's bloscFromStream: src/cumulo/io/openvdb_fixes.cpp).
+    "blosc_block_3e18_bytes.vdb": "a blosc chunk of 3470872160632125227 bytes for 5748 bytes of data",
     "metadata_type_700mb.vdb": "entry 7 type claims 724238341 bytes",
+    # A stored chunk longer than its leaf's buffer: OpenVDB 10.0.1 reads it
+    # into the buffer before it compares the two (a heap overflow, found by
+    # fuzz_vdb under ASan). This message is cumulo's corrected reader's, so
+    # the test also shows that libopenvdb calls it from the module.
+    "stored_blosc_chunk_overflow.vdb": "a stored blosc chunk of 217024972344723204 bytes where 192 were expected",
+    # The second grid's metadata, which OpenVDB reads in sequence although
+    # its descriptor's offsets do not fit the file (it allocated 1.8 GB before).
+    "second_grid_metadata_1_8gb.vdb": "grid 'surface''s metadata, entry 7 type claims 1836412015 bytes",
     "not_utf8.csv": "not UTF-8 text (byte 20)",
     "empty_header.csv": "the header needs a name for every column",
     "text_chunk_1_9gb.png": "PNG chunk 'tEXt' at byte 54 claims 1919221867 bytes",
@@ -65,12 +79,19 @@ def test_found_input_is_refused_cleanly(target, path):
 def test_found_input_allocates_nothing_large(target, path):
     """In a child process with its address space capped at 1.5 GiB: before
     the checks, these made OpenVDB or OpenEXR allocate up to 2 GiB, or made
-    OpenImageIO abort the process."""
-    code = (f"import resource; resource.setrlimit(resource.RLIMIT_AS, ({3 << 29}, {3 << 29}))\n"
-            f"import cumulo\nfrom cumulo import color, comp, io, points\n"
+    OpenImageIO abort the process. Under ASan (`make test-asan`), which
+    reserves terabytes of address space for itself, the cap is ASan's largest
+    allocation instead: one over it is a report, and the child fails."""
+    env = dict(os.environ)
+    limit = ""
+    if os.environ.get("CUMULO_SANITIZED"):
+        env["ASAN_OPTIONS"] = env.get("ASAN_OPTIONS", "") + ":max_allocation_size_mb=1536"
+    else:
+        limit = f"import resource; resource.setrlimit(resource.RLIMIT_AS, ({3 << 29}, {3 << 29}))\n"
+    code = (f"{limit}import cumulo\nfrom cumulo import color, comp, io, points\n"
             f"try:\n    {READERS[target]}({path!r})\n"
             f"except cumulo.Error as e:\n    print('refused:', e)\n")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=env)
     assert r.returncode == 0, r.stderr[-2000:]
     assert r.stdout.startswith("refused:"), r.stdout + r.stderr[-2000:]
     assert EXPECTED[os.path.basename(path)] in r.stdout

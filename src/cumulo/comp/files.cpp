@@ -47,6 +47,13 @@ auto naming(const std::string& path, F&& f) -> decltype(f())
     }
 }
 
+std::string size_text(const OIIO::ImageSpec& s)
+{
+    std::string t = std::to_string(s.full_width) + "x" + std::to_string(s.full_height);
+    if (s.full_x || s.full_y) t += " at (" + std::to_string(s.full_x) + ", " + std::to_string(s.full_y) + ")";
+    return t;
+}
+
 /// An open file: its spec, and the deep samples or flat pixels.
 struct Loaded {
     std::string path;
@@ -76,17 +83,26 @@ Loaded load(const std::string& path)
         in->close();
         throw IoError(file_message(path, "volume images are not supported"));
     }
+    if (L.spec.full_width <= 0 || L.spec.full_height <= 0) {
+        in->close();
+        throw IoError(file_message(path, "empty display window"));
+    }
     // What the read will take must fit in memory (io::check_image_file
-    // has already refused a deep window its file could not hold).
+    // has already refused a deep window its file could not hold), and so
+    // must the image made over the display window, which no file size
+    // bounds (a 5 KB deep file may claim 200000x200000: a display window
+    // larger than the data is legitimate).
     const std::uint64_t pixels = std::uint64_t(L.spec.width) * std::uint64_t(L.spec.height);
     const std::uint64_t per_pixel =
         L.deep ? 16 + 8 * std::uint64_t(L.spec.nchannels) : 4 * std::uint64_t(L.spec.nchannels);
+    const std::uint64_t display = std::uint64_t(L.spec.full_width) * std::uint64_t(L.spec.full_height);
+    const std::uint64_t per_display_pixel = (L.deep ? 8 : 0) + 4 * std::uint64_t(L.spec.nchannels);
     try {
-        check_memory(
-            double(pixels) * double(per_pixel),
-            file_message(path,
-                         "reading " + std::to_string(L.spec.width) + "x" + std::to_string(L.spec.height) + " pixels"),
-            "is the file's data window right?");
+        check_memory(double(pixels) * double(per_pixel) + double(display) * double(per_display_pixel),
+                     file_message(path,
+                                  "reading " + std::to_string(L.spec.width) + "x" + std::to_string(L.spec.height) +
+                                      " pixels over a " + size_text(L.spec) + " display window"),
+                     "are the file's data and display windows right?");
     } catch (...) {
         in->close();
         throw;
@@ -109,13 +125,6 @@ Loaded load(const std::string& path)
     }
     in->close();
     return L;
-}
-
-std::string size_text(const OIIO::ImageSpec& s)
-{
-    std::string t = std::to_string(s.full_width) + "x" + std::to_string(s.full_height);
-    if (s.full_x || s.full_y) t += " at (" + std::to_string(s.full_x) + ", " + std::to_string(s.full_y) + ")";
-    return t;
 }
 
 void check_same_display(const Loaded& a, const Loaded& b)

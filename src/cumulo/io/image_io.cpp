@@ -14,6 +14,9 @@
 
 #include <OpenEXR/Iex.h>
 #include <OpenEXR/ImfChannelList.h>
+#include <OpenEXR/ImfDeepFrameBuffer.h>
+#include <OpenEXR/ImfDeepScanLineInputPart.h>
+#include <OpenEXR/ImfDeepTiledInputPart.h>
 #include <OpenEXR/ImfHeader.h>
 #include <OpenEXR/ImfMultiPartInputFile.h>
 #include <OpenEXR/ImfPartType.h>
@@ -179,6 +182,30 @@ void check_png_structure(const std::string& path)
     }
 }
 
+/// The samples a deep part's count tables claim, read with OpenEXR: only
+/// the tables (4 bytes a pixel of a data window its file can hold), not
+/// the samples, which OIIO allocates for all at once before it reads them.
+std::uint64_t deep_sample_total(Imf::MultiPartInputFile& in, int part, const Imf::Header& header)
+{
+    const Imath::Box2i& dw = header.dataWindow();
+    const size_t w = size_t(std::int64_t(dw.max.x) - dw.min.x + 1), h = size_t(std::int64_t(dw.max.y) - dw.min.y + 1);
+    std::vector<unsigned int> counts(w * h, 0);
+    Imf::DeepFrameBuffer fb;
+    fb.insertSampleCountSlice(Imf::Slice::Make(Imf::UINT, counts.data(), dw));
+    if (header.type() == Imf::DEEPTILE) {
+        Imf::DeepTiledInputPart tiles(in, part);
+        tiles.setFrameBuffer(fb);
+        tiles.readPixelSampleCounts(0, tiles.numXTiles(0) - 1, 0, tiles.numYTiles(0) - 1, 0, 0);
+    } else {
+        Imf::DeepScanLineInputPart lines(in, part);
+        lines.setFrameBuffer(fb);
+        lines.readPixelSampleCounts(dw.min.y, dw.max.y);
+    }
+    std::uint64_t total = 0;
+    for (unsigned int c : counts) total += c;
+    return total;
+}
+
 /// An EXR's headers checked with OpenEXR before OIIO opens it (see
 /// check_image_file).
 void check_exr_header(const std::string& path)
@@ -205,6 +232,7 @@ void check_exr_header(const std::string& path)
                                            "deep data window " + std::to_string(w) + "x" + std::to_string(h) +
                                                " is more than a " + std::to_string(file_size) + "-byte file can hold"));
             const Imf::ChannelList& channels = header.channels();
+            double sample_bytes = 0.0;
             for (auto c = channels.begin(); c != channels.end(); ++c) {
                 const int type = int(c.channel().type);
                 if (type != Imf::UINT && type != Imf::HALF && type != Imf::FLOAT)
@@ -212,6 +240,26 @@ void check_exr_header(const std::string& path)
                                                "part " + std::to_string(part) + ", channel '" + std::string(c.name()) +
                                                    "': unknown pixel type " + std::to_string(type) +
                                                    " (not uint, half or float)"));
+                sample_bytes += type == Imf::HALF ? 2.0 : 4.0;
+            }
+            // The samples are stored compressed too, at most kDeflateMaxRatio:
+            // counts claiming more than the file could hold are a lie, refused
+            // before OIIO allocates for them (a 488-byte file claiming 10^8
+            // samples made it allocate 2 GB; found in review).
+            if (!ec && header.hasType() && Imf::isDeepData(header.type())) {
+                std::uint64_t samples = 0;
+                try {
+                    samples = deep_sample_total(in, part, header);
+                } catch (const Iex::BaseExc& e) {
+                    // A cut or corrupt table: what reading the image would say.
+                    throw IoError(file_message(path, std::string("unreadable or truncated deep image: ") + e.what()));
+                }
+                if (double(samples) * sample_bytes > kDeflateMaxRatio * double(file_size) + 65536.0)
+                    throw IoError(file_message(path,
+                                               "part " + std::to_string(part) + ": " + std::to_string(samples) +
+                                                   " deep samples of " + std::to_string(int(sample_bytes)) +
+                                                   " bytes are more than a " + std::to_string(file_size) +
+                                                   "-byte file can hold"));
             }
         }
     } catch (const Iex::BaseExc& e) {

@@ -76,170 +76,224 @@ struct Damaged : std::runtime_error {
     using std::runtime_error::runtime_error;
 };
 
-/// The lengths a VDB file's header region claims, checked against the file
-/// before OpenVDB reads them: OpenVDB 10 allocates every string and metadata
-/// value at the length its prefix claims (an 11 KB file made it allocate
-/// and zero 2 GiB; found by fuzz_vdb). Walks what OpenVDB's own readers
-/// would (Archive::readHeader for the fixed header; then the file's MetaMap,
-/// the grid count, each descriptor: unique name, type, instance parent,
-/// three offsets; and, at each grid's offset, its compression flags and
-/// MetaMap) with the same layouts (MetaMap::readMeta, Metadata::read,
-/// readString, GridDescriptor::read), only checking. The grids' transforms
-/// and trees are OpenVDB's to read; an impossible block size there throws
-/// std::bad_alloc, which the readers report as an unreadable file.
-class SizeChecker : public openvdb::io::Archive {
+/// The lengths a VDB file claims for what OpenVDB 10 allocates before it
+/// reads it: every string and metadata value is allocated at the length its
+/// prefix claims (an 11 KB file made OpenVDB allocate and zero 2 GiB; found
+/// by fuzz_vdb). Each check walks, at the stream's position, what OpenVDB is
+/// about to read there, with its layouts (MetaMap::readMeta, Metadata::read,
+/// readString, GridDescriptor::read, Archive::readGrid, Transform::read), only
+/// comparing lengths with the bytes the file has left; then it puts the
+/// position back. The checks are made where OpenVDB reads, just before it
+/// does (CheckedStream), not by following the file's offsets: io::Stream
+/// reads grid after grid in sequence, wherever a corrupt file's offsets
+/// point. The trees' value chunks are checked as they are read
+/// (openvdb_fixes.cpp); a tree's other sizes are fixed by its node types.
+class LengthCheck {
 public:
-    void check(std::istream& is, std::int64_t file_size)
+    LengthCheck(std::istream& is, std::int64_t file_size, std::uint32_t file_version)
+        : is_(is), size_(file_size), version_(file_version)
+    {}
+
+    /// A MetaMap (the file's metadata).
+    void meta_map(const std::string& what)
     {
-        size_ = file_size;
-        readHeader(is);
-        meta_map(is, "the file's metadata");
-        if (!inputHasGridOffsets()) return;  // grids inline: nothing more to walk without decoding
-        const std::int32_t count = get<std::int32_t>(is, "the grid count");
-        if (count < 0 || count > left(is) / 28) fail(is, "a grid count of " + std::to_string(count));
-        std::vector<std::int64_t> grid_pos;
-        for (std::int32_t i = 0; i < count; ++i) {
-            const std::string n = "grid " + std::to_string(i + 1);
-            std::string name = text(is, n + "'s name");
-            name = name.substr(0, name.find('\x1e'));  // a unique name's suffix (GridDescriptor::stripSuffix)
-            const std::string grid = "grid '" + name + "'";
-            skip(is, grid + "'s type");
-            if (fileVersion() >= openvdb::OPENVDB_FILE_VERSION_GRID_INSTANCING) skip(is, grid + "'s parent");
-            const auto pos = get<std::int64_t>(is, grid + "'s offset");
-            const auto block = get<std::int64_t>(is, grid + "'s block offset");
-            const auto end = get<std::int64_t>(is, grid + "'s end offset");
-            // Offsets that do not fit (a truncated file's last grid, a corrupt
-            // descriptor) end the walk: the readers refuse those grids, and
-            // still read the whole ones before them.
-            const std::int64_t here = std::int64_t(is.tellg());
-            if (!(here <= pos && pos <= block && block <= end && end <= size_)) break;
-            grid_pos.push_back(pos);
-            is.seekg(end);
-        }
-        for (size_t i = 0; i < grid_pos.size(); ++i) {
-            is.seekg(grid_pos[i]);
-            if (fileVersion() >= openvdb::OPENVDB_FILE_VERSION_NODE_MASK_COMPRESSION)
-                get<std::uint32_t>(is, "a grid's compression");
-            meta_map(is, "grid " + std::to_string(i + 1) + "'s metadata");
-        }
+        const auto at = is_.tellg();
+        meta_map_here(what);
+        is_.seekg(at);
+    }
+
+    /// A grid count, against the smallest descriptor (three empty strings
+    /// and three offsets: 36 bytes).
+    void grid_count(std::int32_t count)
+    {
+        if (count < 0 || count > left() / 36) fail("a grid count of " + std::to_string(count));
+    }
+
+    /// Grid @a i's descriptor: unique name, type, instance parent, offsets.
+    void descriptor(std::int32_t i)
+    {
+        const auto at = is_.tellg();
+        const std::string n = "grid " + std::to_string(i + 1);
+        skip(n + "'s name");
+        skip(n + "'s type");
+        if (version_ >= openvdb::OPENVDB_FILE_VERSION_GRID_INSTANCING) skip(n + "'s parent");
+        is_.seekg(at);
+    }
+
+    /// What Archive::readGrid reads before the tree: the compression flags,
+    /// the grid's MetaMap and the transform's type name.
+    void grid_head(const std::string& grid)
+    {
+        const auto at = is_.tellg();
+        if (version_ >= openvdb::OPENVDB_FILE_VERSION_NODE_MASK_COMPRESSION)
+            get<std::uint32_t>(grid + "'s compression");
+        meta_map_here(grid + "'s metadata");
+        skip(grid + "'s transform type");
+        is_.seekg(at);
     }
 
 private:
-    std::int64_t size_ = 0;
+    std::istream& is_;
+    std::int64_t size_;
+    std::uint32_t version_;
 
-    std::int64_t left(std::istream& is) const { return size_ - std::int64_t(is.tellg()); }
+    std::int64_t left() const { return size_ - std::int64_t(is_.tellg()); }
 
-    [[noreturn]] void fail(std::istream& is, const std::string& what) const
+    [[noreturn]] void fail(const std::string& what) const
     {
-        is.clear();
+        is_.clear();
         throw Damaged("truncated or corrupt VDB file: " + what + " (at byte " +
-                      std::to_string(std::int64_t(is.tellg())) + " of " + std::to_string(size_) + ")");
+                      std::to_string(std::int64_t(is_.tellg())) + " of " + std::to_string(size_) + ")");
     }
 
     template <class T>
-    T get(std::istream& is, const std::string& what) const
+    T get(const std::string& what) const
     {
         T v{};
-        if (left(is) < std::int64_t(sizeof(T)) || !is.read(reinterpret_cast<char*>(&v), sizeof(T)))
-            fail(is, "the file ends inside " + what);
+        if (left() < std::int64_t(sizeof(T)) || !is_.read(reinterpret_cast<char*>(&v), sizeof(T)))
+            fail("the file ends inside " + what);
         return v;
     }
 
-    /// The length prefix of a block (readString, Metadata::read), checked
-    /// against the bytes left.
-    std::uint32_t length(std::istream& is, const std::string& what) const
+    /// A length-prefixed block (readString, Metadata::read), checked against
+    /// the bytes left and skipped.
+    void skip(const std::string& what) const
     {
-        const auto n = get<std::uint32_t>(is, what + "'s length");
-        if (std::int64_t(n) > left(is))
-            fail(is, what + " claims " + std::to_string(n) + " bytes, " + std::to_string(left(is)) + " are left");
-        return n;
-    }
-    /// A length-prefixed block, skipped.
-    void skip(std::istream& is, const std::string& what) const
-    {
-        is.seekg(std::streamoff(length(is, what)), std::ios::cur);
-    }
-    /// A length-prefixed string, read.
-    std::string text(std::istream& is, const std::string& what) const
-    {
-        std::string s(length(is, what), '\0');
-        if (!s.empty() && !is.read(&s[0], std::streamsize(s.size()))) fail(is, "the file ends inside " + what);
-        return s;
+        const auto n = get<std::uint32_t>(what + "'s length");
+        if (std::int64_t(n) > left())
+            fail(what + " claims " + std::to_string(n) + " bytes, " + std::to_string(left()) + " are left");
+        is_.seekg(std::streamoff(n), std::ios::cur);
     }
 
-    void meta_map(std::istream& is, const std::string& what) const
+    void meta_map_here(const std::string& what) const
     {
-        const auto count = get<std::int32_t>(is, what + "'s count");
+        const auto count = get<std::int32_t>(what + "'s count");
         // Each entry is at least three 4-byte lengths.
-        if (count < 0 || count > left(is) / 12) fail(is, what + ": a count of " + std::to_string(count));
+        if (count < 0 || count > left() / 12) fail(what + ": a count of " + std::to_string(count));
         for (std::int32_t i = 0; i < count; ++i) {
             const std::string entry = what + ", entry " + std::to_string(i + 1);
-            skip(is, entry + " name");
-            skip(is, entry + " type");
-            skip(is, entry + " value");
+            skip(entry + " name");
+            skip(entry + " type");
+            skip(entry + " value");
         }
     }
 };
 
-/// io::Stream's sequential read of a file, for one grid: the others are
-/// skipped by the end offsets their descriptors hold instead of decoded.
-/// Archive's protected readers do the reading (header, metadata, grid count,
-/// descriptors, the grid), in Stream's order. Every offset is checked
-/// against the file before it is followed (a truncated file's next
-/// descriptor would be read from past its end, a corrupt one's could send
-/// the loop backwards), and the wanted grid must end where its descriptor
-/// says. A file without grid offsets, or a wanted grid that is an instance
-/// of another (its tree is elsewhere), is left to the full Stream read
-/// (fallback = true). A grid of a type this build does not know makes
-/// OpenVDB's descriptor read throw, wanted or not, as Stream's would.
-class OneGridReader : public openvdb::io::Archive {
+/// io::Stream's read of a file (Stream::Stream in OpenVDB 10: the header,
+/// the file's metadata, the grid count, then each grid's descriptor and grid
+/// in turn, instances connected at the end) through Archive's protected
+/// readers, with a LengthCheck before each read that allocates what the
+/// file claims; and the same for one grid by name, the others skipped by the
+/// end offsets their descriptors hold instead of decoded (a Houdini pyro
+/// cache's vel, temperature, ... are not read to render its density).
+class CheckedStream : public openvdb::io::Archive {
 public:
-    openvdb::GridBase::Ptr read(std::istream& is, std::int64_t file_size, const std::string& name,
-                                std::vector<std::string>& names, bool& fallback)
+    CheckedStream(std::istream& is, std::int64_t file_size) : is_(is), size_(file_size) {}
+
+    openvdb::GridPtrVec read_all()
+    {
+        const std::int32_t count = begin();
+        openvdb::GridPtrVec grids;
+        std::vector<openvdb::io::GridDescriptor> descriptors;
+        NamedGridMap named;
+        for (std::int32_t i = 0; i < count; ++i) {
+            const openvdb::io::GridDescriptor gd = descriptor(i, count);
+            grids.push_back(grid(gd));
+            named[gd.uniqueName()] = grids.back();
+            descriptors.push_back(gd);
+        }
+        for (const auto& gd : descriptors) connectInstance(gd, named);
+        return grids;
+    }
+
+    /// nullptr when no grid has that name (@a names lists those it has), or
+    /// with @a fallback set when the full read must do it: a file without
+    /// grid offsets, or a wanted grid that is an instance of another (its
+    /// tree is elsewhere). Every offset followed is checked against the file
+    /// first (a corrupt one could send the loop backwards), and the wanted
+    /// grid must end where its descriptor says.
+    openvdb::GridBase::Ptr read_one(const std::string& name, std::vector<std::string>& names, bool& fallback)
     {
         fallback = false;
-        readHeader(is);
+        const std::int32_t count = begin();
         if (!inputHasGridOffsets()) {
             fallback = true;
             return nullptr;
         }
-        openvdb::io::StreamMetadata::Ptr meta(new openvdb::io::StreamMetadata);
-        openvdb::io::setStreamMetadataPtr(is, meta, /*transfer=*/false);
-        openvdb::io::setVersion(is, libraryVersion(), fileVersion());
-        openvdb::io::setDataCompression(is, compression());
-        openvdb::MetaMap file_meta;
-        file_meta.readMeta(is);
-        const std::int32_t count = readGridCount(is);
         for (std::int32_t i = 0; i < count; ++i) {
-            if (is.peek() == std::char_traits<char>::eof())
-                throw Damaged("truncated VDB file: it ends before grid " + std::to_string(i + 1) + " of " +
-                              std::to_string(count));
-            const std::int64_t at = std::int64_t(is.tellg());
-            openvdb::io::GridDescriptor gd;
-            gd.read(is);
-            if (!is) return nullptr;  // past the end: the caller reports it
-            if (gd.getEndPos() <= at || gd.getEndPos() > file_size)
+            const std::int64_t at = std::int64_t(is_.tellg());
+            const openvdb::io::GridDescriptor gd = descriptor(i, count);
+            if (gd.getEndPos() <= at || gd.getEndPos() > size_)
                 throw Damaged("truncated or corrupt VDB file: grid '" + gd.gridName() + "' ends at byte " +
-                              std::to_string(gd.getEndPos()) + " of a " + std::to_string(file_size) + "-byte file");
+                              std::to_string(gd.getEndPos()) + " of a " + std::to_string(size_) + "-byte file");
             names.push_back(gd.gridName());
             if (gd.gridName() != name) {
-                gd.seekToEnd(is);
+                gd.seekToEnd(is_);
                 continue;
             }
             if (gd.isInstance()) {
                 fallback = true;
                 return nullptr;
             }
-            openvdb::GridBase::Ptr grid = openvdb::GridBase::createGrid(gd.gridType());
-            grid->setSaveFloatAsHalf(gd.saveFloatAsHalf());
-            Archive::readGrid(grid, gd, is);
-            if (is && std::int64_t(is.tellg()) != gd.getEndPos())
+            openvdb::GridBase::Ptr g = grid(gd);
+            if (is_ && std::int64_t(is_.tellg()) != gd.getEndPos())
                 throw Damaged("corrupt VDB file: grid '" + name + "' decoded to byte " +
-                              std::to_string(std::int64_t(is.tellg())) + ", its descriptor says " +
+                              std::to_string(std::int64_t(is_.tellg())) + ", its descriptor says " +
                               std::to_string(gd.getEndPos()));
-            return grid;
+            return g;
         }
         return nullptr;
+    }
+
+private:
+    std::istream& is_;
+    std::int64_t size_;
+    std::unique_ptr<LengthCheck> check_;
+    /// The stream holds a pointer to it (not transferred), for the whole read.
+    openvdb::io::StreamMetadata::Ptr meta_;
+
+    /// Stream::Stream's start: the header, the stream tagged with its
+    /// versions and compression, the file's metadata; the grid count.
+    std::int32_t begin()
+    {
+        readHeader(is_);
+        meta_.reset(new openvdb::io::StreamMetadata);
+        openvdb::io::setStreamMetadataPtr(is_, meta_, /*transfer=*/false);
+        openvdb::io::setVersion(is_, libraryVersion(), fileVersion());
+        openvdb::io::setDataCompression(is_, compression());
+        check_ = std::make_unique<LengthCheck>(is_, size_, fileVersion());
+        check_->meta_map("the file's metadata");
+        openvdb::MetaMap file_meta;
+        file_meta.readMeta(is_);
+        const std::int32_t count = readGridCount(is_);
+        check_->grid_count(count);
+        return count;
+    }
+
+    openvdb::io::GridDescriptor descriptor(std::int32_t i, std::int32_t count)
+    {
+        if (is_.peek() == std::char_traits<char>::eof())
+            throw Damaged("truncated VDB file: it ends before grid " + std::to_string(i + 1) + " of " +
+                          std::to_string(count));
+        check_->descriptor(i);
+        openvdb::io::GridDescriptor gd;
+        gd.read(is_);
+        if (!is_) throw Damaged("truncated VDB file: it ends inside grid " + std::to_string(i + 1) + "'s descriptor");
+        return gd;
+    }
+
+    /// Stream::readGrid: a grid of the descriptor's type, read where the
+    /// stream is.
+    openvdb::GridBase::Ptr grid(const openvdb::io::GridDescriptor& gd)
+    {
+        if (!openvdb::GridBase::isRegistered(gd.gridType()))
+            throw Damaged("unreadable VDB file: grid '" + gd.gridName() + "' is of type '" + gd.gridType() +
+                          "', which this build of OpenVDB does not know");
+        check_->grid_head("grid '" + gd.gridName() + "'");
+        openvdb::GridBase::Ptr g = openvdb::GridBase::createGrid(gd.gridType());
+        g->setSaveFloatAsHalf(gd.saveFloatAsHalf());
+        Archive::readGrid(g, gd, is_);
+        return g;
     }
 };
 
@@ -251,19 +305,14 @@ openvdb::GridPtrVec read_vdb(const std::string& path)
     check_readable(path);
     openvdb::GridPtrVec grids;
     try {
-        // A sequential Stream over an ifstream, without delayed loading: a
+        // A sequential read (io::Stream's, CheckedStream) of an ifstream, without delayed loading: a
         // read past the end of a truncated file then shows in the stream's
         // state now (memory-mapped lazy reads would fail, or SIGBUS, much
         // later in a render).
         std::ifstream in(path, std::ios::binary);
         if (!in) throw IoError(file_message(path, "cannot open for reading"));
-        SizeChecker().check(in, std::int64_t(fs::file_size(path)));
-        in.seekg(0);
-        openvdb::io::Stream stream(in, /*delayLoad=*/false);
-        openvdb::GridPtrVecPtr all = stream.getGrids();
-        if (!all) throw IoError(file_message(path, "no grids"));
+        grids = CheckedStream(in, std::int64_t(fs::file_size(path))).read_all();
         if (in.fail()) throw IoError(file_message(path, "truncated VDB file (read past its end)"));
-        grids = *all;
     } catch (const Error&) {
         throw;
     } catch (const Damaged& e) {
@@ -286,9 +335,7 @@ openvdb::GridBase::Ptr read_vdb_grid(const std::string& path, const std::string&
         std::ifstream in(path, std::ios::binary);
         if (!in) throw IoError(file_message(path, "cannot open for reading"));
         const auto size = std::int64_t(fs::file_size(path));
-        SizeChecker().check(in, size);
-        in.seekg(0);
-        grid = OneGridReader().read(in, size, name, names, fallback);
+        grid = CheckedStream(in, size).read_one(name, names, fallback);
         if (in.fail()) throw IoError(file_message(path, "truncated VDB file (read past its end)"));
     } catch (const Error&) {
         throw;

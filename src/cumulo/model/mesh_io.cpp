@@ -918,7 +918,9 @@ Mesh read_off(const std::string& path, const std::string& data)
     }
     // The edge count (third number) is optional and unused.
 
-    mesh.points.reserve(static_cast<size_t>(std::min<long long>(nv, 1 << 24)));
+    // Reserved only as far as the file could hold: a vertex line is at least
+    // "x y z\n" (6 bytes), so a corrupt count in a small file reserves little.
+    mesh.points.reserve(static_cast<size_t>(std::min<long long>(nv, static_cast<long long>(data.size() / 6))));
     for (long long i = 0; i < nv; ++i) {
         if (!next_content_line(lines, line)) {
             parse_error(path,
