@@ -887,11 +887,11 @@ def quick_look(path: Union[str, os.PathLike], grid: Optional[str] = None, width:
     into fog (its inside dense, a falloff of two voxels): ``log`` says so.
     Raises InputError for a file without a float grid (naming the grids it
     has) or a ``grid`` it lacks (naming the float grids)."""
-    from . import io
     import numpy as np
     note = log or (lambda m: None)
     path = os.fspath(path)
-    grids = io.info(path)
+    read = _core.read_vdb(path)  # once: what io.info describes, and the grid to render
+    grids = [g.info() for g in read]
     floats = [g for g in grids if g["value_type"] == "float"]
     if grid is None:
         fog = [g for g in floats if g["class"] == "fog volume"]
@@ -905,7 +905,7 @@ def quick_look(path: Union[str, os.PathLike], grid: Optional[str] = None, width:
             names = ", ".join(f"'{g['name']}'" for g in floats) or "none"
             what = "is not a float grid" if chosen is not None else "is not in the file"
             raise InputError(f"{path}: grid '{grid}' {what} (float grids: {names})")
-    density = _core.read_vdb_grid(path, chosen["name"])
+    density = read[next(i for i, g in enumerate(grids) if g is chosen)]
     if chosen["class"] == "level set":
         vs = float(chosen["voxel_size"][0])
         density = _core.fog_from_level_set(density, 2.0 * vs)

@@ -102,11 +102,11 @@ public:
         is_.seekg(at);
     }
 
-    /// A grid count, against the smallest descriptor (three empty strings
-    /// and three offsets: 36 bytes).
+    /// A grid count, against the smallest descriptor (two empty strings and
+    /// three offsets: 32 bytes; files with instancing add a third string).
     void grid_count(std::int32_t count)
     {
-        if (count < 0 || count > left() / 36) fail("a grid count of " + std::to_string(count));
+        if (count < 0 || count > left() / 32) fail("a grid count of " + std::to_string(count));
     }
 
     /// Grid @a i's descriptor: unique name, type, instance parent, offsets.

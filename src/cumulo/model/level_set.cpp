@@ -469,8 +469,9 @@ openvdb::FloatGrid::Ptr widen_band(const openvdb::FloatGrid& level_set, double e
     std::vector<Coord> corigins;
     for (auto it = level_set.tree().cbeginLeaf(); it; ++it) {
         const Coord o = it->origin();
-        // floor(o / 2) rounded down to the coarse leaf's origin
-        corigins.emplace_back((o.x() >> 4) << 3, (o.y() >> 4) << 3, (o.z() >> 4) << 3);
+        // floor(o / 2) rounded down to the coarse leaf's origin (times 8, not
+        // << 3: shifting a negative value left is undefined; UBSan, make test-asan)
+        corigins.emplace_back((o.x() >> 4) * 8, (o.y() >> 4) * 8, (o.z() >> 4) * 8);
     }
     std::sort(corigins.begin(), corigins.end());
     corigins.erase(std::unique(corigins.begin(), corigins.end()), corigins.end());
