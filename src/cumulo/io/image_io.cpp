@@ -150,6 +150,10 @@ struct RawImage {
 /// a header claiming more pixels than the file could hold is a lie.
 constexpr double kDeflateMaxRatio = 1032.0;
 
+/// Whether @a bytes of data are more than a file of @a file_size bytes can
+/// hold deflated (with 64 KB for headers and tables).
+bool more_than_file_holds(double bytes, double file_size) { return bytes > kDeflateMaxRatio * file_size + 65536.0; }
+
 /// A PNG's chunks (8-byte signature; then big-endian length, type, data,
 /// CRC, up to IEND), each length checked against the bytes left before
 /// libpng reads it: Debian's libpng allocates what a chunk claims (a
@@ -223,11 +227,12 @@ void check_exr_header(const std::string& path)
             // window whose counts the file could not hold is a lie, refused
             // before OIIO and OpenEXR allocate for it (fuzz_deep_exr: a 1 KB
             // file claiming 200 M pixels).
+            const bool deep = !ec && header.hasType() && Imf::isDeepData(header.type());
             const Imath::Box2i& dw = header.dataWindow();
             const std::uint64_t w = std::uint64_t(std::int64_t(dw.max.x) - dw.min.x + 1);
             const std::uint64_t h = std::uint64_t(std::int64_t(dw.max.y) - dw.min.y + 1);
-            if (!ec && header.hasType() && Imf::isDeepData(header.type()) && dw.max.x >= dw.min.x &&
-                dw.max.y >= dw.min.y && double(w) * double(h) * 4.0 > kDeflateMaxRatio * double(file_size) + 65536.0)
+            if (deep && dw.max.x >= dw.min.x && dw.max.y >= dw.min.y &&
+                more_than_file_holds(double(w) * double(h) * 4.0, double(file_size)))
                 throw IoError(file_message(path,
                                            "deep data window " + std::to_string(w) + "x" + std::to_string(h) +
                                                " is more than a " + std::to_string(file_size) + "-byte file can hold"));
@@ -246,7 +251,7 @@ void check_exr_header(const std::string& path)
             // counts claiming more than the file could hold are a lie, refused
             // before OIIO allocates for them (a 488-byte file claiming 10^8
             // samples made it allocate 2 GB; found in review).
-            if (!ec && header.hasType() && Imf::isDeepData(header.type())) {
+            if (deep) {
                 std::uint64_t samples = 0;
                 try {
                     samples = deep_sample_total(in, part, header);
@@ -254,7 +259,7 @@ void check_exr_header(const std::string& path)
                     // A cut or corrupt table: what reading the image would say.
                     throw IoError(file_message(path, std::string("unreadable or truncated deep image: ") + e.what()));
                 }
-                if (double(samples) * sample_bytes > kDeflateMaxRatio * double(file_size) + 65536.0)
+                if (more_than_file_holds(double(samples) * sample_bytes, double(file_size)))
                     throw IoError(file_message(path,
                                                "part " + std::to_string(part) + ": " + std::to_string(samples) +
                                                    " deep samples of " + std::to_string(int(sample_bytes)) +
@@ -311,7 +316,7 @@ RawImage read_raw(const std::string& path)
     std::error_code size_ec;
     const double file_size = double(fs::file_size(path, size_ec));
     if (!size_ec && std::string(in->format_name()) == "png" &&
-        pixels * double(spec.nchannels) * double(spec.format.size()) > kDeflateMaxRatio * file_size + 65536.0) {
+        more_than_file_holds(pixels * double(spec.nchannels) * double(spec.format.size()), file_size)) {
         in->close();
         throw IoError(file_message(path,
                                    "a " + std::to_string(spec.width) + "x" + std::to_string(spec.height) +

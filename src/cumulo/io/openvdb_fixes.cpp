@@ -43,80 +43,77 @@ namespace io {
 
 namespace {
 
-/// The chunk's length field: > 0 compressed bytes, <= 0 minus the
-/// uncompressed bytes that follow.
-Int64 read_chunk_length(std::istream& is, const char* codec)
+/// A compressed chunk's bytes, as read_chunk returns them.
+struct Chunk {
+    std::unique_ptr<char[]> bytes;
+    size_t size = 0;
+};
+
+/// A chunk, in Compression.h's layout: an Int64 length, > 0 for that many
+/// compressed bytes, <= 0 for minus the uncompressed bytes that follow. A
+/// stored chunk is checked against the caller's buffer of @a numBytes, then
+/// read into @a data (skipped when @a data is null, as a compressed one is
+/// too): an empty Chunk, nothing left to decode. Otherwise the compressed
+/// bytes, once their length is known to be at most @a bound, what numBytes
+/// of data compress to at worst.
+Chunk read_chunk(std::istream& is, char* data, size_t numBytes, size_t bound, const char* codec)
 {
     Int64 n = 0;
     is.read(reinterpret_cast<char*>(&n), 8);
     if (!is.good()) OPENVDB_THROW(RuntimeError, "truncated " << codec << " chunk (its length)");
-    return n;
-}
-
-/// An uncompressed chunk: checked against the caller's buffer, then read.
-void read_stored(std::istream& is, char* data, size_t numBytes, Int64 n, const char* codec)
-{
-    if (n == std::numeric_limits<Int64>::min() || size_t(-n) != numBytes)
-        OPENVDB_THROW(RuntimeError,
-                      "a stored " << codec << " chunk of " << (n == std::numeric_limits<Int64>::min() ? 0 : -n)
-                                  << " bytes where " << numBytes << " were expected");
-    if (data == nullptr) {
-        is.seekg(std::streamoff(numBytes), std::ios_base::cur);
-    } else {
-        is.read(data, std::streamsize(numBytes));
-        if (!is.good()) OPENVDB_THROW(RuntimeError, "truncated stored " << codec << " chunk");
+    if (n <= 0) {
+        if (n == std::numeric_limits<Int64>::min() || size_t(-n) != numBytes)
+            OPENVDB_THROW(RuntimeError,
+                          "a stored " << codec << " chunk of " << (n == std::numeric_limits<Int64>::min() ? 0 : -n)
+                                      << " bytes where " << numBytes << " were expected");
+        if (data == nullptr) {
+            is.seekg(std::streamoff(numBytes), std::ios_base::cur);
+        } else {
+            is.read(data, std::streamsize(numBytes));
+            if (!is.good()) OPENVDB_THROW(RuntimeError, "truncated stored " << codec << " chunk");
+        }
+        return {};
     }
-}
-
-/// A compressed chunk's bytes, once its length is known to be possible.
-std::unique_ptr<char[]> read_compressed(std::istream& is, Int64 n, size_t bound, size_t numBytes, const char* codec)
-{
+    if (data == nullptr) {
+        is.seekg(std::streamoff(n), std::ios_base::cur);
+        return {};
+    }
     if (size_t(n) > bound)
         OPENVDB_THROW(RuntimeError,
                       "a " << codec << " chunk of " << n << " bytes for " << numBytes << " bytes of data (at most "
                            << bound << ")");
-    std::unique_ptr<char[]> bytes(new char[size_t(n)]);
-    is.read(bytes.get(), std::streamsize(n));
+    Chunk c{std::unique_ptr<char[]>(new char[size_t(n)]), size_t(n)};
+    is.read(c.bytes.get(), std::streamsize(n));
     if (!is.good()) OPENVDB_THROW(RuntimeError, "truncated " << codec << " chunk");
-    return bytes;
+    return c;
 }
 
 } // namespace
 
 void bloscFromStream(std::istream& is, char* data, size_t numBytes)
 {
-    const Int64 n = read_chunk_length(is, "blosc");
-    if (n <= 0) return read_stored(is, data, numBytes, n, "blosc");
-    if (data == nullptr) {
-        is.seekg(std::streamoff(n), std::ios_base::cur);
-        return;
-    }
     // bloscToStream compresses into numBytes + BLOSC_MAX_OVERHEAD bytes and
     // stores the chunk uncompressed when that does not fit.
-    const auto bytes = read_compressed(is, n, numBytes + BLOSC_MAX_OVERHEAD, numBytes, "blosc");
+    const Chunk c = read_chunk(is, data, numBytes, numBytes + BLOSC_MAX_OVERHEAD, "blosc");
+    if (!c.bytes) return;
     size_t claimed = 0;
-    if (blosc_cbuffer_validate(bytes.get(), size_t(n), &claimed) != 0 || claimed != numBytes)
+    if (blosc_cbuffer_validate(c.bytes.get(), c.size, &claimed) != 0 || claimed != numBytes)
         OPENVDB_THROW(RuntimeError,
-                      "a corrupt blosc chunk (" << n << " bytes, header for " << claimed << " where " << numBytes
+                      "a corrupt blosc chunk (" << c.size << " bytes, header for " << claimed << " where " << numBytes
                                                 << " were expected)");
-    const int got = blosc_decompress_ctx(bytes.get(), data, numBytes, /*numinternalthreads=*/1);
+    const int got = blosc_decompress_ctx(c.bytes.get(), data, numBytes, /*numinternalthreads=*/1);
     if (got < 0 || size_t(got) != numBytes)
         OPENVDB_THROW(RuntimeError, "a corrupt blosc chunk (" << got << " of " << numBytes << " bytes decoded)");
 }
 
 void unzipFromStream(std::istream& is, char* data, size_t numBytes)
 {
-    const Int64 n = read_chunk_length(is, "zip");
-    if (n <= 0) return read_stored(is, data, numBytes, n, "zip");
-    if (data == nullptr) {
-        is.seekg(std::streamoff(n), std::ios_base::cur);
-        return;
-    }
     // zipToStream compresses into compressBound(numBytes) bytes.
-    const auto bytes = read_compressed(is, n, compressBound(uLong(numBytes)), numBytes, "zip");
+    const Chunk c = read_chunk(is, data, numBytes, compressBound(uLong(numBytes)), "zip");
+    if (!c.bytes) return;
     uLongf got = uLongf(numBytes);
     const int status =
-        uncompress(reinterpret_cast<Bytef*>(data), &got, reinterpret_cast<const Bytef*>(bytes.get()), uLong(n));
+        uncompress(reinterpret_cast<Bytef*>(data), &got, reinterpret_cast<const Bytef*>(c.bytes.get()), uLong(c.size));
     if (status != Z_OK || got != numBytes)
         OPENVDB_THROW(RuntimeError, "a corrupt zip chunk (" << got << " of " << numBytes << " bytes decoded)");
 }
