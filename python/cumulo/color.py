@@ -101,7 +101,7 @@ def convert(image, src: str, dst: str):
 
 
 def read_image(path, working_space: str = DEFAULT_WORKING_SPACE, colorspace: str = ""):
-    """An image file (anything OIIO reads) as float, its colours converted to
+    """An image file (OpenEXR, Radiance HDR, PNG, TIFF or JPEG) as float, its colours converted to
     ``working_space`` from ``colorspace`` (empty: the space the file names,
     else sRGB for 8/16-bit files and the working space for float files)."""
     from . import _imageio

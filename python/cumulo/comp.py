@@ -171,7 +171,7 @@ def regrade(input: FlatInput, grades: Union[None, Mapping, Iterable[GradeSpec]] 
 
     An image without light passes is an RGB pack (thesis Fig. 3.5): its
     passes are "R", "G", "B", each a mono light. With ``plate`` (an image in
-    the working space, or any file OIIO reads, its colours converted from
+    the working space, or an OpenEXR, HDR, PNG, TIFF or JPEG file, its colours converted from
     ``plate_colorspace`` — by default the space the file names, else sRGB
     for 8/16-bit files; stretched to the render's size when it differs) the
     beauty goes over it. ``working_space``: the render's (by default the one

@@ -499,6 +499,49 @@ TEST_F(ImageIo, ReadNotAnImageThrows)
     EXPECT_THROW(read_image(dir_.string()), cumulo::IoError);
 }
 
+TEST_F(ImageIo, ReadOnlyWhatTheNameSays)
+{
+    // OIIO alone reads a file its named reader refuses with any reader that
+    // accepts it (fuzz_gobo_exr: a WebP named .exr): here a file must be
+    // what its extension names, in a format cumulo reads.
+    Image im(4, 2, {"R", "G", "B", "A"});
+    for (size_t i = 0; i < im.data.size(); ++i) im.data[i] = float(i % 5) / 4.0f;
+    const float bg[3] = {0, 0, 0};
+    const std::string png = path("a.png");
+    write_png(png, im, bg, srgb_preview());
+    const std::string named_exr = path("a.exr");
+    fs::copy_file(png, named_exr);
+    try {
+        read_image(named_exr);
+        FAIL() << "a PNG named .exr was read";
+    } catch (const cumulo::IoError& e) {
+        EXPECT_NE(std::string(e.what()).find(named_exr + ": is named .exr but holds PNG data"), std::string::npos)
+            << e.what();
+    }
+    EXPECT_THROW(read_gobo(named_exr, true, rec709_in()), cumulo::IoError);
+    EXPECT_THROW(cumulo::io::read_attribute(named_exr, "Software"), cumulo::IoError);
+    // No extension, or the extension in capitals: the contents decide.
+    const Image ref = read_image(png);
+    for (const char* name : {"a_png", "A.PNG"}) {
+        fs::copy_file(png, path(name));
+        const Image got = read_image(path(name));
+        EXPECT_EQ(got.data, ref.data) << name;
+    }
+    // A format OIIO reads but cumulo does not: refused by name.
+    auto out = OIIO::ImageOutput::create("bmp");
+    ASSERT_TRUE(out);
+    const std::string bmp = path("a.bmp");
+    OIIO::ImageSpec spec(4, 2, 3, OIIO::TypeDesc::UINT8);
+    std::vector<unsigned char> px(4 * 2 * 3, 128);
+    ASSERT_TRUE(out->open(bmp, spec) && out->write_image(OIIO::TypeDesc::UINT8, px.data()) && out->close());
+    try {
+        read_image(bmp);
+        FAIL() << "a BMP was read";
+    } catch (const cumulo::IoError& e) {
+        EXPECT_NE(std::string(e.what()).find("is a bmp image; cumulo reads OpenEXR"), std::string::npos) << e.what();
+    }
+}
+
 TEST_F(ImageIo, ReadTruncatedPngThrows)
 {
     // A noisy image so the compressed data is long enough to cut.

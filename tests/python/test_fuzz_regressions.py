@@ -20,7 +20,7 @@ def _inputs(target):
 
 # The reader each target fuzzes, as Python calls it.
 READERS = {"fuzz_vdb": "io.read_vdb", "fuzz_deep_exr": "comp.read_deep", "fuzz_points_csv": "points.read_points",
-           "fuzz_gobo_png": "color.read_image"}
+           "fuzz_gobo_png": "color.read_image", "fuzz_gobo_exr": "color.read_image"}
 
 
 def _read(target, path):
@@ -59,6 +59,11 @@ EXPECTED = {
     "not_utf8.csv": "not UTF-8 text (byte 20)",
     "empty_header.csv": "the header needs a name for every column",
     "text_chunk_1_9gb.png": "PNG chunk 'tEXt' at byte 54 claims 1919221867 bytes",
+    # 122 bytes named .exr that OIIO, once its EXR reader refused them, read
+    # as a WebP (a bare VP8L stream): 16384 pixels square, decoded in the
+    # reader's open (0.5 GB), then 2 GB of floats. Only the formats cumulo
+    # reads, and only as what the name says (io/open_image.h).
+    "vp8l_named_exr.exr": "is a webp image; cumulo reads OpenEXR, Radiance HDR, PNG, TIFF and JPEG",
 }
 
 

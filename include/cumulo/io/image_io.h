@@ -33,7 +33,8 @@ void write_png(const std::string& path, const Image& image, const float backgrou
 ///        cannot read
 void check_image_file(const std::string& path);
 
-/// Reads an image (PNG, EXR, TIFF, JPEG... anything OIIO reads) as float,
+/// Reads an image (OpenEXR, Radiance HDR, PNG, TIFF or JPEG, and the format
+/// its extension names: detail::open_image) as float,
 /// channels named as in the file (OIIO's names: R,G,B,A or Y...), values as
 /// stored (8-bit files / 255), colour premultiplied by alpha.
 /// @throw IoError missing, unreadable or truncated file

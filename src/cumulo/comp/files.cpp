@@ -3,6 +3,7 @@
 ///        image operation, name the file in its errors (see comp/files.h).
 #include "cumulo/comp/files.h"
 #include "../io/oiio_message.h"
+#include "../io/open_image.h"
 #include "cumulo/comp/depth.h"
 #include "cumulo/comp/flatten.h"
 #include "cumulo/comp/merge.h"
@@ -65,12 +66,7 @@ struct Loaded {
 
 Loaded load(const std::string& path)
 {
-    std::error_code ec;
-    if (!fs::exists(path, ec)) throw IoError(file_message(path, "no such file"));
-    if (fs::is_directory(path, ec)) throw IoError(file_message(path, "is a directory, not an image"));
-    io::check_image_file(path);
-    auto in = OIIO::ImageInput::open(path);
-    if (!in) throw IoError(file_message(path, "cannot read image: " + oiio_message(OIIO::geterror())));
+    auto in = io::detail::open_image(path);
     Loaded L;
     L.path = path;
     L.spec = in->spec();

@@ -10,6 +10,7 @@
 #include "cumulo/memory.h"
 #include "cumulo/error.h"
 #include "oiio_message.h"
+#include "open_image.h"
 #include "pixels.h"
 
 #include <OpenEXR/Iex.h>
@@ -280,22 +281,56 @@ void check_image_file(const std::string& path)
     check_png_structure(path);
 }
 
+namespace detail {
+
+std::unique_ptr<OIIO::ImageInput> open_image(const std::string& path, const OIIO::ImageSpec* config)
+{
+    // OIIO's names of the formats read: the ones artists' gobos and HDRIs
+    // come in. Every other reader OIIO has (WebP, DDS, PSD, FITS, ICO...)
+    // would be reachable by any file otherwise, unchecked and unfuzzed here.
+    static const char* const kRead[][2] = {
+        {"openexr", "OpenEXR"}, {"hdr", "Radiance HDR"}, {"png", "PNG"}, {"tiff", "TIFF"}, {"jpeg", "JPEG"}};
+    std::error_code ec;
+    if (!fs::exists(path, ec)) throw IoError(file_message(path, "no such file"));
+    if (fs::is_directory(path, ec)) throw IoError(file_message(path, "is a directory, not an image"));
+    check_image_file(path);
+    // create() without opening picks the reader by the file's contents (the
+    // named reader's valid_file first, then each other reader's).
+    std::unique_ptr<OIIO::ImageInput> in = OIIO::ImageInput::create(path, /*do_open=*/false);
+    if (!in) throw IoError(file_message(path, "cannot read image: " + oiio_message({})));
+    const std::string format = in->format_name();
+    const auto known = std::find_if(std::begin(kRead), std::end(kRead), [&](const auto& f) { return format == f[0]; });
+    if (known == std::end(kRead))
+        throw IoError(
+            file_message(path, "is a " + format + " image; cumulo reads OpenEXR, Radiance HDR, PNG, TIFF and JPEG"));
+    std::string ext = fs::path(path).extension().string();
+    if (!ext.empty()) ext.erase(0, 1);
+    std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char ch) { return char(std::tolower(ch)); });
+    for (const auto& [name, extensions] : OIIO::get_extension_map()) {
+        const bool names_it = std::find(extensions.begin(), extensions.end(), ext) != extensions.end();
+        if (names_it && name != format)
+            throw IoError(file_message(path,
+                                       "is named ." + ext + " but holds " + std::string((*known)[1]) +
+                                           " data; give it the extension of what it is"));
+    }
+    OIIO::ImageSpec spec;
+    const bool opened = config ? in->open(path, spec, *config) : in->open(path, spec);
+    if (!opened) throw IoError(file_message(path, "cannot read image: " + oiio_message(in->geterror())));
+    return in;
+}
+
+} // namespace detail
+
 namespace {
 
 RawImage read_raw(const std::string& path)
 {
-    std::error_code ec;
-    if (!fs::exists(path, ec)) throw IoError(file_message(path, "no such file"));
-    if (fs::is_directory(path, ec)) throw IoError(file_message(path, "is a directory, not an image"));
-
     // Keep unassociated alpha as the file has it (PNG, some TIFFs): OIIO would
     // otherwise premultiply the encoded values, before their decoding. The
     // colour is converted first and premultiplied after.
     OIIO::ImageSpec config;
     config.attribute("oiio:UnassociatedAlpha", 1);
-    check_image_file(path);
-    auto in = OIIO::ImageInput::open(path, &config);
-    if (!in) throw IoError(file_message(path, "cannot read image: " + oiio_message({})));
+    auto in = detail::open_image(path, &config);
     const OIIO::ImageSpec& spec = in->spec();
     if (spec.deep) {
         in->close();
@@ -477,11 +512,7 @@ Image read_image(const std::string& path, const ColorIn& colors)
 
 std::string read_attribute(const std::string& path, const std::string& name)
 {
-    std::error_code ec;
-    if (!fs::is_regular_file(path, ec)) throw IoError(file_message(path, "no such file"));
-    check_image_file(path);
-    auto in = OIIO::ImageInput::open(path);
-    if (!in) throw IoError(file_message(path, "cannot read image: " + oiio_message({})));
+    auto in = detail::open_image(path);
     const OIIO::ParamValue* p = in->spec().find_attribute(name);
     std::string value = p ? p->get_string(1 << 20) : std::string();
     in->close();
