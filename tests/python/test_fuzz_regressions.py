@@ -56,6 +56,9 @@ EXPECTED = {
     # The second grid's metadata, which OpenVDB reads in sequence although
     # its descriptor's offsets do not fit the file (it allocated 1.8 GB before).
     "second_grid_metadata_1_8gb.vdb": "grid 'surface''s metadata, entry 7 type claims 1836412015 bytes",
+    # A root node claiming 2^32 - 1 tiles and children in a 19 KB file:
+    # OpenVDB went on reading the stream past its end, for minutes.
+    "root_tile_count_past_end.vdb": "grid 'surface' reads past the end of the file",
     "not_utf8.csv": "not UTF-8 text (byte 20)",
     "empty_header.csv": "the header needs a name for every column",
     "text_chunk_1_9gb.png": "PNG chunk 'tEXt' at byte 54 claims 1919221867 bytes",
@@ -98,6 +101,9 @@ def test_found_input_allocates_nothing_large(target, path):
             f"except cumulo.Error as e:\n    print('refused:', e)\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=env)
     assert r.returncode == 0, r.stderr[-2000:]
-    assert r.stdout.startswith("refused:"), r.stdout + r.stderr[-2000:]
+    # OpenVDB may warn first, on stdout in colour ("multi-buffer trees are no
+    # longer supported", its log4cplus), which cumulo cannot silence.
+    last = r.stdout.splitlines()[-1] if r.stdout else ""
+    assert last.replace("\x1b[0m", "").startswith("refused:"), r.stdout + r.stderr[-2000:]
     assert EXPECTED[os.path.basename(path)] in r.stdout
     assert resource  # the parent's limits are untouched

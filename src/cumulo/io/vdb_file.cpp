@@ -292,7 +292,23 @@ private:
         check_->grid_head("grid '" + gd.gridName() + "'");
         openvdb::GridBase::Ptr g = openvdb::GridBase::createGrid(gd.gridType());
         g->setSaveFloatAsHalf(gd.saveFloatAsHalf());
-        Archive::readGrid(g, gd, is_);
+        // OpenVDB 10 reads a tree without looking at the stream's state: a
+        // root node's tile and child counts (4 bytes each, from the file)
+        // drive loops that go on reading a stream already past its end, up to
+        // 2^32 times (fuzz_vdb: a 19 KB file, over 100 s). The first read
+        // past the end throws instead; a whole tree never reads past it.
+        is_.exceptions(std::ios::failbit | std::ios::badbit);
+        try {
+            Archive::readGrid(g, gd, is_);
+        } catch (const std::ios_base::failure&) {
+            is_.exceptions(std::ios::goodbit);
+            is_.clear();
+            throw Damaged("truncated or corrupt VDB file: grid '" + gd.gridName() + "' reads past the end of the file");
+        } catch (...) {
+            is_.exceptions(std::ios::goodbit);
+            throw;
+        }
+        is_.exceptions(std::ios::goodbit);
         return g;
     }
 };
