@@ -53,7 +53,11 @@ def outputs_complete(outputs: Mapping[str, str], width: int, height: int,
             st = os.stat(path)
         except OSError:
             return False, f"{path}: missing"
-        if newer_than is not None and st.st_mtime < newer_than:
+        # Not after the run's start: redone. The file system's clock may lag
+        # the process's by a tick, so a file of this run written in its
+        # first milliseconds may be redone on a retry; never is an older one
+        # kept.
+        if newer_than is not None and st.st_mtime <= newer_than:
             return False, f"{path}: older than this run (--force)"
         try:
             w, h = _read_size(path, kind)

@@ -383,7 +383,10 @@ def render_shot(shot: Shot, frames: FrameSpec = None, workers: int = 1, schedule
         if progress is not None:
             progress(len(report.results), total, r)
 
-    newer_than = time.time() - 1e-3 if force else None
+    # --force: an output is this run's only if written after this instant.
+    # No slack before it: a frame the previous run wrote 0.5 ms earlier was
+    # taken for this run's and skipped (test_evolution, a 3-frame shot).
+    newer_than = time.time() if force else None
     journal = os.path.abspath(os.fspath(journal)) if journal else None
     pending: List[FrameJob] = []
     skipped: List[FrameResult] = []
