@@ -405,7 +405,9 @@ TEST_F(Model, WidenedBandIsADistanceFieldAndKeepsTheNarrowBand)
 TEST_F(Model, FogRisesLinearlyOverTheFalloff)
 {
     auto s = sphere();
-    for (double falloff : {0.2, 0.4}) {
+    // 2 voxels: within the sphere's 3-voxel band, so the band is used as it
+    // is; 0.2 and 0.4 widen it first.
+    for (double falloff : {2.0 * kVs, 0.2, 0.4}) {
         SCOPED_TRACE(falloff);
         auto fog = fog_from_level_set(*s, falloff);
         EXPECT_EQ(fog->getName(), "density");
