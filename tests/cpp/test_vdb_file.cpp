@@ -526,3 +526,44 @@ TEST_F(VdbFile, BloscHeaderClaimingMoreThanItsChunkIsRefused)
     const std::string msg = io_error_of([&] { read_vdb(bad); }, "read_vdb");
     EXPECT_TRUE(contains(msg, "a corrupt blosc chunk")) << msg;
 }
+
+// OpenVDB writes each grid's delayed-load metadata (a mask and a compressed
+// size per leaf, each list one blosc block, padded to 128 bytes when short),
+// which cumulo checks before OpenVDB decodes it: files of 1 to 1000 leaves
+// read back, and a block whose blosc header claims more than the block is
+// refused (OpenVDB 10 decoded it past its buffer: fuzz_vdb under ASan).
+TEST_F(VdbFile, DelayedLoadMetadataIsCheckedAndReadsBack)
+{
+    for (int n : {1, 4, 40, 80}) {  // (n/8)^3 leaves: 1, 1, 125, 1000
+        SCOPED_TRACE(n);
+        const std::string path = (dir_ / ("leaves" + std::to_string(n) + ".vdb")).string();
+        auto grid = filled("density", n, 0.5f);
+        write_with_compression(path, grid, openvdb::io::COMPRESS_BLOSC | openvdb::io::COMPRESS_ACTIVE_MASK);
+        ASSERT_NE(slurp(path).find("__delayedload"), std::string::npos);
+        const auto back = openvdb::gridPtrCast<openvdb::FloatGrid>(read_vdb_grid(path, "density"));
+        ASSERT_TRUE(back);
+        EXPECT_EQ(back->activeVoxelCount(), grid->activeVoxelCount());
+        EXPECT_EQ(back->tree().leafCount(), grid->tree().leafCount());
+    }
+    const std::string path = (dir_ / "delayed.vdb").string();
+    write_with_compression(path, filled("density", 40, 0.5f), openvdb::io::COMPRESS_BLOSC);
+    std::string bytes = slurp(path);
+    // The value: its uint32 length, the leaf count, the masks' block length
+    // b, then blosc's header, whose bytes 12-15 are the block's size (b).
+    const size_t type = bytes.find("__delayedload");
+    ASSERT_NE(type, std::string::npos);
+    const size_t value = type + std::strlen("__delayedload");
+    std::uint32_t leaves, b, cbytes;
+    std::memcpy(&leaves, bytes.data() + value + 4, 4);
+    std::memcpy(&b, bytes.data() + value + 8, 4);
+    std::memcpy(&cbytes, bytes.data() + value + 12 + 12, 4);
+    ASSERT_EQ(leaves, 125u);
+    ASSERT_GT(b, 16u);
+    ASSERT_EQ(cbytes, b);
+    cbytes += 100;
+    std::memcpy(&bytes[value + 12 + 12], &cbytes, 4);
+    const std::string bad = (dir_ / "delayed_bad.vdb").string();
+    std::ofstream(bad, std::ios::binary) << bytes;
+    const std::string msg = io_error_of([&] { read_vdb(bad); }, "read_vdb");
+    EXPECT_TRUE(contains(msg, "(delayed load): the masks: a blosc block of " + std::to_string(b) + " bytes")) << msg;
+}

@@ -59,6 +59,9 @@ EXPECTED = {
     # A root node claiming 2^32 - 1 tiles and children in a 19 KB file:
     # OpenVDB went on reading the stream past its end, for minutes.
     "root_tile_count_past_end.vdb": "grid 'surface' reads past the end of the file",
+    # A grid's delayed-load metadata whose blosc block claims more than its
+    # 54 bytes: OpenVDB 10 decoded it past the buffer (fuzz_vdb under ASan).
+    "delayed_load_blosc_overread.vdb": "(delayed load): the compressed sizes: a blosc block of 54 bytes",
     "not_utf8.csv": "not UTF-8 text (byte 20)",
     "empty_header.csv": "the header needs a name for every column",
     "text_chunk_1_9gb.png": "PNG chunk 'tEXt' at byte 54 claims 1919221867 bytes",

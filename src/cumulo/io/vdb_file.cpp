@@ -6,18 +6,25 @@
 
 #include <openvdb/io/Archive.h>
 #include <openvdb/io/GridDescriptor.h>
+#include <openvdb/io/DelayedLoadMetadata.h>
 #include <openvdb/io/Stream.h>
 #include <openvdb/points/PointDataGrid.h>
 
+#include <blosc.h>
+
+#include <algorithm>
 #include <atomic>
 #include <cstdio>
 #include <filesystem>
 #include <cstring>
 #include <cerrno>
 #include <fstream>
+#include <limits>
 #include <mutex>
 #include <sstream>
 #include <stdexcept>
+#include <vector>
+
 #include <unistd.h>
 
 namespace fs = std::filesystem;
@@ -165,6 +172,23 @@ private:
         is_.seekg(std::streamoff(n), std::ios::cur);
     }
 
+    /// A length-prefixed block read as text (a type name); a long one is
+    /// skipped, as no type this reader looks for is that long.
+    std::string short_text(const std::string& what) const
+    {
+        const auto n = get<std::uint32_t>(what + "'s length");
+        if (std::int64_t(n) > left())
+            fail(what + " claims " + std::to_string(n) + " bytes, " + std::to_string(left()) + " are left");
+        std::string text;
+        if (n <= 64) {
+            text.resize(n);
+            is_.read(text.data(), std::streamsize(n));
+        } else {
+            is_.seekg(std::streamoff(n), std::ios::cur);
+        }
+        return text;
+    }
+
     void meta_map_here(const std::string& what) const
     {
         const auto count = get<std::int32_t>(what + "'s count");
@@ -173,9 +197,57 @@ private:
         for (std::int32_t i = 0; i < count; ++i) {
             const std::string entry = what + ", entry " + std::to_string(i + 1);
             skip(entry + " name");
-            skip(entry + " type");
-            skip(entry + " value");
+            if (short_text(entry + " type") == openvdb::io::DelayedLoadMetadata::staticTypeName()) delayed_load(entry);
+            else skip(entry + " value");
         }
+    }
+
+    /// The delayed-load metadata OpenVDB writes with each grid (one mask and
+    /// one compressed size per leaf buffer, each list stored raw or as one
+    /// blosc block: DelayedLoadMetadata::readValue). OpenVDB 10 hands a block
+    /// to blosc without comparing the block's header with the block, so a
+    /// header claiming more than the block read past its buffer (a heap
+    /// overflow, found by fuzz_vdb under ASan); and it sizes both lists by
+    /// the stored leaf count. Each leaf of a file takes at least its 64-byte
+    /// value mask, which bounds the count.
+    void delayed_load(const std::string& what) const
+    {
+        const auto n = get<std::uint32_t>(what + " value's length");
+        if (std::int64_t(n) > left())
+            fail(what + " value claims " + std::to_string(n) + " bytes, " + std::to_string(left()) + " are left");
+        if (n == 0) return;
+        const std::int64_t end = std::int64_t(is_.tellg()) + n;
+        const auto leaves = get<std::uint32_t>(what + " (delayed load): the leaf count");
+        if (leaves > size_ / 64)
+            fail(what + " (delayed load): " + std::to_string(leaves) + " leaves in a " + std::to_string(size_) +
+                 "-byte file");
+        list(what + " (delayed load): the masks", leaves, 1, end, /*optional=*/false);
+        list(what + " (delayed load): the compressed sizes", leaves, 8, end, /*optional=*/true);
+        is_.seekg(end);  // OpenVDB reads and discards what is left
+    }
+
+    void list(const std::string& what, std::uint32_t count, std::uint64_t size, std::int64_t end, bool optional) const
+    {
+        const auto bytes = get<std::uint32_t>(what + "' length");
+        if (optional && bytes == std::numeric_limits<std::uint32_t>::max()) return;  // not stored
+        const std::uint64_t raw = std::uint64_t(count) * size;
+        const std::int64_t in_value = end - std::int64_t(is_.tellg());
+        const std::uint64_t stored = bytes == 0 ? raw : bytes;
+        if (in_value < 0 || stored > std::uint64_t(in_value))
+            fail(what + " take " + std::to_string(stored) + " bytes, the value has " +
+                 std::to_string(std::max<std::int64_t>(in_value, 0)) + " left");
+        if (bytes == 0) {
+            is_.seekg(std::streamoff(raw), std::ios::cur);
+            return;
+        }
+        std::vector<char> block(bytes);
+        is_.read(block.data(), std::streamsize(bytes));
+        // OpenVDB pads a list shorter than 128 bytes to 128 before blosc.
+        std::size_t claims = 0;
+        if (blosc_cbuffer_validate(block.data(), bytes, &claims) != 0 || claims < raw ||
+            claims > std::max<std::uint64_t>(raw, 256))
+            fail(what + ": a blosc block of " + std::to_string(bytes) + " bytes whose header does not fit it or " +
+                 std::to_string(count) + " entries");
     }
 };
 
