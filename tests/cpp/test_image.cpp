@@ -542,6 +542,35 @@ TEST_F(ImageIo, ReadOnlyWhatTheNameSays)
     }
 }
 
+TEST_F(ImageIo, MixedChannelFormatsReadAsTheyAreStored)
+{
+    // read_image reads the file's own layout and converts each channel
+    // itself (OIIO's converting read allocates 256 scanlines at least):
+    // half, float and 8-bit channels keep their values.
+    const int w = 7, h = 3;
+    OIIO::ImageSpec spec(w, h, 3, OIIO::TypeDesc::HALF);
+    spec.channelnames = {"R", "G", "Z"};
+    spec.channelformats = {OIIO::TypeDesc::HALF, OIIO::TypeDesc::HALF, OIIO::TypeDesc::FLOAT};
+    std::vector<float> px(size_t(w * h * 3));
+    for (size_t i = 0; i < px.size(); ++i) px[i] = i % 3 == 2 ? 1000.0f + 0.001f * float(i) : 0.25f * float(i % 7);
+    const std::string exr = path("mixed.exr");
+    auto out = OIIO::ImageOutput::create("openexr");
+    ASSERT_TRUE(out && out->open(exr, spec) && out->write_image(OIIO::TypeDesc::FLOAT, px.data()) && out->close());
+    const Image got = read_image(exr);
+    ASSERT_EQ(got.width, w);
+    ASSERT_EQ(got.channels.size(), 3u);
+    for (size_t i = 0; i < px.size(); ++i) EXPECT_EQ(got.data[i], px[i]) << i;  // quarters are exact halves
+
+    OIIO::ImageSpec bytes(w, h, 3, OIIO::TypeDesc::UINT8);
+    std::vector<unsigned char> v(size_t(w * h * 3));
+    for (size_t i = 0; i < v.size(); ++i) v[i] = static_cast<unsigned char>(i * 11);
+    const std::string tif = path("bytes.tif");
+    out = OIIO::ImageOutput::create("tiff");
+    ASSERT_TRUE(out && out->open(tif, bytes) && out->write_image(OIIO::TypeDesc::UINT8, v.data()) && out->close());
+    const Image got8 = read_image(tif);
+    for (size_t i = 0; i < v.size(); ++i) EXPECT_FLOAT_EQ(got8.data[i], float(v[i]) / 255.0f) << i;
+}
+
 TEST_F(ImageIo, ReadTruncatedPngThrows)
 {
     // A noisy image so the compressed data is long enough to cut.

@@ -70,6 +70,9 @@ EXPECTED = {
     # reader's open (0.5 GB), then 2 GB of floats. Only the formats cumulo
     # reads, and only as what the name says (io/open_image.h).
     "vp8l_named_exr.exr": "is a webp image; cumulo reads OpenEXR, Radiance HDR, PNG, TIFF and JPEG",
+    # A ZIP EXR of 707 bytes claiming 3997704x8 RGBA halves (256 MB; OIIO's
+    # converting read then allocated 256 scanlines of it, 8 GB).
+    "zip_3997704x8_in_707_bytes.exr": "part 0: 3997704x8 pixels of 8 bytes are more than a 707-byte file can hold",
 }
 
 

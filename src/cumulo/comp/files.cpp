@@ -89,8 +89,9 @@ Loaded load(const std::string& path)
     // bounds (a 5 KB deep file may claim 200000x200000: a display window
     // larger than the data is legitimate).
     const std::uint64_t pixels = std::uint64_t(L.spec.width) * std::uint64_t(L.spec.height);
-    const std::uint64_t per_pixel =
-        L.deep ? 16 + 8 * std::uint64_t(L.spec.nchannels) : 4 * std::uint64_t(L.spec.nchannels);
+    const std::uint64_t per_pixel = L.deep
+        ? 16 + 8 * std::uint64_t(L.spec.nchannels)
+        : 4 * std::uint64_t(L.spec.nchannels) + L.spec.pixel_bytes(/*native=*/true);  // + read_as_float's copy
     const std::uint64_t display = std::uint64_t(L.spec.full_width) * std::uint64_t(L.spec.full_height);
     const std::uint64_t per_display_pixel = (L.deep ? 8 : 0) + 4 * std::uint64_t(L.spec.nchannels);
     try {
@@ -111,7 +112,7 @@ Loaded load(const std::string& path)
         fs.set_format(OIIO::TypeDesc::FLOAT);
         fs.channelformats.clear();
         L.flat.reset(fs, OIIO::InitializePixels::No);
-        ok = in->read_image(0, 0, 0, L.spec.nchannels, OIIO::TypeDesc::FLOAT, L.flat.localpixels());
+        ok = io::detail::read_as_float(*in, static_cast<float*>(L.flat.localpixels()));
     }
     if (!ok) {
         const std::string msg = oiio_message(in->geterror());

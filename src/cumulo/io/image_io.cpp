@@ -15,6 +15,7 @@
 
 #include <OpenEXR/Iex.h>
 #include <OpenEXR/ImfChannelList.h>
+#include <OpenEXR/ImfCompression.h>
 #include <OpenEXR/ImfDeepFrameBuffer.h>
 #include <OpenEXR/ImfDeepScanLineInputPart.h>
 #include <OpenEXR/ImfDeepTiledInputPart.h>
@@ -155,6 +156,33 @@ constexpr double kDeflateMaxRatio = 1032.0;
 /// hold deflated (with 64 KB for headers and tables).
 bool more_than_file_holds(double bytes, double file_size) { return bytes > kDeflateMaxRatio * file_size + 65536.0; }
 
+/// The most a flat EXR part's pixels can be compressed, per compression
+/// (bytes of pixel data per byte of file; 0: no bound known). NONE stores
+/// them; RLE packs a run of up to 130 equal bytes in 2; ZIP(S) is deflate;
+/// PXR24 deflates floats cut to 24 bits; PIZ's Huffman codes a run of up to
+/// 255 equal 16-bit values in under 2 bytes; B44A packs a flat 4x4 block of
+/// halves (32 bytes) in 3; DWA run-length codes an 8x8 block's zero AC
+/// coefficients and deflates the result (about 4.4e4:1 for a flat image:
+/// the bound is 6.6e4). Generous each, so no real file is refused; a file
+/// claiming more is a lie (fuzz_gobo_exr: a 707-byte ZIP file claiming
+/// 3997704x8 RGBA pixels, 256 MB).
+double exr_max_ratio(Imf::Compression c)
+{
+    switch (c) {
+    case Imf::NO_COMPRESSION: return 1.0;
+    case Imf::RLE_COMPRESSION: return 65.0;
+    case Imf::ZIPS_COMPRESSION:
+    case Imf::ZIP_COMPRESSION: return kDeflateMaxRatio;
+    case Imf::PXR24_COMPRESSION: return kDeflateMaxRatio * 4.0 / 3.0;
+    case Imf::PIZ_COMPRESSION: return 2048.0;
+    case Imf::B44_COMPRESSION:
+    case Imf::B44A_COMPRESSION: return 11.0;
+    case Imf::DWAA_COMPRESSION:
+    case Imf::DWAB_COMPRESSION: return 65536.0;
+    default: return 0.0;
+    }
+}
+
 /// A PNG's chunks (8-byte signature; then big-endian length, type, data,
 /// CRC, up to IEND), each length checked against the bytes left before
 /// libpng reads it: Debian's libpng allocates what a chunk claims (a
@@ -238,7 +266,7 @@ void check_exr_header(const std::string& path)
                                            "deep data window " + std::to_string(w) + "x" + std::to_string(h) +
                                                " is more than a " + std::to_string(file_size) + "-byte file can hold"));
             const Imf::ChannelList& channels = header.channels();
-            double sample_bytes = 0.0;
+            double sample_bytes = 0.0, pixel_data = 0.0;
             for (auto c = channels.begin(); c != channels.end(); ++c) {
                 const int type = int(c.channel().type);
                 if (type != Imf::UINT && type != Imf::HALF && type != Imf::FLOAT)
@@ -247,7 +275,17 @@ void check_exr_header(const std::string& path)
                                                    "': unknown pixel type " + std::to_string(type) +
                                                    " (not uint, half or float)"));
                 sample_bytes += type == Imf::HALF ? 2.0 : 4.0;
+                const double xs = std::max(1, c.channel().xSampling), ys = std::max(1, c.channel().ySampling);
+                pixel_data += std::ceil(double(w) / xs) * std::ceil(double(h) / ys) * (type == Imf::HALF ? 2.0 : 4.0);
             }
+            const double ratio = exr_max_ratio(header.compression());
+            if (!deep && !ec && dw.max.x >= dw.min.x && dw.max.y >= dw.min.y && ratio > 0.0 &&
+                pixel_data > ratio * double(file_size) + 65536.0)
+                throw IoError(file_message(path,
+                                           "part " + std::to_string(part) + ": " + std::to_string(w) + "x" +
+                                               std::to_string(h) + " pixels of " + std::to_string(int(sample_bytes)) +
+                                               " bytes are more than a " + std::to_string(file_size) +
+                                               "-byte file can hold"));
             // The samples are stored compressed too, at most kDeflateMaxRatio:
             // counts claiming more than the file could hold are a lie, refused
             // before OIIO allocates for them (a 488-byte file claiming 10^8
@@ -319,6 +357,30 @@ std::unique_ptr<OIIO::ImageInput> open_image(const std::string& path, const OIIO
     return in;
 }
 
+bool read_as_float(OIIO::ImageInput& in, float* out)
+{
+    // The file's own pixel layout first, converted here channel by channel:
+    // OIIO 2.4's converting read_scanlines allocates at least 256 scanlines
+    // whatever the image's height (819 MB for a 400000x8 RGBA half EXR of
+    // 25 KB); reading natively allocates nothing of its own.
+    const OIIO::ImageSpec& spec = in.spec();
+    const size_t native_pixel = spec.pixel_bytes(/*native=*/true);
+    std::vector<unsigned char> native(size_t(spec.width) * size_t(spec.height) * native_pixel);
+    if (!in.read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::UNKNOWN, native.data())) return false;
+    const OIIO::stride_t from_pixel = OIIO::stride_t(native_pixel);
+    const OIIO::stride_t to_pixel = OIIO::stride_t(spec.nchannels) * OIIO::stride_t(sizeof(float));
+    size_t offset = 0;
+    for (int c = 0; c < spec.nchannels; ++c) {
+        const OIIO::TypeDesc from = spec.channelformat(c);
+        if (!OIIO::convert_image(1, spec.width, spec.height, 1, native.data() + offset, from, from_pixel,
+                                 from_pixel * spec.width, OIIO::AutoStride, out + c, OIIO::TypeDesc::FLOAT, to_pixel,
+                                 to_pixel * spec.width, OIIO::AutoStride))
+            return false;
+        offset += from.size();
+    }
+    return true;
+}
+
 } // namespace detail
 
 namespace {
@@ -360,7 +422,7 @@ RawImage read_raw(const std::string& path)
     }
     try {
         check_memory(
-            pixels * double(spec.nchannels) * 4.0,
+            pixels * (double(spec.nchannels) * 4.0 + double(spec.pixel_bytes(true))),
             file_message(path, "reading " + std::to_string(spec.width) + "x" + std::to_string(spec.height) + " pixels"),
             "is the image's size right?");
     } catch (...) {
@@ -374,8 +436,8 @@ RawImage read_raw(const std::string& path)
         if (names[size_t(c)].empty()) names[size_t(c)] = "channel" + std::to_string(c);
     RawImage raw;
     raw.image = Image(spec.width, spec.height, names);
-    // A truncated file makes read_image return false.
-    if (!in->read_image(0, 0, 0, spec.nchannels, OIIO::TypeDesc::FLOAT, raw.image.data.data())) {
+    // A truncated file makes the read return false.
+    if (!detail::read_as_float(*in, raw.image.data.data())) {
         const std::string msg = oiio_message(in->geterror());
         in->close();
         throw IoError(file_message(path, "unreadable or truncated image: " + msg));

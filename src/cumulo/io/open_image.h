@@ -20,4 +20,12 @@ namespace cumulo::io::detail {
 ///        check_image_file, another format, or unreadable
 std::unique_ptr<OIIO::ImageInput> open_image(const std::string& path, const OIIO::ImageSpec* config = nullptr);
 
+/// Reads the open image's pixels (subimage 0, every channel) as float into
+/// @a out (width × height × nchannels, interleaved): in the file's own
+/// layout first, then converted per channel, so that OIIO allocates no
+/// conversion buffer of its own; the caller's memory estimate counts that
+/// native copy (spec.pixel_bytes(true) a pixel).
+/// @return false where OIIO's read fails (in.geterror() says why)
+bool read_as_float(OIIO::ImageInput& in, float* out);
+
 } // namespace cumulo::io::detail
