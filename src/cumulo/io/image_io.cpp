@@ -157,26 +157,26 @@ constexpr double kDeflateMaxRatio = 1032.0;
 bool more_than_file_holds(double bytes, double file_size) { return bytes > kDeflateMaxRatio * file_size + 65536.0; }
 
 /// The most a flat EXR part's pixels can be compressed, per compression
-/// (bytes of pixel data per byte of file; 0: no bound known). NONE stores
-/// them; RLE packs a run of up to 130 equal bytes in 2; ZIP(S) is deflate;
-/// PXR24 deflates floats cut to 24 bits; PIZ's Huffman codes a run of up to
-/// 255 equal 16-bit values in under 2 bytes; B44A packs a flat 4x4 block of
-/// halves (32 bytes) in 3; DWA run-length codes an 8x8 block's zero AC
-/// coefficients and deflates the result (about 4.4e4:1 for a flat image:
-/// the bound is 6.6e4). Generous each, so no real file is refused; a file
-/// claiming more is a lie (fuzz_gobo_exr: a 707-byte ZIP file claiming
-/// 3997704x8 RGBA pixels, 256 MB).
+/// (bytes of pixel data per byte of file; 0: no bound known), each about
+/// twice or more the largest ratio possible or seen: NONE stores them; RLE
+/// packs a run of up to 128 equal bytes in 2 (a flat 4096² RGBA half image:
+/// 61.8:1); ZIP(S) is deflate (1032 at most; 954 seen); PXR24 deflates
+/// floats cut to 24 bits; PIZ's Huffman codes runs of equal values (402
+/// seen); B44A packs a flat 4x4 block of halves (32 bytes) in 3 (10.7); DWA
+/// run-length codes zero AC coefficients and deflates them (DWAB 13993
+/// seen). A file claiming more is a lie (fuzz_gobo_exr: a 707-byte ZIP file
+/// claiming 3997704x8 RGBA halves, 256 MB).
 double exr_max_ratio(Imf::Compression c)
 {
     switch (c) {
     case Imf::NO_COMPRESSION: return 1.0;
-    case Imf::RLE_COMPRESSION: return 65.0;
+    case Imf::RLE_COMPRESSION: return 128.0;
     case Imf::ZIPS_COMPRESSION:
     case Imf::ZIP_COMPRESSION: return kDeflateMaxRatio;
     case Imf::PXR24_COMPRESSION: return kDeflateMaxRatio * 4.0 / 3.0;
     case Imf::PIZ_COMPRESSION: return 2048.0;
     case Imf::B44_COMPRESSION:
-    case Imf::B44A_COMPRESSION: return 11.0;
+    case Imf::B44A_COMPRESSION: return 16.0;
     case Imf::DWAA_COMPRESSION:
     case Imf::DWAB_COMPRESSION: return 65536.0;
     default: return 0.0;
