@@ -22,7 +22,8 @@ add_compile_options(-O1 -g -fno-omit-frame-pointer)
 # 16+ rejects by default in constant expressions; clang 19 still accepts it
 # as a warning.
 add_compile_options(-Wno-error=enum-constexpr-conversion -Wno-enum-constexpr-conversion)
-set(SANITIZERS -fsanitize=address,undefined -fno-sanitize-recover=undefined)
+set(SANITIZERS -fsanitize=address,undefined -fno-sanitize-recover=undefined
+               -fsanitize-ignorelist=${CMAKE_CURRENT_SOURCE_DIR}/ubsan_ignore.txt)
 
 # The parsers' sources, compiled with ASan + UBSan for every target.
 add_library(cumulo_fuzz STATIC
@@ -83,3 +84,23 @@ execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libclang_rt.asan-
                 OUTPUT_VARIABLE ASAN_RUNTIME OUTPUT_STRIP_TRAILING_WHITESPACE)
 get_filename_component(ASAN_RUNTIME_DIR ${ASAN_RUNTIME} DIRECTORY)
 target_link_options(fuzz_vdb PRIVATE -shared-libasan -Wl,-rpath,${ASAN_RUNTIME_DIR})
+
+# The parsers' own unit tests (tests/cpp: images, meshes, VDB files) built
+# from the same ASan + UBSan objects as the fuzz targets, with the model
+# sources they need: `make fuzz` runs them before it fuzzes, so that CI runs
+# them under the sanitizers on every change (the whole suite under the
+# sanitizers is `make test-asan`, too long for CI).
+find_package(GTest REQUIRED)
+add_executable(cumulo_parser_tests
+  ${ROOT}/tests/cpp/test_image.cpp
+  ${ROOT}/tests/cpp/test_mesh_io.cpp
+  ${ROOT}/tests/cpp/test_vdb_file.cpp
+  ${ROOT}/src/cumulo/grid_hash.cpp
+  ${ROOT}/src/cumulo/model/mesh.cpp
+  ${ROOT}/src/cumulo/model/level_set.cpp
+  ${ROOT}/src/cumulo/model/primitives.cpp
+)
+target_compile_options(cumulo_parser_tests PRIVATE -fsanitize=fuzzer-no-link ${SANITIZERS})
+target_link_options(cumulo_parser_tests PRIVATE -fsanitize=fuzzer-no-link ${SANITIZERS})
+target_link_libraries(cumulo_parser_tests PRIVATE cumulo_fuzz GTest::gtest GTest::gtest_main)
+target_compile_definitions(cumulo_parser_tests PRIVATE CUMULO_SHARED_DATA="${ROOT}/../shared/data" ${OCIO_CONFIG})

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # `make fuzz [FUZZ_SECONDS=N] [FUZZ_SEED=S] [FUZZ_TARGETS="fuzz_obj fuzz_chan"]`: builds the
-# libFuzzer targets (fuzz/CMakeLists.txt, clang-19 with ASan + UBSan) and runs
-# every target, C++ and Python (atheris), N seconds each (default 10), from
-# its seed corpus (fuzz/corpus/<target>) after replaying its regression
+# libFuzzer targets (fuzz/CMakeLists.txt, clang-19 with ASan + UBSan), runs
+# the parsers' unit tests built with them, then every target, C++ and
+# Python (atheris), N seconds each (default 10), from its seed corpus (fuzz/corpus/<target>) after replaying its regression
 # inputs (fuzz/regressions/<target>). Prints executions, coverage and corpus
 # size per target; exits 1 if any target found a crash, a leak, a hang over
 # 10 s or an allocation over 2 GiB (the input is kept in build/fuzz/crashes).
@@ -31,6 +31,19 @@ export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$PWD/fuzz/lsan.supp:print_suppr
 LIMITS=(-timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=2048)
 FLAGS=("${LIMITS[@]}" -max_total_time="$SECONDS_EACH" -print_final_stats=1 -seed="${FUZZ_SEED:-0}")
 mkdir -p "$B/crashes" "$B/work"
+
+# First the parsers' unit tests, built from the same ASan + UBSan objects
+# (fuzz/CMakeLists.txt: test_image, test_mesh_io, test_vdb_file), with the
+# leak check.
+tests_log="$B/work/parser_tests.log"
+if ! "$B/cumulo_parser_tests" >"$tests_log" 2>&1; then
+  tail -30 "$tests_log"
+  echo "make fuzz: the parsers' unit tests failed under ASan + UBSan (see $tests_log)"
+  exit 1
+fi
+passed=$(grep -o 'PASSED  \] [0-9]*' "$tests_log" | grep -o '[0-9]*$' || true)
+skipped=$(grep -o 'SKIPPED \] [0-9]* test' "$tests_log" | grep -o '[0-9]*' | head -1 || true)
+echo "parsers' unit tests under ASan + UBSan: ${passed:-0} passed, ${skipped:-0} skipped"
 failed=()
 printf '%-18s %10s %8s %8s %8s  %s\n' target execs exec/s cov corpus result
 for t in $TARGETS; do
