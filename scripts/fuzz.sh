@@ -2,8 +2,9 @@
 # `make fuzz [FUZZ_SECONDS=N] [FUZZ_SEED=S] [FUZZ_TARGETS="fuzz_obj fuzz_chan"]`: builds the
 # libFuzzer targets (fuzz/CMakeLists.txt, clang-19 with ASan + UBSan), runs
 # the parsers' unit tests built with them, then every target, C++ and
-# Python (atheris), N seconds each (default 10), from its seed corpus (fuzz/corpus/<target>) after replaying its regression
-# inputs (fuzz/regressions/<target>). Prints executions, coverage and corpus
+# Python (atheris), N seconds each (default 10), from its seed corpus
+# (fuzz/corpus/<target>) after replaying its regression inputs
+# (fuzz/regressions/<target>). Prints executions, coverage and corpus
 # size per target; exits 1 if any target found a crash, a leak, a hang over
 # 10 s or an allocation over 2 GiB (the input is kept in build/fuzz/crashes).
 set -euo pipefail

@@ -19,10 +19,11 @@ as pure R, G, B): its passes are named R, G and B (--pass R=1,0.8,0.6 ...).
 
 Output channels: R, G, B, A, the graded <pass>.R/G/B, and Z; a float EXR.
 With --plate (an OpenEXR, HDR, PNG, TIFF or JPEG image; stretched to the
-render's size if it differs) the beauty is placed over it. Colours (docs/color.md): the render's working space
-is the one its EXR names (cumulo/working_space), or --working-space; the
-plate is converted into it from --plate-colorspace (default: the space its
-file names, else sRGB for 8/16-bit files); the PNG goes through the OCIO
+render's size if it differs) the beauty is placed over it. Colours
+(docs/color.md): the render's working space is the one its EXR names
+(cumulo/working_space), or --working-space; the plate is converted into it
+from --plate-colorspace (default: the space its file names, else sRGB for
+8/16-bit files); the PNG goes through the OCIO
 config's --display and --view (`cumulo color` lists them).
 """
 

@@ -153,8 +153,12 @@ struct RawImage {
 constexpr double kDeflateMaxRatio = 1032.0;
 
 /// Whether @a bytes of data are more than a file of @a file_size bytes can
-/// hold deflated (with 64 KB for headers and tables).
-bool more_than_file_holds(double bytes, double file_size) { return bytes > kDeflateMaxRatio * file_size + 65536.0; }
+/// hold compressed at most @a ratio : 1 (by default deflated), with 64 KB
+/// for headers and tables.
+bool more_than_file_holds(double bytes, double file_size, double ratio = kDeflateMaxRatio)
+{
+    return bytes > ratio * file_size + 65536.0;
+}
 
 /// The most a flat EXR part's pixels can be compressed, per compression
 /// (bytes of pixel data per byte of file; 0: no bound known), each about
@@ -260,8 +264,9 @@ void check_exr_header(const std::string& path)
             const Imath::Box2i& dw = header.dataWindow();
             const std::uint64_t w = std::uint64_t(std::int64_t(dw.max.x) - dw.min.x + 1);
             const std::uint64_t h = std::uint64_t(std::int64_t(dw.max.y) - dw.min.y + 1);
-            if (deep && dw.max.x >= dw.min.x && dw.max.y >= dw.min.y &&
-                more_than_file_holds(double(w) * double(h) * 4.0, double(file_size)))
+            // A window to bound, in a file of known size.
+            const bool sized = !ec && dw.max.x >= dw.min.x && dw.max.y >= dw.min.y;
+            if (deep && sized && more_than_file_holds(double(w) * double(h) * 4.0, double(file_size)))
                 throw IoError(file_message(path,
                                            "deep data window " + std::to_string(w) + "x" + std::to_string(h) +
                                                " is more than a " + std::to_string(file_size) + "-byte file can hold"));
@@ -279,8 +284,7 @@ void check_exr_header(const std::string& path)
                 pixel_data += std::ceil(double(w) / xs) * std::ceil(double(h) / ys) * (type == Imf::HALF ? 2.0 : 4.0);
             }
             const double ratio = exr_max_ratio(header.compression());
-            if (!deep && !ec && dw.max.x >= dw.min.x && dw.max.y >= dw.min.y && ratio > 0.0 &&
-                pixel_data > ratio * double(file_size) + 65536.0)
+            if (!deep && sized && ratio > 0.0 && more_than_file_holds(pixel_data, double(file_size), ratio))
                 throw IoError(file_message(path,
                                            "part " + std::to_string(part) + ": " + std::to_string(w) + "x" +
                                                std::to_string(h) + " pixels of " + std::to_string(int(sample_bytes)) +

@@ -162,23 +162,24 @@ private:
         return v;
     }
 
-    /// A length-prefixed block (readString, Metadata::read), checked against
-    /// the bytes left and skipped.
-    void skip(const std::string& what) const
+    /// A length-prefixed block's length (readString, Metadata::read),
+    /// checked against the bytes left.
+    std::uint32_t length(const std::string& what) const
     {
         const auto n = get<std::uint32_t>(what + "'s length");
         if (std::int64_t(n) > left())
             fail(what + " claims " + std::to_string(n) + " bytes, " + std::to_string(left()) + " are left");
-        is_.seekg(std::streamoff(n), std::ios::cur);
+        return n;
     }
+
+    /// A length-prefixed block, checked and skipped.
+    void skip(const std::string& what) const { is_.seekg(std::streamoff(length(what)), std::ios::cur); }
 
     /// A length-prefixed block read as text (a type name); a long one is
     /// skipped, as no type this reader looks for is that long.
     std::string short_text(const std::string& what) const
     {
-        const auto n = get<std::uint32_t>(what + "'s length");
-        if (std::int64_t(n) > left())
-            fail(what + " claims " + std::to_string(n) + " bytes, " + std::to_string(left()) + " are left");
+        const auto n = length(what);
         std::string text;
         if (n <= 64) {
             text.resize(n);
@@ -212,9 +213,7 @@ private:
     /// value mask, which bounds the count.
     void delayed_load(const std::string& what) const
     {
-        const auto n = get<std::uint32_t>(what + " value's length");
-        if (std::int64_t(n) > left())
-            fail(what + " value claims " + std::to_string(n) + " bytes, " + std::to_string(left()) + " are left");
+        const auto n = length(what + " value");
         if (n == 0) return;
         const std::int64_t end = std::int64_t(is_.tellg()) + n;
         const auto leaves = get<std::uint32_t>(what + " (delayed load): the leaf count");
@@ -249,6 +248,16 @@ private:
             fail(what + ": a blosc block of " + std::to_string(bytes) + " bytes whose header does not fit it or " +
                  std::to_string(count) + " entries");
     }
+};
+
+/// A stream that throws std::ios_base::failure on a failed read while this
+/// lives, and stops throwing again however the scope is left.
+struct ThrowingReads {
+    std::istream& is;
+    explicit ThrowingReads(std::istream& s) : is(s) { is.exceptions(std::ios::failbit | std::ios::badbit); }
+    ~ThrowingReads() { is.exceptions(std::ios::goodbit); }  // an empty mask never throws
+    ThrowingReads(const ThrowingReads&) = delete;
+    ThrowingReads& operator=(const ThrowingReads&) = delete;
 };
 
 /// io::Stream's read of a file (Stream::Stream in OpenVDB 10: the header,
@@ -369,18 +378,13 @@ private:
         // drive loops that go on reading a stream already past its end, up to
         // 2^32 times (fuzz_vdb: a 19 KB file, over 100 s). The first read
         // past the end throws instead; a whole tree never reads past it.
-        is_.exceptions(std::ios::failbit | std::ios::badbit);
         try {
+            const ThrowingReads throwing(is_);
             Archive::readGrid(g, gd, is_);
         } catch (const std::ios_base::failure&) {
-            is_.exceptions(std::ios::goodbit);
             is_.clear();
             throw Damaged("truncated or corrupt VDB file: grid '" + gd.gridName() + "' reads past the end of the file");
-        } catch (...) {
-            is_.exceptions(std::ios::goodbit);
-            throw;
         }
-        is_.exceptions(std::ios::goodbit);
         return g;
     }
 };

@@ -550,14 +550,14 @@ openvdb::FloatGrid::Ptr fog_from_level_set(const openvdb::FloatGrid& surface, do
     const int in_voxels = int(std::max(1.0, std::ceil(falloff / vs) + 1.0));
     const int have = int(std::floor(surface.background() / vs + 1e-3));
     openvdb::FloatGrid::Ptr fog;
-    if (have >= 1 && have <= 64 && in_voxels <= have) {
-        // The band is deep enough already: no rebuild (which meshes the
-        // surface and voxelises it again: 0.9 s of a 2 s quick look of a
+    if (have >= 1 && have <= 64) {
+        // A band deep enough already is used as it is: a rebuild meshes the
+        // surface and voxelises it again (0.9 s of a 2 s quick look of a
         // 125^3 level-set sphere whose 3-voxel band fits a 2-voxel falloff).
-        fog = surface.deepCopy();
-    } else if (have >= 1 && have <= 64) {
-        // Widen the interior band by fast sweeping (cheaper than a rebuild).
-        fog = openvdb::tools::dilateSdf(surface, in_voxels - have, openvdb::tools::NN_FACE_EDGE_VERTEX, 1,
+        // A shallower one is widened by fast sweeping (cheaper than a rebuild).
+        fog = in_voxels <= have
+            ? surface.deepCopy()
+            : openvdb::tools::dilateSdf(surface, in_voxels - have, openvdb::tools::NN_FACE_EDGE_VERTEX, 1,
                                         openvdb::tools::FastSweepingDomain::SWEEP_LESS_THAN_ISOVALUE);
     } else {
         fog = openvdb::tools::levelSetRebuild(surface, 0.f, 1.f, float(in_voxels));
