@@ -146,6 +146,10 @@ class RenderSettings:
     octave_extinction: float = 0.4
     octave_scattering: float = 0.7
     octave_eccentricity: float = 0.5
+    # Octaves: once the camera no longer sees octaves 0..j-1 (deep in the
+    # cloud), a march sample stands for floor(1/octave_extinction^j) steps;
+    # False: every step (the reference the strides are measured against).
+    octave_strides: bool = True
     ms_photons: int = 1 << 20         # full: photons per light
     ms_voxel: int = 4                 # full: the source grid's cell, density voxels
     ms_max_bounces: int = 4096        # full: the most scatterings a photon's walk takes
@@ -701,6 +705,7 @@ SETTINGS_ATTRS = {"step": _F(0, min_exclusive=True), "step_world": _F(0), "K": _
                   "octave_extinction": _F(0, 1, min_exclusive=True), "octave_scattering": _F(0, 1, min_exclusive=True),
                   "octave_eccentricity": _F(0, 1),
                   "seed": xmlset.int_attr(0, 2**32 - 1), "jitter": xmlset.bool_attr(),
+                  "octave_strides": xmlset.bool_attr(),
                   "dsm_step": _F(0, 8, min_exclusive=True), "dsm_cache": xmlset.str_attr(), "half": xmlset.bool_attr(),
                   "frame": xmlset.int_attr(-10**6, 10**6), "deep_per_light": xmlset.bool_attr(),
                   "deep_half": xmlset.bool_attr(), "deep_max_alpha": _F(0, 0.9, min_exclusive=True),

@@ -824,6 +824,37 @@ def test_octaves_leave_a_thin_wisp_single_scattered(blob):
     np.testing.assert_allclose(s2[..., 4:7], s2[..., 0:3], rtol=1e-6)
 
 
+# (K, step): 24 at a tenth of a voxel marches its steps whole; 30 at one
+# voxel splits them (optical depth up to 3 a step, substep.h). Both reach
+# deep enough for octaves 0 and 1 to go out of the camera's sight.
+@pytest.mark.parametrize("K, step", [(24.0, 0.1), (30.0, 1.0)])
+def test_octave_strides_agree_with_a_fine_march_for_fewer_lookups(blob, K, step, reset_threads):
+    """Past the depth where the camera no longer sees an octave, a sample
+    stands for ⌊1/a^j⌋ steps (MarchParams::octave_strides): the image stays
+    that of a march with every step at a quarter of the step, for fewer
+    lookups, and does not depend on the thread count."""
+    scene = dict(volume=blob, camera=rn.Camera(**BLOB_CAMERA), lights=[light("sun", direction=(-0.5, -1.0, -0.3))])
+    octv = dict(multiple_scattering="octaves", octaves=3, octave_extinction=0.4, octave_scattering=0.7, K=K)
+
+    def run(**kw):
+        return rn.render(rn.Scene(**scene, settings=thesis(**octv, **kw)))
+
+    fine = run(octave_strides=False, step=step / 4).array[..., :3].astype(np.float64)
+    every = run(octave_strides=False, step=step)
+    strided = run(step=step)
+    m = fine.sum(-1) > 1e-4
+    for img in (every.array, strided.array):
+        img = img[..., :3].astype(np.float64)
+        assert abs(img[m].sum() / fine[m].sum() - 1) < 0.005
+        assert np.abs(img - fine)[m].sum() / fine[m].sum() < 0.01
+    lookups = [r.stats.density_lookups + r.stats.dsm_lookups for r in (every, strided)]
+    assert lookups[1] < 0.93 * lookups[0], lookups  # measured 0.90 and 0.79 (most rays here are shallow)
+    reset_threads(1)
+    one = run(step=step).array
+    reset_threads(2)
+    np.testing.assert_array_equal(one, run(step=step).array)
+
+
 def test_a_light_can_stay_single_scattered_in_an_octave_render(blob):
     sun = light("sun", direction=(-0.5, -1.0, -0.3))
     inner = light("inner", type="point", position=(0.2, 0.1, 0.0), shadow="box", box_voxel_size=0.2, dsm_k=4.0)

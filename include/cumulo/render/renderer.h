@@ -43,6 +43,9 @@ struct RenderSettings {
     double octave_extinction = 0.4;
     double octave_scattering = 0.7;
     double octave_eccentricity = 0.5;
+    /// Octaves: past the depth where the camera stops seeing octaves
+    /// 0..j−1, one sample per ⌊1/a^j⌋ steps (MarchParams::octave_strides).
+    bool octave_strides = true;
     /// Full multiple scattering (multiple_scattering.h): photons traced per
     /// light, the coarse grid's cell in density voxels, and the most real
     /// collisions a photon's walk takes.

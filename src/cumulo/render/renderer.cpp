@@ -366,6 +366,7 @@ MarchParams march_params(const RenderSettings& S, double step, const std::vector
     P.cutoff = float(S.cutoff);
     P.seed = S.seed;
     P.jitter = S.jitter;
+    P.octave_strides = S.octave_strides;
     return P;
 }
 

@@ -59,6 +59,16 @@ struct MarchParams {
     int octaves = 1;
     float octave_a[kMaxOctaves] = {};
     float octave_w[kMaxOctaves] = {};
+    /// Octaves: once the camera's optical depth τ has put octaves 0..j−1
+    /// out of sight (a^i τ > −ln cutoff: their transmittance T^(a^i) is
+    /// below the cutoff), a sample stands for ⌊1/a^j⌋ steps, so that the
+    /// octaves still in sight see about one step's optical depth per
+    /// sample (a^j × the stride), as octave 0 does at the front; steps are
+    /// split by the optical depth octave j sees. The march still goes on
+    /// to where the last octave is out of sight. Off: every step, to the
+    /// end. Measured in BENCHMARKS.md (issue 15): ~half the lookups,
+    /// within 0.15 % (L1) of a ¼-step march.
+    bool octave_strides = true;
 };
 
 struct DensityView {
@@ -87,6 +97,10 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
                                      const DeepParams* deep = nullptr, DeepSink* sink = nullptr)
 {
     constexpr int kBatch = 64;
+    // Octaves with strides flush every kOctaveBatch samples, so that the
+    // stride follows the camera's optical depth closely.
+    constexpr int kOctaveBatch = 8;
+    constexpr int kMaxStride = 64;
     // Per-light radiance (3 floats per light) of each lit sample of a batch,
     // for the deep samples; left uninitialised (64 × 3 × kMaxLights floats:
     // 48 KiB; only the entries of lit samples are written, then read).
@@ -158,7 +172,7 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
     // The density of the last sample of the previous batch (a neighbour of
     // this batch's first) and its index.
     float prev_rho = 0.f;
-    long long prev_n = -2;
+    long long prev_n = -2;  // the step after the previous batch's last
     int lit[kBatch];
     float lw[kBatch], lf[kBatch], ltau[kBatch];
     float lx[kBatch], ly[kBatch], lz[kBatch], fx[kBatch], fy[kBatch], fz[kBatch];
@@ -170,7 +184,15 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
     float lwo[kMaxOctaves][kBatch];
     const int no = P.octaves > 1 ? P.octaves : 1;
     float tau_cam = 0.f;
-    const float tau_stop = no > 1 ? -log_fast(P.cutoff > 1e-30f ? P.cutoff : 1e-30f) / P.octave_a[no - 1] : 0.f;
+    const float tau_cut = -log_fast(P.cutoff > 1e-30f ? P.cutoff : 1e-30f);
+    const float tau_stop = no > 1 ? tau_cut / P.octave_a[no - 1] : 0.f;
+    // Strides (MarchParams::octave_strides): base steps per sample, set at
+    // batch ends from the lowest octave still in sight (`live`); the step
+    // lengths of a strided batch, for shade().
+    const bool strides = no > 1 && P.octave_strides;
+    const int blim = strides ? kOctaveBatch : kBatch;
+    int stride = 1, live = 0;
+    float bh[kBatch];
     int nb = 0;
     bool done = false;
     // Local copies: the batch loops store to arrays the compiler cannot
@@ -344,13 +366,24 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
     };
     auto flush = [&]() {
         vol.bricks.along(oi, di, bt, brho, nb);
+        // The batch's step (one stride: base steps, ds when 1) and its
+        // optical depth per unit density; splitting follows the optical
+        // depth the lowest live octave sees (a^live ≤ 1; octave 0: all).
+        const float fs = float(stride), h = stride == 1 ? ds : fs * ds;
+        const float Kh = stride == 1 ? Kds : P.K * h;
+        const float Kse = live == 0 ? Kh : P.octave_a[live] * Kh;
+        const float* hs = nullptr;
+        if (stride != 1) {
+            for (int k = 0; k < nb; ++k) bh[k] = h;
+            hs = bh;
+        }
         for (int k = 0; k < nb; ++k) {
             brho[k] *= dscale;
-            bdT[k] = exp_fast(-Kds * brho[k]);
+            bdT[k] = exp_fast(-Kh * brho[k]);
         }
         out.samples += std::uint64_t(nb);
         if (!may_split) {
-            shade(bt, brho, bdT, bn, nullptr, nb);
+            shade(bt, brho, bdT, bn, hs, nb);
             nb = 0;
             return;
         }
@@ -367,19 +400,19 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
         // as the lookup says.
         const long long n_last = bn[nb - 1];
         float next_rho = 0.f;
-        if (nb == kBatch) {
-            const float tn = t0 + (float(n_last + 1) + xi) * ds;
+        if (nb == blim) {
+            const float tn = t0 + (float(n_last + stride) + xi * fs) * ds;
             next_rho = vol.bricks(oi + di * tn) * dscale;
         }
         // Whether any step may be optically thick: a sample's own density
         // or its neighbours' across the batch's ends (substep.h).
-        const float prev = bn[0] - 1 == prev_n ? prev_rho : 0.f;
+        const float prev = bn[0] == prev_n ? prev_rho : 0.f;
         float rmax = max_of(next_rho, prev);
         for (int k = 0; k < nb; ++k) rmax = max_of(rmax, brho[k]);
         prev_rho = brho[nb - 1];
-        prev_n = n_last;
-        if (!(Kds * rmax > max_tau)) {
-            shade(bt, brho, bdT, bn, nullptr, nb);
+        prev_n = n_last + stride;  // the step that would follow it
+        if (!(Kse * rmax > max_tau)) {
+            shade(bt, brho, bdT, bn, hs, nb);
             nb = 0;
             return;
         }
@@ -387,14 +420,14 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
         // K·ρ̂·Δs above max_tau, ρ̂ the largest of its density and its
         // neighbours', becomes n equal sub-steps sampled at their centres.
         for (int k = 0; k < nb && !done; ++k) {
-            const float left = k > 0 ? (bn[k - 1] == bn[k] - 1 ? brho[k - 1] : 0.f) : prev;
-            const float right = k + 1 < nb ? (bn[k + 1] == bn[k] + 1 ? brho[k + 1] : 0.f) : next_rho;
-            const int parts = substeps(Kds * max_of(brho[k], max_of(left, right)), max_tau);
-            const float h = ds / float(parts);
+            const float left = k > 0 ? (bn[k - 1] == bn[k] - stride ? brho[k - 1] : 0.f) : prev;
+            const float right = k + 1 < nb ? (bn[k + 1] == bn[k] + stride ? brho[k + 1] : 0.f) : next_rho;
+            const int parts = substeps(Kse * max_of(brho[k], max_of(left, right)), max_tau);
+            const float hp = h / float(parts);
             for (int i = 0; i < parts && !done; ++i) {
-                st[ns] = parts == 1 ? bt[k] : bt[k] + (float(i) + 0.5f) * h - 0.5f * ds;
+                st[ns] = parts == 1 ? bt[k] : bt[k] + (float(i) + 0.5f) * hp - 0.5f * h;
                 if (!(st[ns] >= t0 && st[ns] < t1)) continue;  // outside the ray's range: 0
-                sh[ns] = h;
+                sh[ns] = hp;
                 sn[ns] = bn[k];
                 if (++ns == kBatch) shade_substeps();
             }
@@ -429,18 +462,29 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
             // steps cover the cell's edges, and the ends of [t0, t1), too (a
             // step's sample in an empty cell reads 0, and one outside
             // [t0, t1) counts as 0: unsplit, neither adds anything).
-            const float first = ceil_f((t - t0) / ds - xi - reach);
+            // A sample of stride s stands for [ts − ½ s Δs, ts + ½ s Δs),
+            // ts = t0 + (n + s ξ) Δs: consecutive ones tile the ray (where
+            // the stride changes from s1 to s2 they part or overlap by
+            // (s1 − s2)(½ − ξ) steps: nothing on average over ξ).
+            float fs = float(stride);
+            const float first = ceil_f((t - t0) / ds - xi * fs - reach * fs);
             if (float(n) < first) n = (long long)first;
-            const float tend = tnext + reach * ds;
             for (;;) {
-                const float ts = t0 + (float(n) + xi) * ds;
-                if (ts >= tend) break;
+                const float ts = t0 + (float(n) + xi * fs) * ds;
+                if (ts >= tnext + reach * fs * ds) break;
                 bt[nb] = ts;
                 bn[nb] = n;
-                ++n;
-                if (++nb == kBatch) {
+                n += stride;
+                if (++nb == blim) {
                     flush();
                     if (done) break;
+                    if (strides) {
+                        // The lowest octave the camera still sees sets the stride.
+                        while (live + 1 < no && P.octave_a[live] * tau_cam > tau_cut) ++live;
+                        const float inv = 1.f / P.octave_a[live];
+                        stride = inv >= float(kMaxStride) ? kMaxStride : (inv > 1.f ? int(inv) : 1);
+                        fs = float(stride);
+                    }
                 }
             }
         }
