@@ -66,8 +66,8 @@ struct MarchParams {
     /// sample (a^j × the stride), as octave 0 does at the front; steps are
     /// split by the optical depth octave j sees. The march still goes on
     /// to where the last octave is out of sight. Off: every step, to the
-    /// end. Measured in BENCHMARKS.md (issue 15): ~half the lookups,
-    /// within 0.15 % (L1) of a ¼-step march.
+    /// end. Measured in BENCHMARKS.md (issue 15): ~0.6× the lookups,
+    /// within 0.2 % (L1) of a ¼-step march.
     bool octave_strides = true;
 };
 
@@ -98,8 +98,9 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
 {
     constexpr int kBatch = 64;
     // Octaves with strides flush every kOctaveBatch samples, so that the
-    // stride follows the camera's optical depth closely.
-    constexpr int kOctaveBatch = 8;
+    // stride follows the camera's optical depth (8, 16, 32, 64 measured:
+    // 32 the fastest).
+    constexpr int kOctaveBatch = 32;
     constexpr int kMaxStride = 64;
     // Per-light radiance (3 floats per light) of each lit sample of a batch,
     // for the deep samples; left uninitialised (64 × 3 × kMaxLights floats:
@@ -297,18 +298,30 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
                     ok[i] = -L.octave_k[i];
                     op[i] = L.type == light::LightType::Distant ? eval_phase(L.octave_phase[i], L.dir, wo) : 1.f;
                 }
-                for (int j = 0; j < m; ++j) {
-                    float f = 1.f;
-                    Vec3 wi = L.dir;
-                    if (per_sample) f = light_factor(L, Vec3{lx[j], ly[j], lz[j]}, Vec3{fx[j], fy[j], fz[j]}, wi);
-                    float sum = 0.f;
+                if (!per_sample) {
+                    // A distant light (or an isotropic one) without cone,
+                    // decay or gobo: octave by octave over the batch, which
+                    // the compiler vectorises (the same sums, in the same
+                    // order, as the general loop below).
+                    for (int j = 0; j < m; ++j) lc[j] = 0.f;
                     for (int i = 0; i < lo_; ++i) {
-                        const float p = local_phase ? eval_phase(L.octave_phase[i], wi, wo) : op[i];
-                        sum += lwo[i][j] * exp_fast(ok[i] * ltau[j]) * p;
+                        const float k_ = ok[i], p_ = op[i];
+                        const float* w_ = lwo[i];
+                        for (int j = 0; j < m; ++j) lc[j] += w_[j] * exp_fast(k_ * ltau[j]) * p_;
                     }
-                    lc[j] = f * sum;
-                    lf[j] = 0.f;  // (deep output is refused with octaves)
-                }
+                    for (int j = 0; j < m; ++j) lf[j] = 0.f;  // (deep output is refused with octaves)
+                } else
+                    for (int j = 0; j < m; ++j) {
+                        Vec3 wi = L.dir;
+                        const float f = light_factor(L, Vec3{lx[j], ly[j], lz[j]}, Vec3{fx[j], fy[j], fz[j]}, wi);
+                        float sum = 0.f;
+                        for (int i = 0; i < lo_; ++i) {
+                            const float p = local_phase ? eval_phase(L.octave_phase[i], wi, wo) : op[i];
+                            sum += lwo[i][j] * exp_fast(ok[i] * ltau[j]) * p;
+                        }
+                        lc[j] = f * sum;
+                        lf[j] = 0.f;  // (deep output is refused with octaves)
+                    }
             }
             const Vec3 rad = L.radiance * ray_phase[l];
             Vec3 acc = out.light[l];
