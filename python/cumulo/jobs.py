@@ -14,6 +14,7 @@ import glob
 import os
 import re
 import socket
+import tempfile
 import time
 from typing import Dict, List, Mapping, Optional, Tuple
 
@@ -43,21 +44,36 @@ def _read_size(path: str, kind: str) -> Tuple[int, int]:
     return int(img.width), int(img.height)
 
 
+def folder_clock(folder: str) -> float:
+    """The time now by the clock of the file system holding ``folder``: the
+    modification time of a file made there (then removed). On a farm the
+    file server stamps what the workers write, and its clock need not be
+    the submitting machine's; --force compares against this, not
+    time.time()."""
+    fd, path = tempfile.mkstemp(prefix=".cumulo_clock_", dir=folder or ".")
+    try:
+        return os.fstat(fd).st_mtime
+    finally:
+        os.close(fd)
+        os.unlink(path)
+
+
 def outputs_complete(outputs: Mapping[str, str], width: int, height: int,
-                     newer_than: Optional[float] = None) -> Tuple[bool, str]:
+                     newer_than: Optional[Mapping[str, float]] = None) -> Tuple[bool, str]:
     """(True, '') when every output exists, reads back whole and is
-    ``width`` × ``height`` (and, with ``newer_than``, was written after that
-    time); else (False, why)."""
+    ``width`` × ``height`` (and, with ``newer_than``, a time per output
+    path by its folder's clock (folder_clock), was written after it); else
+    (False, why)."""
     for kind, path in outputs.items():
         try:
             st = os.stat(path)
         except OSError:
             return False, f"{path}: missing"
-        # Not after the run's start: redone. The file system's clock may lag
-        # the process's by a tick, so a file of this run written in its
-        # first milliseconds may be redone on a retry; never is an older one
-        # kept.
-        if newer_than is not None and st.st_mtime <= newer_than:
+        # Not after the run's start: redone. Both times are the file
+        # system's, whose clock ticks coarsely (a few ms), so a file of this
+        # run written in its first tick may be redone on a retry; never is
+        # an older one kept.
+        if newer_than is not None and st.st_mtime <= newer_than[path]:
             return False, f"{path}: older than this run (--force)"
         try:
             w, h = _read_size(path, kind)
@@ -111,7 +127,7 @@ class FrameJob:
     outputs: Dict[str, str]
     width: int
     height: int
-    newer_than: Optional[float] = None   # --force: outputs older than this are redone
+    newer_than: Optional[Dict[str, float]] = None  # --force: per output, older than this (its folder's clock) is redone
     journal: Optional[str] = None        # a line is appended here when the frame is written
     threads: int = 0                     # 0: leave the thread limit alone
 

@@ -37,7 +37,7 @@ from . import render as rn
 from ._core import Error, Grid, InputError, IoError, ParseError
 from .executors import run_local
 from .frames import MAX_FRAME, FrameSpec, check_pattern, format_frames, frame_file, has_frame_token, parse_frames
-from .jobs import FrameJob, FrameResult, clean_temporaries, cpu_count, outputs_complete, run_job
+from .jobs import FrameJob, FrameResult, clean_temporaries, cpu_count, folder_clock, outputs_complete, run_job
 
 __all__ = ["parse_frames", "format_frames", "has_frame_token", "frame_file", "Shot", "ShotReport",
            "FrameResult", "render_shot", "load_shot_script", "load_shot", "outputs_complete",
@@ -383,18 +383,13 @@ def render_shot(shot: Shot, frames: FrameSpec = None, workers: int = 1, schedule
         if progress is not None:
             progress(len(report.results), total, r)
 
-    # --force: an output is this run's only if written after this instant.
-    # No slack before it: a frame the previous run wrote 0.5 ms earlier was
-    # taken for this run's and skipped (test_evolution, a 3-frame shot).
-    newer_than = time.time() if force else None
     journal = os.path.abspath(os.fspath(journal)) if journal else None
     pending: List[FrameJob] = []
     skipped: List[FrameResult] = []
     for f in frame_list:
         scene = shot.scene_for(f)
         outs = shot.outputs_for(f)
-        job = FrameJob(f, scene, outs, int(scene.camera.width), int(scene.camera.height),
-                       newer_than=newer_than, journal=journal)
+        job = FrameJob(f, scene, outs, int(scene.camera.width), int(scene.camera.height), journal=journal)
         if not force:
             done, _ = outputs_complete(outs, job.width, job.height)
             if done:
@@ -421,6 +416,16 @@ def render_shot(shot: Shot, frames: FrameSpec = None, workers: int = 1, schedule
     for job in pending:
         for p in job.outputs.values():
             clean_temporaries(p)
+    if force and pending:
+        # --force: an output is this run's only if written after this
+        # instant, by the clock of the file system it is on (a farm's file
+        # server stamps what the workers write; the submitting machine's
+        # clock may be minutes off). No slack before it: a frame the
+        # previous run wrote 0.5 ms earlier was taken for this run's and
+        # skipped (test_evolution, a 3-frame shot).
+        clocks = {d: folder_clock(d) for d in sorted(folders)}
+        for job in pending:
+            job.newer_than = {p: clocks[os.path.dirname(p)] for p in job.outputs.values()}
     for r in skipped:
         emit(r)
     prime = bool(prime_cache and any(j.scene.settings.dsm_cache for j in pending))

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 import cumulo
-from cumulo import _core, _imageio, io
+from cumulo import _core, _imageio, io, jobs
 from cumulo import render as rn
 from cumulo import shot as sh
 
@@ -261,6 +261,26 @@ def test_shot_renders_resumes_and_redoes_missing_and_cut_frames(blob_vdb, tmp_pa
     # --force renders complete frames again
     forced = sh.render_shot(shot, frames="1-2", force=True)
     assert forced.rendered == [1, 2]
+
+
+def test_force_goes_by_the_file_systems_clock_not_the_submitters(blob_vdb, tmp_path, monkeypatch):
+    """On a farm the file server stamps the outputs and the submitting
+    machine's clock may be off: --force redoes every frame even when this
+    process's clock runs an hour behind (or ahead of) the files'."""
+    shot = sh.Shot(make_scene(blob_vdb, width=32), frames="1-2", exr=tmp_path / "f.####.exr")
+    assert sh.render_shot(shot).rendered == [1, 2]
+    real = time.time
+    for skew in (-3600.0, 3600.0):
+        monkeypatch.setattr(time, "time", lambda: real() + skew)
+        before = {f: (tmp_path / f"f.000{f}.exr").stat().st_mtime_ns for f in (1, 2)}
+        forced = sh.render_shot(shot, force=True)
+        assert forced.rendered == [1, 2], (skew, forced.summary())
+        assert all((tmp_path / f"f.000{f}.exr").stat().st_mtime_ns > before[f] for f in (1, 2))
+        # A retried task of the same run finds its frame written and keeps it.
+        job = jobs.FrameJob(1, shot.scene_for(1), shot.outputs_for(1), 32, shot.scene.camera.height,
+                            newer_than={p: jobs.folder_clock(str(tmp_path)) - 60.0 for p in shot.outputs_for(1).values()})
+        assert jobs.run_job(job).status == "skipped"
+    monkeypatch.setattr(time, "time", real)
 
 
 def test_dsm_cache_is_shared_so_maps_are_built_once_per_shot(blob_vdb, tmp_path):
