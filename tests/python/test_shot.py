@@ -277,8 +277,10 @@ def test_force_goes_by_the_file_systems_clock_not_the_submitters(blob_vdb, tmp_p
         assert forced.rendered == [1, 2], (skew, forced.summary())
         assert all((tmp_path / f"f.000{f}.exr").stat().st_mtime_ns > before[f] for f in (1, 2))
         # A retried task of the same run finds its frame written and keeps it.
-        job = jobs.FrameJob(1, shot.scene_for(1), shot.outputs_for(1), 32, shot.scene.camera.height,
-                            newer_than={p: jobs.folder_clock(str(tmp_path)) - 60.0 for p in shot.outputs_for(1).values()})
+        outs = shot.outputs_for(1)
+        began = jobs.folder_clock(str(tmp_path)) - 60.0
+        job = jobs.FrameJob(1, shot.scene_for(1), outs, 32, shot.scene.camera.height,
+                            newer_than={p: began for p in outs.values()})
         assert jobs.run_job(job).status == "skipped"
     monkeypatch.setattr(time, "time", real)
 
