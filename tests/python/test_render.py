@@ -855,6 +855,18 @@ def test_octave_strides_agree_with_a_fine_march_for_fewer_lookups(blob, K, step,
     np.testing.assert_array_equal(one, run(step=step).array)
 
 
+def test_xml_turns_octave_strides_off_and_refuses_a_bad_value(tmp_path):
+    xml = tmp_path / "o.xml"
+    body = '<render>\n  <volume file="cloud.vdb"/>\n  <settings multiple_scattering="octaves" {}/>\n' \
+           '  <light name="sun"/>\n</render>\n'
+    xml.write_text(body.format('octave_strides="false"'))
+    assert rn.load_scene(xml).settings.octave_strides is False
+    assert rn.RenderSettings().octave_strides is True
+    xml.write_text(body.format('octave_strides="sometimes"'))
+    with pytest.raises(cumulo.ParseError, match="octave_strides: .sometimes. is not a boolean"):
+        rn.load_scene(xml)
+
+
 def test_a_light_can_stay_single_scattered_in_an_octave_render(blob):
     sun = light("sun", direction=(-0.5, -1.0, -0.3))
     inner = light("inner", type="point", position=(0.2, 0.1, 0.0), shadow="box", box_voxel_size=0.2, dsm_k=4.0)
