@@ -85,22 +85,39 @@ execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libclang_rt.asan-
 get_filename_component(ASAN_RUNTIME_DIR ${ASAN_RUNTIME} DIRECTORY)
 target_link_options(fuzz_vdb PRIVATE -shared-libasan -Wl,-rpath,${ASAN_RUNTIME_DIR})
 
-# The parsers' own unit tests (tests/cpp: images, meshes, VDB files) built
-# from the same ASan + UBSan objects as the fuzz targets, with the model
-# sources they need: `make fuzz` runs them before it fuzzes, so that CI runs
+# Unit tests (tests/cpp) built from the same ASan + UBSan objects as the
+# fuzz targets, with the sources they need: the parsers' own (images,
+# meshes, VDB files), the deep compositing verbs, the camera and its EXR
+# attributes, the noise, the phase tables and the kernels' brick and
+# frustum lookups. `make fuzz` runs them before it fuzzes, so that CI runs
 # them under the sanitizers on every change (the whole suite under the
-# sanitizers is `make test-asan`, too long for CI).
+# sanitizers is `make test-asan`, too long for CI; the renderer's and the
+# modelling's tests are what this leaves to it).
 find_package(GTest REQUIRED)
-add_executable(cumulo_parser_tests
+add_executable(cumulo_asan_tests
   ${ROOT}/tests/cpp/test_image.cpp
   ${ROOT}/tests/cpp/test_mesh_io.cpp
   ${ROOT}/tests/cpp/test_vdb_file.cpp
+  ${ROOT}/tests/cpp/test_compositing.cpp
+  ${ROOT}/tests/cpp/test_camera_exr.cpp
+  ${ROOT}/tests/cpp/test_camera.cpp
+  ${ROOT}/tests/cpp/test_noise.cpp
+  ${ROOT}/tests/cpp/test_phase.cpp
+  ${ROOT}/tests/cpp/test_render_kernels.cpp
   ${ROOT}/src/cumulo/grid_hash.cpp
   ${ROOT}/src/cumulo/model/mesh.cpp
   ${ROOT}/src/cumulo/model/level_set.cpp
   ${ROOT}/src/cumulo/model/primitives.cpp
+  ${ROOT}/src/cumulo/noise/perlin.cpp
+  ${ROOT}/src/cumulo/render/phase_function.cpp
+  ${ROOT}/src/cumulo/render/camera.cpp
+  ${ROOT}/src/cumulo/render/camera_exr.cpp
+  ${ROOT}/src/cumulo/render/bricks.cpp
+  ${ROOT}/src/cumulo/light/frustum.cpp
+  ${ROOT}/src/cumulo/light/dsm.cpp
+  ${ROOT}/src/cumulo/render/volume.cpp
 )
-target_compile_options(cumulo_parser_tests PRIVATE -fsanitize=fuzzer-no-link ${SANITIZERS})
-target_link_options(cumulo_parser_tests PRIVATE -fsanitize=fuzzer-no-link ${SANITIZERS})
-target_link_libraries(cumulo_parser_tests PRIVATE cumulo_fuzz GTest::gtest GTest::gtest_main)
-target_compile_definitions(cumulo_parser_tests PRIVATE CUMULO_SHARED_DATA="${ROOT}/../shared/data" ${OCIO_CONFIG})
+target_compile_options(cumulo_asan_tests PRIVATE -fsanitize=fuzzer-no-link ${SANITIZERS})
+target_link_options(cumulo_asan_tests PRIVATE -fsanitize=fuzzer-no-link ${SANITIZERS})
+target_link_libraries(cumulo_asan_tests PRIVATE cumulo_fuzz GTest::gtest GTest::gtest_main)
+target_compile_definitions(cumulo_asan_tests PRIVATE CUMULO_SHARED_DATA="${ROOT}/../shared/data" ${OCIO_CONFIG})

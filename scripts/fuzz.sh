@@ -33,18 +33,19 @@ LIMITS=(-timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=2048)
 FLAGS=("${LIMITS[@]}" -max_total_time="$SECONDS_EACH" -print_final_stats=1 -seed="${FUZZ_SEED:-0}")
 mkdir -p "$B/crashes" "$B/work"
 
-# First the parsers' unit tests, built from the same ASan + UBSan objects
-# (fuzz/CMakeLists.txt: test_image, test_mesh_io, test_vdb_file), with the
-# leak check.
-tests_log="$B/work/parser_tests.log"
-if ! "$B/cumulo_parser_tests" >"$tests_log" 2>&1; then
+# First unit tests built from the same ASan + UBSan objects, with the leak
+# check (fuzz/CMakeLists.txt, cumulo_asan_tests: the parsers' — test_image,
+# test_mesh_io, test_vdb_file — and test_compositing, test_camera_exr,
+# test_camera, test_noise, test_phase, test_render_kernels).
+tests_log="$B/work/asan_tests.log"
+if ! "$B/cumulo_asan_tests" >"$tests_log" 2>&1; then
   tail -30 "$tests_log"
-  echo "make fuzz: the parsers' unit tests failed under ASan + UBSan (see $tests_log)"
+  echo "make fuzz: unit tests failed under ASan + UBSan (see $tests_log)"
   exit 1
 fi
 passed=$(grep -o 'PASSED  \] [0-9]*' "$tests_log" | grep -o '[0-9]*$' || true)
 skipped=$(grep -o 'SKIPPED \] [0-9]* test' "$tests_log" | grep -o '[0-9]*' | head -1 || true)
-echo "parsers' unit tests under ASan + UBSan: ${passed:-0} passed, ${skipped:-0} skipped"
+echo "unit tests under ASan + UBSan: ${passed:-0} passed, ${skipped:-0} skipped"
 failed=()
 printf '%-18s %10s %8s %8s %8s  %s\n' target execs exec/s cov corpus result
 for t in $TARGETS; do

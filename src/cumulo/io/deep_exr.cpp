@@ -58,6 +58,13 @@ void write_deep_exr(const std::string& path, const DeepImage& img, const DeepExr
         for (int c = 0; c < nc; ++c) {
             const bool h = opt.half && !is_depth(img.channels[c]);
             for (size_t p = 0; p < npix; ++p) {
+                // A pixel without samples has no pointer (OpenEXR reads
+                // none; and an image without any has no data to point into:
+                // an offset from its null data() is undefined).
+                if (img.count[p] == 0) {
+                    ptrs[c][p] = nullptr;
+                    continue;
+                }
                 const size_t first = (size_t(img.offset[p]) * nc + c);
                 ptrs[c][p] = h ? reinterpret_cast<char*>(halves.data() + first)
                                : reinterpret_cast<char*>(const_cast<float*>(img.data.data()) + first);
