@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # `make fuzz [FUZZ_SECONDS=N] [FUZZ_SEED=S] [FUZZ_TARGETS="fuzz_obj fuzz_chan"]`: builds the
 # libFuzzer targets (fuzz/CMakeLists.txt, clang-19 with ASan + UBSan), runs
-# the parsers' unit tests built with them, then every target, C++ and
+# the unit tests built with them (cumulo_asan_tests), then every target, C++ and
 # Python (atheris), N seconds each (default 10), from its seed corpus
 # (fuzz/corpus/<target>) after replaying its regression inputs
 # (fuzz/regressions/<target>). Prints executions, coverage and corpus

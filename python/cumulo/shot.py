@@ -403,7 +403,8 @@ def render_shot(shot: Shot, frames: FrameSpec = None, workers: int = 1, schedule
         if remote and isinstance(job.scene.volume, Grid):
             raise InputError(f"frame {job.frame}: the volume is an in-memory Grid, which cannot be sent to "
                              "worker processes; write it with cumulo.io.write_vdb and give the path")
-    folders = {os.path.dirname(p) for job in pending for p in job.outputs.values()}
+    out_folders = {os.path.dirname(p) for job in pending for p in job.outputs.values()}
+    folders = set(out_folders)
     if pending and shot.dsm_cache:
         folders.add(shot.dsm_cache)
     for d in sorted(folders):
@@ -423,7 +424,7 @@ def render_shot(shot: Shot, frames: FrameSpec = None, workers: int = 1, schedule
         # clock may be minutes off). No slack before it: a frame the
         # previous run wrote 0.5 ms earlier was taken for this run's and
         # skipped (test_evolution, a 3-frame shot).
-        clocks = {d: folder_clock(d) for d in sorted(folders)}
+        clocks = {d: folder_clock(d) for d in sorted(out_folders)}
         for job in pending:
             job.newer_than = {p: clocks[os.path.dirname(p)] for p in job.outputs.values()}
     for r in skipped:
