@@ -237,6 +237,39 @@ def render_cumulo(rho: np.ndarray, vs: float, res: Tuple[int, int], K: float, st
 # Mitsuba
 # --------------------------------------------------------------------------
 
+def mie_phase(droplet_um: float, mu: np.ndarray) -> np.ndarray:
+    """Jendersie & d'Eon's Mie fit (cumulo's ``mie``) at cos θ ``mu``, per
+    steradian: (1 − w_D) HG(g_HG) + w_D Draine(g_D, α)."""
+    from cumulo import _core
+    g_hg, g_d, alpha, w_d = _core.mie_fit(float(droplet_um))
+    hg = (1 - g_hg ** 2) / (1 + g_hg ** 2 - 2 * g_hg * mu) ** 1.5 / (4 * math.pi)
+    d = (1 - g_d ** 2) / (1 + g_d ** 2 - 2 * g_d * mu) ** 1.5 / (4 * math.pi)
+    draine = d * (1 + alpha * mu ** 2) / (1 + alpha * (1 + 2 * g_d ** 2) / 3)
+    return (1 - w_d) * hg + w_d * draine
+
+
+def mie_delta_m(phase: Dict, n: int = 20001):
+    """The Mie phase truncated by the delta-M method (Wiscombe 1977, J. Atmos.
+    Sci. 34: the forward peak within ``phase["delta_m"]`` degrees counted as
+    unscattered light): (cos θ grid, the truncated phase on it (zero inside
+    the cap; Mitsuba's ``tabphase`` renormalises it), f = the phase's mass
+    inside the cap). The medium that goes with it has σ_t' = σ_t (1 − f ω)
+    and albedo ω' = ω (1 − f) / (1 − f ω): outside the cap it scatters
+    exactly as the untruncated one (σ_s' p' = σ_s p), and light deflected
+    by less than the cap's angle counts as transmitted. A droplet's peak
+    (g_HG ≈ 0.995) otherwise makes a path tracer's estimate hinge on rare
+    paths that run within a fraction of a degree of the sun."""
+    mu_c = math.cos(math.radians(float(phase["delta_m"])))
+    um = float(phase.get("droplet_um", 20.0))
+    # The cap's mass on a grid fine enough for the peak (its width ~0.3°).
+    t = np.linspace(0.0, math.radians(float(phase["delta_m"])), 200001)
+    pc = mie_phase(um, np.cos(t)) * np.sin(t) * 2 * math.pi
+    f = float(np.sum(0.5 * (pc[1:] + pc[:-1]) * np.diff(t)))
+    mu = np.linspace(-1.0, 1.0, n)
+    p = np.where(mu < mu_c, mie_phase(um, mu), 0.0)
+    return mu, p, f
+
+
 def mitsuba_phase(phase: Dict) -> Dict:
     """Mitsuba's phase plugin for cumulo's phase settings (the names of
     cumulo.render.RenderSettings): ``hg``; ``dual`` as a ``blendphase`` of two
@@ -253,6 +286,9 @@ def mitsuba_phase(phase: Dict) -> Dict:
     if kind == "dual":
         return {"type": "blendphase", "weight": float(phase.get("phase_w", 0.3)),
                 "phase1": {"type": "hg", "g": g}, "phase2": {"type": "hg", "g": float(phase.get("phase_g2", -0.4))}}
+    if kind == "mie" and phase.get("delta_m"):
+        mu, p = mie_delta_m(phase)[:2]
+        return {"type": "tabphase", "values": ", ".join(f"{v:.8g}" for v in p)}
     if kind == "mie":
         g_hg, g_d, alpha, w_d = _core.mie_fit(float(phase.get("droplet_um", 20.0)))
         mu = np.linspace(-1.0, 1.0, 4001)
@@ -290,6 +326,9 @@ def mitsuba_scene(mi, rho: np.ndarray, vs: float, res: Tuple[int, int], K: float
     data = np.ascontiguousarray(rho.transpose(2, 1, 0)[..., None], dtype=np.float32)   # [z, y, x, 1]
     pos, aim, hfov = scene_camera(camera, rho, vs)
     ldir = light_dir() if light is None else np.asarray(light, dtype=np.float64) / np.linalg.norm(light)
+    if phase is not None and phase.get("delta_m"):
+        f = mie_delta_m(phase)[2]
+        K, albedo = K * (1.0 - f * albedo), albedo * (1.0 - f) / (1.0 - f * albedo)
     medium = {
         "type": "heterogeneous",
         "albedo": float(albedo),

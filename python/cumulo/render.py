@@ -153,6 +153,11 @@ class RenderSettings:
     ms_photons: int = 1 << 20         # full: photons per light
     ms_voxel: int = 4                 # full: the source grid's cell, density voxels
     ms_max_bounces: int = 4096        # full: the most scatterings a photon's walk takes
+    # Full: light a phase scatters by less than this many degrees counts as
+    # unscattered (delta-M, Wiscombe 1977): a droplet's forward peak flies
+    # on with the sun's light instead of sitting in the source's ~30° bins.
+    # 0: off; isotropic phases are never truncated.
+    ms_delta_m: float = 3.0
     # Ground bounce (full multiple scattering): a diffuse plane at y =
     # ground_height below the cloud's base, lit by the distant lights (sun,
     # sky) with the cloud's shadow on it, its light traced with the photons.
@@ -700,6 +705,7 @@ SETTINGS_ATTRS = {"step": _F(0, min_exclusive=True), "step_world": _F(0), "K": _
                   "multiple_scattering": xmlset.choice_attr("none", "octaves", "full"),
                   "octaves": xmlset.int_attr(1, 8), "ms_photons": xmlset.int_attr(1000, 10**10),
                   "ms_voxel": xmlset.int_attr(1, 32), "ms_max_bounces": xmlset.int_attr(1, 1 << 24),
+                  "ms_delta_m": _F(0, 30),
                   "ground": xmlset.bool_attr(), "ground_height": _F(), "ground_albedo": _V(),
                   "ground_radius": _F(0),
                   "octave_extinction": _F(0, 1, min_exclusive=True), "octave_scattering": _F(0, 1, min_exclusive=True),

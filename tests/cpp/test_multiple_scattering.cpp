@@ -302,6 +302,62 @@ TEST(PhaseSampler, MeanCosineIsTheLobes)
     }
 }
 
+TEST(PhaseSampler, ForwardCapIsThePhasesMassThereAndIsNeverSampled)
+{
+    // HG's mass within θc of forward, from its CDF over cos θ:
+    // P(μ > μc) = 1 − (1 − g²)/(2g)·(1/√(1 + g² − 2gμc) − 1/(1 + g)).
+    PhaseDesc hg;
+    hg.kind = PhaseKind::HG;
+    hg.g = 0.9;
+    for (const double cap : {1.0, 3.0, 10.0}) {
+        const double g = hg.g, mc = std::cos(cap * M_PI / 180.0);
+        const double want = 1.0 - (1 - g * g) / (2 * g) * (1 / std::sqrt(1 + g * g - 2 * g * mc) - 1 / (1 + g));
+        EXPECT_NEAR(forward_cap_fraction(hg, cap), want, 2e-3) << cap;
+    }
+    PhaseDesc iso;
+    iso.kind = PhaseKind::Isotropic;
+    EXPECT_EQ(forward_cap_fraction(iso, 3.0), 0.0);  // never truncated
+    EXPECT_EQ(forward_cap_fraction(hg, 0.0), 0.0);
+    // Mie's spike: about half its mass within 3° (Jendersie & d'Eon's fit at
+    // 20 µm: w_D 0.50, 90 % of the HG(0.995) lobe inside the cap).
+    PhaseDesc mie;
+    mie.kind = PhaseKind::Mie;
+    const double fm = forward_cap_fraction(mie, 3.0);
+    EXPECT_GT(fm, 0.43);
+    EXPECT_LT(fm, 0.48);
+    // The truncated sampler never lands inside the cap, and its mean cosine
+    // is the phase's outside it: (g − f·E[μ | cap]) / (1 − f).
+    for (const PhaseDesc& p : {hg, mie}) {
+        const double cap = 3.0, mc = std::cos(cap * M_PI / 180.0);
+        const double f = forward_cap_fraction(p, cap);
+        double m_all = 0.0, m_cap = 0.0, w_cap = 0.0;
+        const int n = 400000;
+        for (int i = 0; i < n; ++i) {  // ∫ μ p dω by the midpoint rule over θ
+            const double th = (i + 0.5) * M_PI / n, mu = std::cos(th);
+            const double w = phase_value(p, mu) / (4 * M_PI) * 2 * M_PI * std::sin(th) * (M_PI / n);
+            m_all += mu * w;
+            if (mu > mc) {
+                m_cap += mu * w;
+                w_cap += w;
+            }
+        }
+        EXPECT_NEAR(w_cap, f, 3e-3);
+        const double want = (m_all - m_cap) / (1.0 - w_cap);
+        const std::vector<float> cdf = phase_cdf(p, cap);
+        PhaseSampler S{cdf.data()};
+        Pcg32 rng(11, 5);
+        double mean = 0.0, top = -1.0;
+        const int ns = 200000;
+        for (int i = 0; i < ns; ++i) {
+            const double mu = S.sample_cos(rng.uniform());
+            mean += mu;
+            top = std::max(top, mu);
+        }
+        EXPECT_LE(top, mc + 1e-5) << to_string(p.kind);
+        EXPECT_NEAR(mean / ns, want, 0.01) << to_string(p.kind);
+    }
+}
+
 TEST(MultipleScattering, CameraPhaseKeepsLightFromEveryDirectionAndFollowsALobe)
 {
     // A source whose light comes equally from every direction (each bin's

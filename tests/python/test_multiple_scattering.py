@@ -9,6 +9,9 @@ invariants with a photon-traced source.
   damaged entry is rebuilt, with a log line.
 * Deep output flattens to the flat image; one and two threads give the same
   pixels.
+* Delta-M (``ms_delta_m``) moves a sharp phase's forward peak from the
+  source into the unscattered light without changing the total; an
+  isotropic phase is never truncated.
 * Bad settings fail before any work, naming the field.
 
 The physics (against the analytic once-scattered fluence of a cube, and a
@@ -156,6 +159,7 @@ def test_the_defaults_are_the_cloud_look_and_the_thesis_one_setting_away():
     (dict(multiple_scattering="full", ms_photons=10), "ms_photons must be a whole number in [1000, 1e10]"),
     (dict(multiple_scattering="full", ms_voxel=0), "ms_voxel must be 1..32"),
     (dict(multiple_scattering="full", ms_max_bounces=0), "ms_max_bounces must be 1..16777216"),
+    (dict(multiple_scattering="full", ms_delta_m=-1.0), "ms_delta_m must be in [0, 30] (degrees)"),
 ])
 def test_bad_settings_fail_before_any_work(blob, settings, want, tmp_path):
     scene = rn.Scene(volume=blob, camera=rn.Camera(**CAMERA), lights=[sun()],
@@ -172,3 +176,35 @@ def test_a_light_may_ask_for_full_in_a_single_scattered_render(blob):
     own = render(blob, [dataclasses.replace(sun(), multiple_scattering="full")], K=6.0,
                  ms_photons=60000, ms_voxel=2).array
     assert own[..., 0].mean() > 1.5 * single[..., 0].mean()
+
+
+@pytest.mark.parametrize("phase", [dict(phase="hg", phase_g=0.9), dict(phase="mie")])
+def test_delta_m_keeps_the_total_light_and_leaves_isotropic_alone(blob, phase):
+    """With the forward cap cut out of the photons' phase (f of its mass),
+    the light in it must fly on in the march's single scattering through
+    exp(−(1 − f) K τ): the cloud's light stays what it was (within 5 %, the
+    source's noise at 60000 photons and the bins' blur that delta-M takes
+    away). Forgetting either half moves the mean by 20–40 %."""
+    def mean(**kw):
+        a = render(blob, [sun()], K=8.0, **FULL, **kw).array.astype(np.float64)
+        lit = a[..., 3] > 0.05
+        return a[..., 0][lit].mean()
+
+    off = mean(**phase, ms_delta_m=0.0)
+    for cap in (3.0, 10.0):
+        assert mean(**phase, ms_delta_m=cap) == pytest.approx(off, rel=0.05)
+    iso0 = render(blob, [sun()], K=8.0, **FULL, ms_delta_m=0.0).array
+    iso3 = render(blob, [sun()], K=8.0, **FULL, ms_delta_m=3.0).array
+    np.testing.assert_array_equal(iso0, iso3)
+
+
+def test_xml_sets_ms_delta_m(tmp_path):
+    xml = tmp_path / "s.xml"
+    xml.write_text('<render><volume file="x.vdb"/><camera position="0 0 5" aim="0 0 0"/>'
+                   '<light name="sun" type="distant" direction="0 -1 0"/>'
+                   '<settings multiple_scattering="full" ms_delta_m="1.5"/></render>')
+    assert rn.load_scene(xml).settings.ms_delta_m == 1.5
+    assert rn.RenderSettings().ms_delta_m == 3.0
+    xml.write_text(xml.read_text().replace('ms_delta_m="1.5"', 'ms_delta_m="45"'))
+    with pytest.raises(cumulo.ParseError, match="ms_delta_m"):
+        rn.load_scene(xml)

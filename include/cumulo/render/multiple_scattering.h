@@ -129,6 +129,23 @@ std::uint64_t ms_key(const Volume& volume, const std::vector<RenderLight>& light
 /// trapezoids between the table's entries; empty for an isotropic phase.
 std::vector<float> phase_cdf(const PhaseDesc& phase);
 
+/// The phase's mass within @a cap_degrees of the forward direction (from
+/// phase_cdf's table: the spike of Mie, ~0.3° wide, spans a hundred of its
+/// entries); 0 for an isotropic phase or a cap of 0.
+double forward_cap_fraction(const PhaseDesc& phase, double cap_degrees);
+
+/// The CDF a photon samples the phase by with its forward cap of
+/// @a cap_degrees cut out (delta-M; RenderSettings::ms_delta_m): cos θ is
+/// then never within the cap. A cap of 0: phase_cdf.
+std::vector<float> phase_cdf(const PhaseDesc& phase, double cap_degrees);
+
+/// A full-multiple-scattering light's delta-M factor 1 − f ω̄ (f the
+/// forward-cap fraction of its phase at settings.ms_delta_m, ω̄ the mean of
+/// the material colour): its photons' extinction and the single
+/// scattering's light extinction are scaled by it. 1 when the light is not
+/// full, its phase isotropic or ms_delta_m 0.
+double ms_delta_m_scale(const light::LightDesc& light, const RenderSettings& settings);
+
 /// Rough bytes the build holds (tallies, majorants, the source).
 double estimate_ms_bytes(const Volume& volume, const RenderSettings& settings);
 

@@ -52,6 +52,17 @@ struct RenderSettings {
     double ms_photons = 1 << 20;
     int ms_voxel = 4;
     int ms_max_bounces = 4096;
+    /// Full: a light's paths count the light its phase scatters by less
+    /// than this many degrees as unscattered (the delta-M method, Wiscombe
+    /// 1977): the photons walk a medium of σ_t' = σ_t (1 − f ω), albedo
+    /// ω (1 − f)/(1 − f ω) and the phase with that forward cap cut out (f
+    /// its mass), and the single scattering sees the light through
+    /// exp(−(1 − f ω) K_dsm τ). Scattering outside the cap is unchanged;
+    /// what moves is a water droplet's forward peak (Mie: f ≈ 0.46 at 3°),
+    /// whose light otherwise stays within a degree of the sun's direction,
+    /// far sharper than the source's direction bins. 0: off; an isotropic
+    /// phase is never truncated (ms_delta_m_scale).
+    double ms_delta_m = 3.0;
     /// Ground bounce (full multiple scattering): a diffuse plane at world
     /// y = ground_height below the cloud, of albedo ground_albedo, a disc
     /// of ground_radius around the cloud (0: automatic), lit by the

@@ -381,9 +381,12 @@ std::vector<float> resolve_ms_view(const MsSource& ms, const PhaseDesc& phase, V
     return out;
 }
 
-std::vector<float> phase_cdf(const PhaseDesc& phase)
+namespace {
+
+/// The phase's cumulative mass over the table coordinate s (cos θ = 1 −
+/// 2 s⁴, so dω = 2π·8 s³ ds), trapezoids between entries, not normalised.
+std::vector<double> phase_cumulative(const PhaseDesc& phase)
 {
-    if (is_isotropic(phase)) return {};
     const std::vector<float> table = phase_table(phase, 0.0);
     const int N = kPhaseTableSize;
     std::vector<double> c(N, 0.0);
@@ -392,10 +395,51 @@ std::vector<float> phase_cdf(const PhaseDesc& phase)
         return double(table[i]) * s * s * s;
     };
     for (int i = 1; i < N; ++i) c[i] = c[i - 1] + 0.5 * (f(i - 1) + f(i)) / (N - 1);
+    return c;
+}
+
+/// The table coordinate of a cap of @a cap_degrees and the cumulative mass
+/// there (linear between entries, as the sampler reads the CDF).
+double cumulative_at_cap(const std::vector<double>& c, double cap_degrees, double* s_cap = nullptr)
+{
+    const int N = kPhaseTableSize;
+    const double s = std::sqrt(std::sin(0.5 * cap_degrees * M_PI / 180.0));  // s² = sin(θ/2)
+    const double x = std::min(s, 1.0) * (N - 1);
+    const int i = std::min(int(x), N - 2);
+    if (s_cap) *s_cap = s;
+    return c[i] + (x - i) * (c[i + 1] - c[i]);
+}
+
+} // namespace
+
+std::vector<float> phase_cdf(const PhaseDesc& phase) { return phase_cdf(phase, 0.0); }
+
+std::vector<float> phase_cdf(const PhaseDesc& phase, double cap_degrees)
+{
+    if (is_isotropic(phase)) return {};
+    const int N = kPhaseTableSize;
+    const std::vector<double> c = phase_cumulative(phase);
+    // A cap: the CDF is 0 up to it (the sampler's u never lands inside),
+    // then the rest of the mass, renormalised.
+    const double c0 = cap_degrees > 0.0 ? cumulative_at_cap(c, cap_degrees) : 0.0;
     std::vector<float> out(N);
-    for (int i = 0; i < N; ++i) out[i] = float(c[i] / c[N - 1]);
+    for (int i = 0; i < N; ++i) out[i] = float(std::max(c[i] - c0, 0.0) / (c[N - 1] - c0));
     out[N - 1] = 1.f;
     return out;
+}
+
+double forward_cap_fraction(const PhaseDesc& phase, double cap_degrees)
+{
+    if (is_isotropic(phase) || !(cap_degrees > 0.0)) return 0.0;
+    const std::vector<double> c = phase_cumulative(phase);
+    return cumulative_at_cap(c, cap_degrees) / c[kPhaseTableSize - 1];
+}
+
+double ms_delta_m_scale(const light::LightDesc& D, const RenderSettings& S)
+{
+    if (!uses_full(D, S)) return 1.0;
+    const double f = forward_cap_fraction(light_phase(D, S), S.ms_delta_m);
+    return 1.0 - f * (S.color[0] + S.color[1] + S.color[2]) / 3.0;
 }
 
 bool uses_full(const light::LightDesc& D, const RenderSettings& S)
@@ -438,6 +482,12 @@ std::uint64_t ms_key(const Volume& volume, const RenderLight& light, const Rende
     }
     add_phase(h, walk_phase(light, S));
     h.add(S.K);
+    if (forward_cap_fraction(walk_phase(light, S), S.ms_delta_m) > 0.0) {
+        // (Added only when it truncates: isotropic keys are as before.)
+        const char t[] = "delta-m";
+        h.bytes(t, sizeof(t));
+        h.add(S.ms_delta_m);
+    }
     h.add(S.density_scale);
     for (int c = 0; c < 3; ++c) h.add(S.color[c]);
     h.add(S.ms_photons);
@@ -750,11 +800,19 @@ MsSource trace_source(const Volume& volume, const std::vector<RenderLight>& ligh
     }
     G.cell = ms.cell;
     G.majorant = maj.data();
-    const std::vector<float> cdf = phase_cdf(walk_phase(lights[0], S));
+    // Delta-M (RenderSettings::ms_delta_m): the phase's forward cap cut out
+    // of the walk, its mass f taken from the extinction and the albedo, so
+    // that σ_s' p' = σ_s p outside the cap and the cap's light flies on as
+    // unscattered (the march's single scattering sees it through the same
+    // 1 − f ω̄: renderer.cpp light_view).
+    const PhaseDesc wp = walk_phase(lights[0], S);
+    const double fcap = forward_cap_fraction(wp, S.ms_delta_m);
+    const double dm = 1.0 - fcap * (S.color[0] + S.color[1] + S.color[2]) / 3.0;
+    const std::vector<float> cdf = phase_cdf(wp, fcap > 0.0 ? S.ms_delta_m : 0.0);
     WalkParams W = binned();
-    W.K = float(S.K);
+    W.K = float(S.K * dm);
     W.density_scale = float(S.density_scale);
-    for (int c = 0; c < 3; ++c) W.albedo[c] = float(S.color[c]);
+    for (int c = 0; c < 3; ++c) W.albedo[c] = float(S.color[c] * (1.0 - fcap) / dm);
     W.max_bounces = S.ms_max_bounces;
     W.phase.cdf = cdf.empty() ? nullptr : cdf.data();
     const BrickView& rho = volume.view();

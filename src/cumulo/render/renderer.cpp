@@ -150,6 +150,8 @@ void validate_settings(const RenderSettings& S)
     if (!(S.ms_photons >= 1000.0 && S.ms_photons <= 1e10) || S.ms_photons != std::floor(S.ms_photons))
         throw InputError("render setting ms_photons must be a whole number in [1000, 1e10]");
     if (S.ms_voxel < 1 || S.ms_voxel > 32) throw InputError("render setting ms_voxel must be 1..32 (density voxels)");
+    if (!(S.ms_delta_m >= 0.0 && S.ms_delta_m <= 30.0))
+        throw InputError("render setting ms_delta_m must be in [0, 30] (degrees)");
     if (S.ms_max_bounces < 1 || S.ms_max_bounces > (1 << 24))
         throw InputError("render setting ms_max_bounces must be 1..16777216");
     if (S.ground) {
@@ -215,7 +217,11 @@ LightView light_view(const RenderLight& light, const RenderSettings& S, std::vec
         if (L.cos_inner <= L.cos_outer) L.cos_inner = L.cos_outer + 1e-6f;
     }
     L.decay = D.decay;
-    L.dsm_k = float(D.dsm_k);
+    // Full multiple scattering with delta-M (RenderSettings::ms_delta_m):
+    // the light its phase scatters within the forward cap flies on with the
+    // unscattered light, which then meets the extinction (1 − f ω̄)·K_dsm;
+    // the photons walk the same medium (multiple_scattering.cpp).
+    L.dsm_k = float(D.dsm_k * ms_delta_m_scale(D, S));
     const light::DeepShadowMap* dsm = light.dsm;
     if (D.shadow != light::ShadowGrid::None) {
         if (!dsm || !dsm->bricks) throw InputError("light '" + D.name + "': its shadow map was not built");
