@@ -105,19 +105,20 @@ def reference(case, res, spp, depth, passes=4):
     return r["passes"], secs
 
 
-def cumulo_frame(case, res, mode, samples, cache=None):
+def cumulo_frame(case, res, mode, samples, cache=None, ss=mc.SS):
     from cumulo import render as rn
     c, sky, p = case
     vdb, (pos, aim, fov), K = mv.cloud(c)
     w, h = res
     st = dict(K=K, multiple_scattering=mode, dsm_cache=cache, **PHASES[p])
-    scene = rn.Scene(volume=str(vdb), camera=rn.Camera(position=pos, aim=aim, fov=fov, width=w, height=h),
+    scene = rn.Scene(volume=str(vdb),
+                     camera=rn.Camera(position=pos, aim=aim, fov=fov, width=w * ss, height=h * ss),
                      lights=[rn.Light("sky", type="environment", map=str(sky_map(sky)), samples=samples)],
                      settings=rn.RenderSettings(**st))
     t0 = time.perf_counter()
     r = rn.render(scene)
     secs = time.perf_counter() - t0
-    return (*mc.rgb_alpha(r), secs)
+    return (*mc.pixel_average(r, ss), secs)
 
 
 def rgb_ratio(rgb, alpha, ref):

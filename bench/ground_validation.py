@@ -78,7 +78,7 @@ def reference(case, res, spp, passes=4):
     return out, secs
 
 
-def cumulo_frame(case, res, ground: bool):
+def cumulo_frame(case, res, ground: bool, ss=mc.SS):
     from cumulo import render as rn
     light, p, a = case
     (pos, aim, fov), w, h = CAMERA, *res
@@ -87,11 +87,11 @@ def cumulo_frame(case, res, ground: bool):
     st = dict(K=of.K, ground=ground, ground_height=GROUND_Y, ground_radius=GROUND_R, ground_albedo=(a, a, a),
               **mv.PHASES[p])
     scene = rn.Scene(volume=str(of.demo_vdb()), lights=[L], settings=rn.RenderSettings(**st),
-                     camera=rn.Camera(position=pos, aim=aim, fov=fov, width=w, height=h))
+                     camera=rn.Camera(position=pos, aim=aim, fov=fov, width=w * ss, height=h * ss))
     t0 = time.perf_counter()
     r = rn.render(scene)
     secs = time.perf_counter() - t0
-    return (*mc.rgb_alpha(r), secs)
+    return (*mc.pixel_average(r, ss), secs)
 
 
 def main(argv=None) -> int:

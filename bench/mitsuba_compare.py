@@ -180,6 +180,27 @@ def rgb_alpha(image):
     return a[..., [ch.index("R"), ch.index("G"), ch.index("B")]], a[..., ch.index("A")]
 
 
+def pixel_average(image, ss: int = 1):
+    """rgb_alpha of a frame rendered ``ss`` times larger than the
+    reference, box-filtered down by ss: each pixel the average over its area
+    (ss² samples), which is what Mitsuba's box-filtered pixels hold. One
+    sample per pixel is not the same measurement where a pixel holds an
+    edge: a back-lit cloud's thin rim at 80×45 read 0.6–0.85 of Mitsuba in
+    single scattering, point-sampled, and 0.92–1.0 at ss = 4 (mean 1.045 →
+    0.988)."""
+    rgb, alpha = rgb_alpha(image)
+    if ss > 1:
+        h, w = alpha.shape[0] // ss, alpha.shape[1] // ss
+        rgb = rgb.reshape(h, ss, w, ss, 3).mean(axis=(1, 3))
+        alpha = alpha.reshape(h, ss, w, ss).mean(axis=(1, 3))
+    return rgb, alpha
+
+
+#: The supersampling the Mitsuba validations render cumulo's frames at
+#: (pixel_average).
+SS = 4
+
+
 def render_cumulo(rho: np.ndarray, vs: float, res: Tuple[int, int], K: float, steps: Sequence[float],
                   dsm_step: float = 1.0, frustum_res: int = 256, ss: int = 1, g: float = 0.0,
                   phase: Optional[Dict] = None, light=None) -> Dict:

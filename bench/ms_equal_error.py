@@ -45,7 +45,7 @@ def main(argv=None) -> int:
     print(f"{case}: cumulo L1 {100 * l1:.1f} % against Mitsuba 256 spp (its noise {100 * noise:.1f} %): cumulo's own "
           f"error {100 * own:.1f} %, Mitsuba's at {spp_eq:.0f} spp")
     res = tuple(a.res)
-    _, _, secs = mv.cumulo_frame(case, res, "full")
+    _, _, secs = mv.cumulo_frame(case, res, "full", ss=1)
     print(f"cumulo full, cold, {res[0]}x{res[1]}: {secs:.2f} s (whole frame)")
     mc.prepare_env()
     mi, _ = mc.setup_mitsuba()

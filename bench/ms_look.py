@@ -2,7 +2,8 @@
 multiple scattering side by side (docs/gallery/ms_full_vs_mitsuba.png), the
 validation set's cases (bench/ms_validation.py, its cached Mitsuba references
 at 80x45, 256 spp): the demo cloud front-lit (isotropic), the demo cloud
-back-lit (dual HG) and the kitten cloud side-lit; the same tone curve
+back-lit (dual HG, then Mie against the delta-M reference) and the kitten
+cloud side-lit; cumulo's tiles at 4×4 rays per pixel; the same tone curve
 x/(1+x) and gamma 2.2 for every tile.
 
     .venv/bin/python bench/ms_look.py [OUT.png]
@@ -16,7 +17,8 @@ from PIL import Image  # noqa: E402
 
 import ms_validation as mv  # noqa: E402
 
-CASES = [("demo", "front", "iso", 1.0), ("demo", "back", "dual", 1.0), ("kitten", "side", "iso", 1.0)]
+CASES = [("demo", "front", "iso", 1.0), ("demo", "back", "dual", 1.0), ("demo", "back", "mie", 1.0),
+         ("kitten", "side", "iso", 1.0)]
 rows = []
 for case in CASES:
     ref, _ = mv.reference(case, (80, 45), 256)

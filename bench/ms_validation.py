@@ -100,7 +100,11 @@ def cloud(name: str):
     return vdb, cam, 60.0 / float(np.max(hi - lo))
 
 
-def ref_path(c, l, p, a, res, spp, sun=0.0, delta_m=0.0) -> Path:
+#: The Mie references' delta-M truncation, degrees (``--delta-m``).
+DELTA_M = 1.5
+
+
+def ref_path(c, l, p, a, res, spp, sun=0.0, delta_m=DELTA_M) -> Path:
     w, h = res
     if (c, p, a) == ("demo", "iso", 1.0) and l != "below" and not sun:
         return RESULTS / f"ms_ref_{l}_{w}x{h}_{spp}.npy"   # octave_fit.py's
@@ -141,7 +145,7 @@ def sun_map(lighting: str, degrees: float, width: int = 1024) -> Path:
     return path
 
 
-def reference(case, res, spp, passes=4, sun=0.0, delta_m=0.0):
+def reference(case, res, spp, passes=4, sun=0.0, delta_m=DELTA_M):
     """(passes, H, W, 3) Mitsuba full multiple scattering × 4π, and its
     seconds (None when cached). ``sun`` > 0: the light is a disc of that
     many degrees in an environment map (sun_map) instead of a direction.
@@ -184,18 +188,19 @@ def fill_nans(passes: np.ndarray, case) -> np.ndarray:
     return passes
 
 
-def cumulo_frame(case, res, mode: str, sun=0.0, **extra):
+def cumulo_frame(case, res, mode: str, sun=0.0, ss=mc.SS, **extra):
     from cumulo import render as rn
     c, l, p, a = case
     vdb, (pos, aim, fov), K = cloud(c)
     w, h = res
     st = dict(K=K, color=(a, a, a), multiple_scattering=mode, **PHASES[p], **extra)
-    scene = rn.Scene(volume=str(vdb), camera=rn.Camera(position=pos, aim=aim, fov=fov, width=w, height=h),
+    scene = rn.Scene(volume=str(vdb),
+                     camera=rn.Camera(position=pos, aim=aim, fov=fov, width=w * ss, height=h * ss),
                      lights=[rn.Light("sun", direction=LIGHTINGS[l], angle=float(sun))], settings=rn.RenderSettings(**st))
     t0 = time.perf_counter()
     r = rn.render(scene)
     secs = time.perf_counter() - t0
-    return (*mc.rgb_alpha(r), secs)
+    return (*mc.pixel_average(r, ss), secs)
 
 
 def main(argv=None) -> int:
@@ -211,7 +216,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sun", type=float, default=0.0,
                     help="the sun a disc of this many degrees (Mitsuba: an envmap; cumulo: angle); 0: a direction")
     ap.add_argument("--passes", type=int, default=4)
-    ap.add_argument("--delta-m", type=float, default=1.5,
+    ap.add_argument("--ss", type=int, default=mc.SS, help="cumulo's samples per pixel side (pixel-area average)")
+    ap.add_argument("--delta-m", type=float, default=DELTA_M,
                     help="Mie references: the forward peak within this many degrees truncated (delta-M); 0: exact")
     ap.add_argument("--json")
     a = ap.parse_args(argv)
@@ -235,9 +241,9 @@ def main(argv=None) -> int:
         ref, _ = reference(case, res, a.spp, a.passes, a.sun, a.delta_m)
         if a.refs_only:
             continue
-        rgb1, al1, _ = cumulo_frame(case, res, "none", a.sun)
+        rgb1, al1, _ = cumulo_frame(case, res, "none", a.sun, a.ss)
         r1, _, _ = of.errors(rgb1, al1, ref)
-        rgb, al, secs = cumulo_frame(case, res, "full", a.sun, **extra)
+        rgb, al, secs = cumulo_frame(case, res, "full", a.sun, a.ss, **extra)
         ratio, l1, noise = of.errors(rgb, al, ref)
         # Mitsuba's error falls as 1/sqrt(spp) from `noise` at a.spp; cumulo's
         # own error is its L1 with the reference's noise taken out (at least

@@ -43,7 +43,8 @@ def blob():
 
 def sun(name="sun", **kw):
     kw.setdefault("resolution", (64, 64, 64))
-    return rn.Light(name, direction=(-0.5, -1.0, -0.3), **kw)
+    kw.setdefault("direction", (-0.5, -1.0, -0.3))
+    return rn.Light(name, **kw)
 
 
 def render(blob, lights, want_deep=False, **settings):
@@ -178,21 +179,27 @@ def test_a_light_may_ask_for_full_in_a_single_scattered_render(blob):
     assert own[..., 0].mean() > 1.5 * single[..., 0].mean()
 
 
-@pytest.mark.parametrize("phase", [dict(phase="hg", phase_g=0.9), dict(phase="mie")])
-def test_delta_m_keeps_the_total_light_and_leaves_isotropic_alone(blob, phase):
-    """With the forward cap cut out of the photons' phase (f of its mass),
-    the light in it must fly on in the march's single scattering through
-    exp(−(1 − f) K τ): the cloud's light stays what it was (within 5 %, the
-    source's noise at 60000 photons and the bins' blur that delta-M takes
-    away). Forgetting either half moves the mean by 20–40 %."""
-    def mean(**kw):
-        a = render(blob, [sun()], K=8.0, **FULL, **kw).array.astype(np.float64)
+def test_delta_m_keeps_the_total_light_and_leaves_isotropic_alone(blob):
+    """Delta-M cuts Mie's forward cap (f = 0.457 of it at 3°) out of the
+    photons' phase; that light must fly on in the march's single scattering
+    through exp(−(1 − f) K τ). Back-lit (the forward lobe toward the camera,
+    where the single scattering is a large share), the cloud's light stays
+    what it was within 2.5 %. Forgetting either half, emulated with the
+    light's dsm_k, moves it by 6 %: the check can tell."""
+    back = (0.3, -0.4, 0.87)   # travelling toward the camera, ~30° off its axis
+
+    def mean(light=None, **kw):
+        a = render(blob, [sun(direction=back, **(light or {}))], K=8.0, **FULL, phase="mie", **kw).array
+        a = a.astype(np.float64)
         lit = a[..., 3] > 0.05
         return a[..., 0][lit].mean()
 
-    off = mean(**phase, ms_delta_m=0.0)
-    for cap in (3.0, 10.0):
-        assert mean(**phase, ms_delta_m=cap) == pytest.approx(off, rel=0.05)
+    f = 0.457
+    off, on = mean(ms_delta_m=0.0), mean(ms_delta_m=3.0)
+    assert on == pytest.approx(off, rel=0.025)
+    no_beam = mean({"dsm_k": 8.0 / (1 - f)}, ms_delta_m=3.0)      # the beam at the full K
+    no_walk = mean({"dsm_k": 8.0 * (1 - f)}, ms_delta_m=0.0)      # the cap counted twice
+    assert no_beam < off * 0.96 and no_walk > off * 1.04
     iso0 = render(blob, [sun()], K=8.0, **FULL, ms_delta_m=0.0).array
     iso3 = render(blob, [sun()], K=8.0, **FULL, ms_delta_m=3.0).array
     np.testing.assert_array_equal(iso0, iso3)

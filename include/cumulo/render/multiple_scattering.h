@@ -49,8 +49,12 @@
 
 namespace cumulo::render {
 
-/// Direction bins of the source (photon_walk.h WalkParams::bins).
-constexpr int kMsBins = 48;
+/// Direction bins of the source (photon_walk.h WalkParams::bins), ~18°
+/// across: the camera's last scattering sees each as uniform, which blurs
+/// a forward lobe that a back-lit cloud's forward-going light meets (48
+/// bins, ~30°: dual HG back-lit 0.94 and Mie 0.88 of Mitsuba; 128: 0.96
+/// and 0.97; 192 no better; BENCHMARKS.md).
+constexpr int kMsBins = 128;
 static_assert(kMsBins <= 256, "bins are stored as bytes in the bin map");
 
 /// The bins' directions: a Fibonacci sphere of kMsBins points.

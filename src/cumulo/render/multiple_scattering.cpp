@@ -451,7 +451,7 @@ std::uint64_t ms_key(const Volume& volume, const RenderLight& light, const Rende
 {
     const light::LightDesc& D = light.desc;
     Fnv1a h;
-    const char tag[] = "cumulo-ms-3";
+    const char tag[] = "cumulo-ms-4";  // 4: 128 direction bins (was 48)
     h.bytes(tag, sizeof(tag));
     h.add(volume.hash);
     h.add(int(D.type));
