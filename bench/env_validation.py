@@ -26,6 +26,9 @@ the grey over the mean on 4×-downsampled images.
 ``--convergence``: the demo cloud under the sky with the dual phase (single
 and full) and under the sun sky (full), for samples 1 … 64: error and cold
 time (DSMs and source built, no cache).
+
+cumulo's frames are rendered 4× larger and box-filtered down
+(mitsuba_compare.pixel_average): Mitsuba's pixels are area averages.
 """
 from __future__ import annotations
 

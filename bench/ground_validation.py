@@ -14,6 +14,9 @@ sun, and by the sun-and-sky map of bench/env_validation.py; albedo 0.2
 covered pixels; L1 on 4×-downsampled images; Mitsuba noise = half its
 passes against the other half). "no ground" is cumulo without the ground
 against the same reference: what the ground adds.
+
+cumulo's frames are rendered 4× larger and box-filtered down
+(mitsuba_compare.pixel_average): Mitsuba's pixels are area averages.
 """
 from __future__ import annotations
 

@@ -2,7 +2,8 @@
 validation set.
 
     .venv/bin/python bench/ms_validation.py [--cases all|default] [--refs-only]
-        [--res W H] [--spp N] [--sun DEG] [--delta-m DEG] [--ms-delta-m DEG] [--json out.json]
+        [--res W H] [--spp N] [--sun DEG] [--delta-m DEG] [--ms-delta-m DEG] [--ss N]
+        [--json out.json]
 
 Two clouds: the demo cloud (out/demo.vdb, `make demo`) and a cloud modelled
 from a mesh proxy of ../shared/data (the kitten, made here once into
@@ -17,7 +18,9 @@ dense grid, camera and light (a point in the sky: cumulo's light has angle 0),
 rendered once per case in 4 independent passes and cached in bench/results/
 (× 4π: cumulo's units). "Mitsuba noise" is one half of the passes against the
 other (≈ the error of their mean), on the same 4×-downsampled images the
-errors are taken on. cumulo renders each case with
+errors are taken on. cumulo's frames are rendered ``--ss`` (4) times larger
+and box-filtered down: the pixel-area average Mitsuba's box filter computes
+(one ray per pixel misreads thin rims; mitsuba_compare.pixel_average). cumulo renders each case with
 ``multiple_scattering="full"`` (cold: its source traced, no cache) and, for
 reference, single scattering; the table has the mean ratio over covered
 pixels and the per-pixel L1 over the mean (box-downsampled 4×: fair to
