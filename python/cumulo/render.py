@@ -155,7 +155,7 @@ class RenderSettings:
     ms_max_bounces: int = 4096        # full: the most scatterings a photon's walk takes
     # Full: light a phase scatters by less than this many degrees counts as
     # unscattered (delta-M, Wiscombe 1977): a droplet's forward peak flies
-    # on with the sun's light instead of sitting in the source's ~30° bins.
+    # on with the sun's light instead of sitting in the source's ~18° bins.
     # 0: off; isotropic phases are never truncated.
     ms_delta_m: float = 3.0
     # Ground bounce (full multiple scattering): a diffuse plane at y =
