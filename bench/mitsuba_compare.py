@@ -264,9 +264,14 @@ def mie_phase(droplet_um: float, mu: np.ndarray) -> np.ndarray:
     from cumulo import _core
     g_hg, g_d, alpha, w_d = _core.mie_fit(float(droplet_um))
     hg = (1 - g_hg ** 2) / (1 + g_hg ** 2 - 2 * g_hg * mu) ** 1.5 / (4 * math.pi)
-    d = (1 - g_d ** 2) / (1 + g_d ** 2 - 2 * g_d * mu) ** 1.5 / (4 * math.pi)
-    draine = d * (1 + alpha * mu ** 2) / (1 + alpha * (1 + 2 * g_d ** 2) / 3)
-    return (1 - w_d) * hg + w_d * draine
+    return (1 - w_d) * hg + w_d * draine_lobe(g_d, alpha, mu)
+
+
+def draine_lobe(g: float, alpha: float, mu: np.ndarray) -> np.ndarray:
+    """Draine's phase (g, α) at cos θ ``mu``, per steradian: HG(g)·(1 +
+    αμ²)/(1 + α(1 + 2g²)/3)."""
+    hg = (1 - g ** 2) / (1 + g ** 2 - 2 * g * mu) ** 1.5 / (4 * math.pi)
+    return hg * (1 + alpha * mu ** 2) / (1 + alpha * (1 + 2 * g ** 2) / 3)
 
 
 def mie_delta_m(phase: Dict, n: int = 20001):
@@ -308,13 +313,12 @@ def mitsuba_phase(phase: Dict) -> Dict:
         return {"type": "blendphase", "weight": float(phase.get("phase_w", 0.3)),
                 "phase1": {"type": "hg", "g": g}, "phase2": {"type": "hg", "g": float(phase.get("phase_g2", -0.4))}}
     if kind == "mie" and phase.get("delta_m"):
-        mu, p = mie_delta_m(phase)[:2]
+        p = mie_delta_m(phase)[1]
         return {"type": "tabphase", "values": ", ".join(f"{v:.8g}" for v in p)}
     if kind == "mie":
         g_hg, g_d, alpha, w_d = _core.mie_fit(float(phase.get("droplet_um", 20.0)))
         mu = np.linspace(-1.0, 1.0, 4001)
-        hg = (1 - g_d ** 2) / (1 + g_d ** 2 - 2 * g_d * mu) ** 1.5
-        draine = hg * (1 + alpha * mu ** 2) / (1 + alpha * (1 + 2 * g_d ** 2) / 3)
+        draine = 4 * math.pi * draine_lobe(g_d, alpha, mu)   # tabphase normalises its table
         # tabphase's cos θ runs as hg's (checked: a tabphase of HG(0.7) in
         # this order renders as hg with g = 0.7, front- and back-lit).
         return {"type": "blendphase", "weight": float(w_d), "phase1": {"type": "hg", "g": float(g_hg)},

@@ -400,14 +400,20 @@ std::vector<double> phase_cumulative(const PhaseDesc& phase)
 
 /// The table coordinate of a cap of @a cap_degrees and the cumulative mass
 /// there (linear between entries, as the sampler reads the CDF).
-double cumulative_at_cap(const std::vector<double>& c, double cap_degrees, double* s_cap = nullptr)
+double cumulative_at_cap(const std::vector<double>& c, double cap_degrees)
 {
     const int N = kPhaseTableSize;
     const double s = std::sqrt(std::sin(0.5 * cap_degrees * M_PI / 180.0));  // s² = sin(θ/2)
     const double x = std::min(s, 1.0) * (N - 1);
     const int i = std::min(int(x), N - 2);
-    if (s_cap) *s_cap = s;
     return c[i] + (x - i) * (c[i + 1] - c[i]);
+}
+
+/// Delta-M's extinction factor 1 − f ω̄ for a cap fraction @a f (ω̄ the
+/// mean of the material colour): the photons' and the beam's.
+double delta_m_factor(double f, const RenderSettings& S)
+{
+    return 1.0 - f * (S.color[0] + S.color[1] + S.color[2]) / 3.0;
 }
 
 } // namespace
@@ -438,8 +444,7 @@ double forward_cap_fraction(const PhaseDesc& phase, double cap_degrees)
 double ms_delta_m_scale(const light::LightDesc& D, const RenderSettings& S)
 {
     if (!uses_full(D, S)) return 1.0;
-    const double f = forward_cap_fraction(light_phase(D, S), S.ms_delta_m);
-    return 1.0 - f * (S.color[0] + S.color[1] + S.color[2]) / 3.0;
+    return delta_m_factor(forward_cap_fraction(light_phase(D, S), S.ms_delta_m), S);
 }
 
 bool uses_full(const light::LightDesc& D, const RenderSettings& S)
@@ -807,7 +812,7 @@ MsSource trace_source(const Volume& volume, const std::vector<RenderLight>& ligh
     // 1 − f ω̄: renderer.cpp light_view).
     const PhaseDesc wp = walk_phase(lights[0], S);
     const double fcap = forward_cap_fraction(wp, S.ms_delta_m);
-    const double dm = 1.0 - fcap * (S.color[0] + S.color[1] + S.color[2]) / 3.0;
+    const double dm = delta_m_factor(fcap, S);
     const std::vector<float> cdf = phase_cdf(wp, fcap > 0.0 ? S.ms_delta_m : 0.0);
     WalkParams W = binned();
     W.K = float(S.K * dm);
