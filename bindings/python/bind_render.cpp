@@ -237,6 +237,7 @@ void bind_render(nb::module_& m)
             "gobo_channel", [](const light::LightDesc& l) { return std::string(light::to_string(l.gobo_channel)); },
             [](light::LightDesc& l, const std::string& s) { l.gobo_channel = gobo_channel(s); })
         .def_rw("angle", &light::LightDesc::angle)
+        .def_rw("shadow_directions", &light::LightDesc::shadow_directions)
         .def_prop_rw(
             "phase",
             [](const light::LightDesc& l) {

@@ -54,6 +54,8 @@ __all__ = ["direction", "map_uv", "procedural_sky", "read_map", "radiance_map", 
 SKY_WIDTH = 256
 #: The most degrees a region's disc may have (LightDesc.angle's limit).
 MAX_DISC = 90.0
+#: The sub-regions over which a region's shadow map averages (dsm.cpp).
+SHADOW_SPLIT = 8
 
 
 def direction(u, v, rotate: float = 0.0):
@@ -203,6 +205,9 @@ class EnvSample:
     irradiance: Tuple[float, float, float]  # E = ∫ L dω over the region, RGB
     solid_angle: float                      # sr
     pixels: int
+    # Its sub-regions' directions and shares of its power, (x, y, z, w):
+    # what its shadow map averages over (Light.shadow_directions).
+    shadow_directions: Tuple[Tuple[float, float, float, float], ...] = ()
 
 
 def median_cut(rgb: "np.ndarray", samples: int, rotate: float = 0.0) -> List[EnvSample]:
@@ -224,8 +229,26 @@ def median_cut(rgb: "np.ndarray", samples: int, rotate: float = 0.0) -> List[Env
             continue
         m = _mean_direction(power, dw, rect, rotate, h, w)
         out.append(EnvSample(direction=tuple(float(c) for c in -m), irradiance=tuple(float(c) for c in E),
-                             solid_angle=float(om.sum()), pixels=int((y1 - y0) * (x1 - x0))))
+                             solid_angle=float(om.sum()), pixels=int((y1 - y0) * (x1 - x0)),
+                             shadow_directions=_sub_directions(power, dw, rect, rotate, h, w)))
     return out
+
+
+def _sub_directions(power, dw, rect, rotate, h, w) -> tuple:
+    """A region's SHADOW_SPLIT sub-regions (the same cut) as (x, y, z, w):
+    the way each one's light travels and its share of the region's power,
+    for a shadow map that averages its transmittance over the region (one
+    direction darkens thin parts seen from many angles: dsm.cpp, soft
+    shadows). A region whose power is in one sub-region (a sun's few
+    pixels in a region of black sky) gets that one direction: its shadow
+    is hard, not its disc's (a distant light's wide disc is soft)."""
+    subs = [r for r in _cut(power, rect, SHADOW_SPLIT) if power[r[0]:r[1], r[2]:r[3]].sum() > 0.0]
+    total = sum(float(power[r[0]:r[1], r[2]:r[3]].sum()) for r in subs)
+    out = []
+    for r in subs:
+        d = -_mean_direction(power, dw, r, rotate, h, w)
+        out.append((float(d[0]), float(d[1]), float(d[2]), float(power[r[0]:r[1], r[2]:r[3]].sum()) / total))
+    return tuple(out)
 
 
 def disc_angle(solid_angle: float) -> float:
@@ -281,7 +304,8 @@ def expand(light, working_space: str, frame: int = 1, taken: Sequence[str] = ())
     for n, r in zip(names, regions):
         c = tuple(light.color[i] * r.irradiance[i] / four_pi for i in range(3))
         out.append(dataclasses.replace(light, name=n, type="distant", direction=r.direction, color=c,
-                                       angle=disc_angle(r.solid_angle), map=None))
+                                       angle=disc_angle(r.solid_angle), map=None,
+                                       shadow_directions=r.shadow_directions))
     if not out:
         # A black sky: one light of no power keeps the pass (and the layer).
         out.append(dataclasses.replace(light, name=names[0] if names else f"{light.name}_e00", type="distant",

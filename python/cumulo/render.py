@@ -96,6 +96,10 @@ class Light:
     gobo_up: Vec3 = (0.0, 0.0, -1.0)
     gobo_size: Tuple[float, float] = (10.0, 10.0)
     angle: float = 0.53               # distant: angular diameter, degrees (the sun's; <= 90); phase averaged over it
+    # Distant: (x, y, z, weight) directions whose mean transmittance its
+    # shadow map holds (an environment light's regions set them); (): its
+    # disc's, where the disc is wider than 2 degrees (docs/rendering.md).
+    shadow_directions: Tuple[Tuple[float, float, float, float], ...] = ()
     # The phase its scattering sees; None: the render's (RenderSettings.phase ...).
     phase: Optional[str] = None       # isotropic | hg | dual | mie
     phase_g: Optional[float] = None

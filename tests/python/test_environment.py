@@ -253,3 +253,115 @@ def test_xml_and_set_give_the_environment_light(tmp_path, cli, blob):
     assert p.returncode == 2
     assert "samples" in error_line(p)
     assert not (tmp_path / "bad.exr").exists()
+
+
+# A homogeneous slab, wide in x and z, its top face at y = 19.5 voxels.
+SLAB_VS, SLAB_RHO, SLAB_TOP = 0.1, 1.0, 19.5
+
+
+@pytest.fixture(scope="module")
+def slab():
+    a = np.zeros((64, 24, 64), dtype=np.float32)
+    a[4:60, 4:20, 4:60] = SLAB_RHO
+    return _core.make_volume(io.dense_to_grid(a, voxel_size=SLAB_VS))
+
+
+def tilted(theta_deg, phi_deg):
+    """The way light travels from a direction θ off the zenith."""
+    t, p = math.radians(theta_deg), math.radians(phi_deg)
+    return (math.sin(t) * math.cos(p), -math.cos(t), math.sin(t) * math.sin(p))
+
+
+def test_a_soft_shadow_map_holds_its_directions_mean_transmittance(slab):
+    # Inside the slab at depth d below its top, light from θ off the
+    # zenith has crossed ρ d / cos θ: the map of several such directions
+    # must hold τ_eff = −ln(Σ w e^(−K ρ d / cos θ)) / K, the depth of their
+    # mean transmittance (dsm.cpp, soft shadows), not the vertical's ρ d.
+    K = 2.0
+    dirs = ((0.0, 0.0, 0.4), (40.0, 30.0, 0.3), (55.0, 200.0, 0.3))
+    soft = [(*tilted(t, p), w) for t, p, w in dirs]
+    rng = np.random.default_rng(5)
+    d = rng.uniform(0.3, 1.2, 400)
+    pts = np.stack([rng.uniform(2.8, 3.6, 400), SLAB_TOP * SLAB_VS - d, rng.uniform(2.8, 3.6, 400)], axis=1)
+    pts = np.ascontiguousarray(pts, dtype=np.float32)
+    w = np.array([w for *_, w in dirs])
+    cos = np.cos(np.radians([t for t, *_ in dirs]))
+    expect = -np.log((w[None, :] * np.exp(-K * SLAB_RHO * d[:, None] / cos[None, :])).sum(axis=1)) / K
+
+    def tau(**kw):
+        L = rn.Light("k", direction=(0.0, -1.0, 0.0), resolution=(64, 64, 64), dsm_k=K, **kw)
+        return _core.build_dsm(slab, rn.to_core(L, K=K), _core.DsmOptions()).sample(pts).astype(np.float64)
+
+    got, hard = tau(shadow_directions=soft), tau()
+    np.testing.assert_allclose(hard, SLAB_RHO * d, rtol=0.03)       # the plain map: the vertical's depth
+    print(f"soft map / expected depth: {np.abs(got / expect - 1).max():.4f} at most")
+    np.testing.assert_allclose(got, expect, rtol=0.03)
+    assert np.all(expect > 1.1 * hard)       # what the test tells apart: the slanted paths are longer
+    # A spread of nothing is the hard map; the sun's 0.53° keeps its one direction.
+    np.testing.assert_allclose(tau(shadow_directions=((0.0, -1.0, 0.0, 1.0),) * 3), hard, rtol=1e-5)
+    np.testing.assert_array_equal(tau(angle=0.53), hard)
+    # A wide disc (no directions given) is soft too, with its key of its own.
+    wide = rn.to_core(rn.Light("k", direction=(0.0, -1.0, 0.0), angle=40.0, dsm_k=K), K=K)
+    assert _core.dsm_key(slab, wide, _core.DsmOptions()) != _core.dsm_key(
+        slab, rn.to_core(rn.Light("k", direction=(0.0, -1.0, 0.0), dsm_k=K), K=K), _core.DsmOptions())
+    # Its directions are uniform in solid angle (1 − cos θ): the mean over
+    # μ = cos θ in [cos 20°, 1] of e^(−K ρ d / μ).
+    mu = np.linspace(math.cos(math.radians(20.0)), 1.0, 2001)
+    disc = -np.log(np.exp(-K * SLAB_RHO * d[:, None] / mu[None, :]).mean(axis=1)) / K
+    np.testing.assert_allclose(tau(angle=40.0), disc, rtol=0.03)
+    assert np.all(disc > 1.02 * hard)
+
+
+def test_each_region_shadows_over_its_sub_regions():
+    rgb = env.procedural_sky((0.1, 0.2, 0.5), (0.5, 0.6, 0.7), (0.0, 0.0, 0.0), width=128)
+    rgb[10, 40] = 5000.0          # a sun of one pixel: a region of its own, one direction
+    regions = env.median_cut(rgb, 16)
+    spread = [r for r in regions if len(r.shadow_directions) > 1]
+    assert len(spread) >= 14
+    for r in spread:
+        sd = np.array(r.shadow_directions)
+        assert 2 <= len(sd) <= env.SHADOW_SPLIT
+        assert sd[:, 3].sum() == pytest.approx(1.0, abs=1e-12) and np.all(sd[:, 3] > 0)
+        np.testing.assert_allclose(np.linalg.norm(sd[:, :3], axis=1), 1.0, rtol=1e-9)
+        # Power-weighted, the sub-regions' directions point where the region's does.
+        m = (sd[:, :3] * sd[:, 3:]).sum(axis=0)
+        assert np.dot(m / np.linalg.norm(m), r.direction) > 0.9999
+    sun = [r for r in regions if r.pixels == 1]
+    assert len(sun) == 1 and len(sun[0].shadow_directions) == 1       # one direction: a hard shadow
+    np.testing.assert_allclose(sun[0].shadow_directions[0][:3], sun[0].direction, atol=1e-12)
+
+
+@pytest.mark.parametrize("value,expect", [
+    (((0.0, -1.0, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0)), "shadow_directions must be"),
+    (((0.0, -1.0, 0.0, -1.0), (0.0, -1.0, 0.1, 1.0)), "shadow_directions must be"),
+    (((0.0, -1.0, 0.0, 0.0), (0.0, -1.0, 0.1, 0.0)), "weights must not all be 0"),
+    (((math.nan, -1.0, 0.0, 1.0),), "shadow_directions must be"),
+])
+def test_bad_shadow_directions_name_the_light_and_the_field(blob, value, expect):
+    with pytest.raises(_core.InputError, match="light 'key'") as e:
+        render(blob, [rn.Light("key", shadow_directions=value, resolution=(32, 32, 32))])
+    assert expect in str(e.value)
+
+
+def test_a_light_of_several_directions_emits_its_photons_from_each(blob):
+    # Its source is the weighted sum of its directions' own sources (the
+    # first collisions lie where each direction's light reaches, as its
+    # soft map's single scattering does), not its centre direction's.
+    from cumulo.render import to_core
+    s = rn.RenderSettings(K=5.0, multiple_scattering="full", ms_photons=80000, ms_voxel=2, phase="isotropic")
+    vol, rs, opts = _core.make_volume(blob), to_core(s), _core.DsmOptions()
+    top, side = (0.0, -1.0, 0.0), (-0.94, -0.34, 0.0)
+    centre = tuple(np.array(top) * 0.7 + np.array(side) * 0.3)
+
+    def source(direction, **kw):
+        L = to_core(rn.Light("k", direction=direction, resolution=(32, 32, 32), **kw), K=s.K)
+        return np.asarray(_core.build_ms_source(vol, _core.RenderLight(L, _core.build_dsm(vol, L, opts), None),
+                                                rs).values(), dtype=np.float64)
+
+    both = source(centre, shadow_directions=((*top, 0.7), (*side, 0.3)))
+    mix = 0.7 * source(top) + 0.3 * source(side)
+    hard = source(centre)
+    assert both.sum() == pytest.approx(mix.sum(), rel=0.03)
+    err = np.abs(both - mix).sum() / mix.sum()
+    assert err < 0.08, err                                  # cell by cell, 80k photons either way (0.047)
+    assert np.abs(hard - mix).sum() / mix.sum() > 2 * err    # what it tells apart: one direction (0.118)

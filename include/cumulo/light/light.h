@@ -5,9 +5,10 @@
 #include "cumulo/light/kinds.h"
 #include "cumulo/render/kernels/phase.h"
 
+#include <array>
 #include <limits>
-
 #include <string>
+#include <vector>
 
 namespace cumulo::light {
 
@@ -27,6 +28,11 @@ struct LightDesc {
     /// Distant: the angular diameter of the light's disc, degrees (the sun's
     /// 0.53°): the phase is averaged over it (render/phase_function.h).
     double angle = 0.53;
+    /// Distant: the directions (the way light travels) and weights, (x, y,
+    /// z, w) each, over which the light's shadow map holds the mean
+    /// transmittance (an environment light's region, cumulo.environment);
+    /// empty: its disc's, where the disc is wide (dsm.h, soft shadows).
+    std::vector<std::array<double, 4>> shadow_directions;
     /// The phase function this light's scattering sees: Inherit (and NaN
     /// parameters) take the render's (RenderSettings::phase ...).
     render::PhaseKind phase = render::PhaseKind::Inherit;

@@ -5,11 +5,13 @@
 #include "cumulo/grid_hash.h"
 #include "cumulo/io/vdb_file.h"
 #include "cumulo/render/kernels/dsm_sweep.h"
+#include "cumulo/render/kernels/fastmath.h"
 
 #include <openvdb/tools/GridTransformer.h>
 #include <openvdb/tools/Morphology.h>
 #include <openvdb/tree/LeafManager.h>
 
+#include <tbb/blocked_range.h>
 #include <tbb/blocked_range2d.h>
 #include <tbb/parallel_for.h>
 
@@ -20,6 +22,7 @@
 #include <limits>
 #include <mutex>
 #include <sstream>
+#include <vector>
 
 namespace fs = std::filesystem;
 
@@ -273,6 +276,185 @@ DeepShadowMap build_box(const render::Volume& v, const LightDesc& light, const D
     return dsm;
 }
 
+/// Soft shadows of a wide distant light. One map along a light's centre
+/// direction shadows its whole disc (or sky region) with e^(−K τ(centre)),
+/// but what a spread of directions gives is the mean of e^(−K τ(ω)) over
+/// it, and that differs most where thin parts of the cloud are seen from
+/// many angles. An environment light's regions (environment.py) span up to
+/// ~2 sr: with one direction each, the thin-limbed kitten under a plain sky
+/// rendered 4 % dark at 16 samples (BENCHMARKS.md, "Environment light").
+/// So the map of a light with shadow_directions (an environment region's
+/// sub-regions, power-weighted), or of a disc wider than kSoftAngle
+/// (kSoftDirs directions uniform in its solid angle), stores
+/// τ_eff = −ln(Σ_m w_m e^(−K τ_m)) / K, the optical depth whose e^(−K τ) is
+/// the mean transmittance at the light's dsm_k. The sun's 0.53° (a
+/// penumbra of a voxel or two over a whole cloud) keeps its one direction,
+/// and its maps stay as they were.
+///
+/// The directions' maps are built at half the resolution, and what they
+/// change is applied to the full map as a ratio (soften), so its detail
+/// stays.
+constexpr double kSoftAngle = 2.0;  ///< degrees
+constexpr int kSoftDirs = 8;
+constexpr int kMaxSoftDirs = 64;  ///< shadow_directions' limit (validate_light)
+
+bool soft_shadow(const LightDesc& light)
+{
+    return light.type == LightType::Distant && light.shadow != ShadowGrid::None && light.dsm_k > 0.0 &&
+        (light.shadow_directions.size() > 1 || (light.shadow_directions.empty() && light.angle > kSoftAngle));
+}
+
+/// The directions (and weights, summing to 1) a soft map averages over:
+/// the light's shadow_directions, or @a n directions uniform in solid angle
+/// over the disc of angular diameter angle about the light's direction:
+/// 1 − cos θ stratified, φ turning by the golden angle (a spherical
+/// Fibonacci cap), so any n covers the disc evenly.
+std::vector<std::array<double, 4>> soft_directions(const LightDesc& light, int n)
+{
+    std::vector<std::array<double, 4>> out;
+    if (!light.shadow_directions.empty()) {
+        double sum = 0.0;
+        for (const auto& d : light.shadow_directions) sum += d[3];
+        for (const auto& d : light.shadow_directions) out.push_back({d[0], d[1], d[2], d[3] / sum});
+        return out;
+    }
+    const double* dir = light.direction;
+    const double angle_deg = light.angle;
+    const double a = 0.5 * angle_deg * M_PI / 180.0;
+    openvdb::Vec3d d(dir[0], dir[1], dir[2]);
+    d.normalize();
+    const openvdb::Vec3d helper = std::fabs(d.y()) < 0.9 ? openvdb::Vec3d(0, 1, 0) : openvdb::Vec3d(1, 0, 0);
+    openvdb::Vec3d e1 = helper.cross(d);
+    e1.normalize();
+    const openvdb::Vec3d e2 = d.cross(e1);
+    const double one_minus_cos = 1.0 - std::cos(a);
+    for (int m = 0; m < n; ++m) {
+        const double omc = (m + 0.5) / n * one_minus_cos;
+        const double ct = 1.0 - omc, st = std::sqrt(std::max(0.0, omc * (2.0 - omc)));
+        const double phi = m * 2.399963229728653;  // π (3 − √5)
+        const openvdb::Vec3d w = d * ct + e1 * (st * std::cos(phi)) + e2 * (st * std::sin(phi));
+        out.push_back({w.x(), w.y(), w.z(), 1.0 / n});
+    }
+    return out;
+}
+
+/// The world position of an index coordinate of @a dsm's grid.
+Vec3 map_world(const DeepShadowMap& dsm, const FrustumMap& F, const openvdb::Coord& c)
+{
+    if (dsm.kind == ShadowGrid::Frustum) return F.to_world(float(c.x()), float(c.y()), float(c.z()));
+    const openvdb::Vec3d w = dsm.grid->transform().indexToWorld(c);
+    return Vec3{float(w.x()), float(w.y()), float(w.z())};
+}
+
+/// Makes @a dsm (built along the light's centre direction) the map of its
+/// whole disc or region (soft_shadow's τ_eff): at each of its voxels X,
+/// τ(X) += −ln(Σ_m w_m T_m(X) / T_c(X)) / K, where T_m is e^(−K τ) of the
+/// direction m's half-resolution map and T_c that of the centre
+/// direction's, all read at X the same way (trilinear). Reading the
+/// centre the way the directions are read matters: a trilinear τ read off
+/// the voxels is itself darker than the truth where the light falls off
+/// within a voxel (5 % on the demo cloud at 128³), and a ratio of like with
+/// like cancels it (a spread of 0.5° then changes the image by 0.1 %, not
+/// 3.4 %: tests/python/test_environment.py).
+/// A frustum map as a dense array, every column swept to its far end (so a
+/// lookup anywhere behind the cloud reads the column's whole depth): the
+/// soft maps' form, small (≤ 128³) and read at other maps' voxels.
+struct DenseFrustum {
+    FrustumMap F;
+    FrustumLookup look;
+    std::vector<float> tau;  ///< column (i, j) at (j·nx + i)·nz, k fastest
+    float weight = 1.f;
+
+    float at(int i, int j, int k) const
+    {
+        if (i < 0 || j < 0 || k < 0 || i >= F.nx || j >= F.ny) return 0.f;  // no cloud there
+        return tau[(size_t(j) * F.nx + i) * F.nz + std::min(k, F.nz - 1)];
+    }
+    /// Optical depth at world X (trilinear).
+    float operator()(Vec3 X) const
+    {
+        const Vec3 p = look.to_index(X);
+        const float fi = std::floor(p.x), fj = std::floor(p.y), fk = std::floor(p.z);
+        const int i = int(fi), j = int(fj), k = int(fk);
+        const float u = p.x - fi, w = p.y - fj, t = p.z - fk;
+        auto lerp = [](float a, float b, float f) { return a + (b - a) * f; };
+        auto row = [&](int jj, int kk) { return lerp(at(i, jj, kk), at(i + 1, jj, kk), u); };
+        return lerp(lerp(row(j, k), row(j + 1, k), w), lerp(row(j, k + 1), row(j + 1, k + 1), w), t);
+    }
+};
+
+DenseFrustum dense_frustum(const render::Volume& v, const LightDesc& light, const DsmOptions& opt, double weight)
+{
+    DenseFrustum d;
+    d.F = light_frustum(v, light);
+    d.look = FrustumLookup(d.F);
+    d.weight = float(weight);
+    const FrustumMap& F = d.F;
+    d.tau.resize(size_t(F.nx) * F.ny * F.nz);
+    const float step = float(opt.dsm_step * v.voxel_size), k = split_k(v, light, opt);
+    tbb::parallel_for(tbb::blocked_range<int>(0, F.ny), [&](const tbb::blocked_range<int>& r) {
+        std::vector<float> seg(size_t(F.nz));
+        for (int j = r.begin(); j != r.end(); ++j)
+            for (int i = 0; i < F.nx; ++i)
+                sweep_column(F, v.view(), v.world_to_index, step, i, j, &d.tau[(size_t(j) * F.nx + i) * F.nz],
+                             seg.data(), k);
+    });
+    return d;
+}
+
+/// Makes @a dsm (built along the light's centre direction) the map of its
+/// whole disc or region (soft_shadow's τ_eff): at each of its voxels X,
+/// τ(X) += −ln(Σ_m w_m T_m(X) / T_c(X)) / K, where T_m is e^(−K τ) of the
+/// direction m's low-resolution map and T_c that of the centre
+/// direction's, all read at X the same way (trilinear). Reading the
+/// centre the way the directions are read matters: a trilinear τ read off
+/// the voxels is itself darker than the truth where the light falls off
+/// within a voxel (5 % on the demo cloud at 128³), and a ratio of like with
+/// like cancels it (a spread of 0.5° then changes the image by 0.25 %, not
+/// 3.4 %: tests/python/test_environment.py).
+void soften(DeepShadowMap& dsm, const render::Volume& v, const LightDesc& light, const DsmOptions& opt)
+{
+    // Half the map's resolution, at most 128 across (a ratio of smooth
+    // transmittances needs no more, and it bounds the memory of the maps
+    // held at once: 9 × 8 MiB), with steps as long as their voxels are
+    // wide (two density voxels at the default 256³).
+    LightDesc low = light;
+    low.shadow = ShadowGrid::Frustum;
+    for (int a = 0; a < 3; ++a) low.resolution[a] = std::min(128, std::max(8, (light.resolution[a] + 1) / 2));
+    DsmOptions lopt = opt;
+    lopt.dsm_step = std::min(8.0, 2.0 * opt.dsm_step);
+    auto map_of = [&](const double dir[3], double weight) {
+        LightDesc l = low;
+        for (int a = 0; a < 3; ++a) l.direction[a] = dir[a];
+        return dense_frustum(v, l, lopt, weight);
+    };
+    const DenseFrustum centre = map_of(light.direction, 1.0);
+    std::vector<DenseFrustum> dirs;
+    for (const auto& w : soft_directions(light, kSoftDirs)) dirs.push_back(map_of(w.data(), w[3]));
+    if (dirs.size() > size_t(kMaxSoftDirs))
+        throw InputError("light '" + light.name + "': at most " + std::to_string(kMaxSoftDirs) +
+                         " shadow_directions (it has " + std::to_string(dirs.size()) + ")");
+    const FrustumMap F = dsm.kind == ShadowGrid::Frustum ? light_frustum(v, light) : FrustumMap{};
+    const float K = float(light.dsm_k);
+    openvdb::tree::LeafManager<openvdb::FloatTree>(dsm.grid->tree())
+        .foreach([&](openvdb::FloatTree::LeafNodeType& leaf, size_t) {
+            for (auto it = leaf.beginValueOn(); it; ++it) {
+                // Every voxel, the deep ones too: a point deep along the
+                // centre may be near the surface along part of the region
+                // (skipping those of light below 1e-7 made the kitten's
+                // sky 1 % darker).
+                // In logarithms (log-sum-exp), so that no depth underflows.
+                const Vec3 X = map_world(dsm, F, it.getCoord());
+                float a[kMaxSoftDirs], top = -3.4e38f;
+                for (size_t m = 0; m < dirs.size(); ++m) top = std::max(top, a[m] = -K * dirs[m](X));
+                float sum = 0.f;
+                for (size_t m = 0; m < dirs.size(); ++m) sum += dirs[m].weight * render::exp_fast(a[m] - top);
+                const float ln_mean = top + render::log_f(sum);  // ln Σ w_m e^(−K τ_m)
+                it.setValue(std::max(0.f, it.getValue() - ln_mean / K - centre(X)));
+            }
+        });
+}
+
 void finish(DeepShadowMap& dsm, const render::Volume& v, const LightDesc& light)
 {
     // A frustum map is a function of the light and the cloud's bounds (both
@@ -316,6 +498,14 @@ std::uint64_t dsm_key(const render::Volume& volume, const LightDesc& light, cons
         const char split[] = "split-0.25";
         h.bytes(split, sizeof(split));
         h.add(double(k));
+    }
+    // A wide disc's map is its mean transmittance at its dsm_k (soften).
+    if (soft_shadow(light)) {
+        const char soft[] = "soft-8-half";
+        h.bytes(soft, sizeof(soft));
+        h.add(light.dsm_k);
+        for (const auto& d : soft_directions(light, kSoftDirs))
+            for (double c : d) h.add(c);
     }
     h.add(options.dsm_step);
     return h.h;
@@ -430,6 +620,7 @@ DeepShadowMap build_dsm(const render::Volume& volume, const LightDesc& light, co
     const std::string rejected = dsm.cache_rejected;
     dsm =
         light.shadow == ShadowGrid::Frustum ? build_frustum(volume, light, options) : build_box(volume, light, options);
+    if (soft_shadow(light)) soften(dsm, volume, light, options);
     dsm.grid->setName("dsm");
     dsm.grid->insertMeta("cumulo_light", openvdb::StringMetadata(light.name));
     dsm.grid->insertMeta("cumulo_shadow", openvdb::StringMetadata(to_string(light.shadow)));

@@ -493,6 +493,13 @@ std::uint64_t ms_key(const Volume& volume, const RenderLight& light, const Rende
         h.bytes(t, sizeof(t));
         h.add(S.ms_delta_m);
     }
+    if (D.type == light::LightType::Distant && D.shadow_directions.size() > 1) {
+        // (Added only when it emits from them: other keys are as before.)
+        const char t[] = "directions";
+        h.bytes(t, sizeof(t));
+        for (const auto& d : D.shadow_directions)
+            for (double c : d) h.add(c);
+    }
     h.add(S.density_scale);
     for (int c = 0; c < 3; ++c) h.add(S.color[c]);
     h.add(S.ms_photons);
@@ -582,6 +589,9 @@ struct Emitter {
     std::uint64_t begin = 0, count = 0;  ///< its photons' indices
     Vec3 tint{1, 1, 1};                  ///< its photons' weight per channel
     size_t light = 0;                    ///< which light it emits for
+    /// Its share of its light's power: one of a distant light's
+    /// shadow_directions (its weight) or the whole light (1).
+    double fraction = 1.0;
     /// A distant light's rays onto the ground around the cloud (those that
     /// miss the grid's box: the box's own rays are the light's main
     /// emitter's): they bounce off the ground into the cloud.
@@ -610,7 +620,7 @@ Emitter ground_emitter(const Emitter& e, Vec3 centre, float radius, float start)
 /// over the box's projection; a local light's leave its position into the
 /// cone that holds the box's bounding sphere (all directions when inside).
 Emitter emitter(const Volume& volume, const RenderLight& light, const RenderSettings& S,
-                std::vector<std::vector<float>>& tables)
+                std::vector<std::vector<float>>& tables, const double* direction = nullptr)
 {
     Emitter e;
     RenderLight plain = light;
@@ -621,7 +631,7 @@ Emitter emitter(const Volume& volume, const RenderLight& light, const RenderSett
     const Vec3 C = (wlo + whi) * 0.5f;
     const float R = 0.5f * length(whi - wlo);
     e.distant = D.type == light::LightType::Distant;
-    e.dir = normalize(v3(D.direction));
+    e.dir = normalize(v3(direction ? direction : D.direction));
     e.P = v3(D.position);
     if (e.distant) {
         const Vec3 helper = std::fabs(e.dir.y) < 0.9f ? Vec3{0, 1, 0} : Vec3{1, 0, 0};
@@ -732,7 +742,10 @@ MsSource trace_source(const Volume& volume, const std::vector<RenderLight>& ligh
 
     // The kernels' views of the lights (gobo, cone and decay) and medium.
     std::vector<std::vector<float>> tables;
-    tables.reserve(lights.size() * (kMaxOctaves + 2));
+    // (Every emitter's view pushes its tables: reserved, so none moves.)
+    size_t views = 0;
+    for (const RenderLight& l : lights) views += 2 * std::max<size_t>(1, l.desc.shadow_directions.size());
+    tables.reserve(views * (kMaxOctaves + 2));
     // The ground: a disc around the cloud's box (auto: its half diagonal
     // across plus 8 times its height above the ground, where a Lambertian
     // plane's light on the base is ~99 % of an infinite plane's).
@@ -743,13 +756,31 @@ MsSource trace_source(const Volume& volume, const std::vector<RenderLight>& ligh
         ? float(S.ground_radius)
         : 0.5f * sqrt_f((whi.x - wlo.x) * (whi.x - wlo.x) + (whi.z - wlo.z) * (whi.z - wlo.z)) +
             8.f * max_of(wlo.y - gy, float(cell * volume.voxel_size));
+    // A distant light with shadow_directions (an environment region) emits
+    // from each of them, its weight of the light's power: the source's
+    // first collisions then lie where the region's light reaches, as its
+    // soft map's single scattering does (light/dsm.cpp), not where its
+    // centre direction's would.
     std::vector<Emitter> emitters;
     for (size_t k = 0; k < lights.size(); ++k) {
-        emitters.push_back(emitter(volume, lights[k], S, tables));
-        emitters.back().light = k;
-        if (S.ground && emitters.back().distant)
-            emitters.push_back(
-                ground_emitter(emitters.back(), gc, gr, length((wlo + whi) * 0.5f - gc) + length(whi - wlo) + 1.f));
+        const light::LightDesc& D = lights[k].desc;
+        std::vector<std::array<double, 4>> dirs;
+        if (D.type == light::LightType::Distant && D.shadow_directions.size() > 1) {
+            double sum = 0.0;
+            for (const auto& d : D.shadow_directions) sum += d[3];
+            for (const auto& d : D.shadow_directions)
+                if (d[3] > 0.0) dirs.push_back({d[0], d[1], d[2], d[3] / sum});
+        } else {
+            dirs.push_back({D.direction[0], D.direction[1], D.direction[2], 1.0});
+        }
+        for (const auto& d : dirs) {
+            emitters.push_back(emitter(volume, lights[k], S, tables, d.data()));
+            emitters.back().light = k;
+            emitters.back().fraction = d[3];
+            if (S.ground && emitters.back().distant)
+                emitters.push_back(
+                    ground_emitter(emitters.back(), gc, gr, length((wlo + whi) * 0.5f - gc) + length(whi - wlo) + 1.f));
+        }
     }
     const std::uint64_t N = std::uint64_t(S.ms_photons);
     // One light, one emitter: its photons carry weight 1 and the norm holds
@@ -771,8 +802,8 @@ MsSource trace_source(const Volume& volume, const std::vector<RenderLight>& ligh
             const RenderLight& l = lights[emitters[k].light];
             double r[3];
             for (int c = 0; c < 3; ++c) r[c] = l.desc.intensity * l.desc.color[c];
-            share[k] =
-                emitters[k].gref * std::max(0.0, luminance(r)) * (emitters[k].ground_part ? 0.5 * albedo_lum : 1.0);
+            share[k] = emitters[k].gref * emitters[k].fraction * std::max(0.0, luminance(r)) *
+                (emitters[k].ground_part ? 0.5 * albedo_lum : 1.0);
             total += share[k];
         }
         const double lref = luminance(own);
@@ -792,7 +823,7 @@ MsSource trace_source(const Volume& volume, const std::vector<RenderLight>& ligh
                 const double r = l.desc.intensity * l.desc.color[c];
                 // One light: its own colour is the unit (1, whatever it is).
                 const double ratio = !group ? 1.0 : (own[c] > 0.0 ? r / own[c] : 0.0);
-                const double w = e.count ? ratio * e.gref * double(N) / (double(e.count) * gnorm) : 0.0;
+                const double w = e.count ? ratio * e.fraction * e.gref * double(N) / (double(e.count) * gnorm) : 0.0;
                 (&e.tint.x)[c] = float(w);
             }
         }

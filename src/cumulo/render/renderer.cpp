@@ -72,6 +72,17 @@ void validate_light(const light::LightDesc& L)
     if (L.shadow == light::ShadowGrid::Box && L.box_voxel_size < 0)
         throw InputError(w + "box_voxel_size must be > 0 (or 0 for automatic)");
     if (!(L.angle >= 0.0 && L.angle <= 90.0)) throw InputError(w + "angle must be in [0, 90] degrees");
+    if (!L.shadow_directions.empty()) {
+        if (L.shadow_directions.size() > 64) throw InputError(w + "shadow_directions: at most 64");
+        double sum = 0.0;
+        for (const auto& d : L.shadow_directions) {
+            if (!(std::isfinite(d[0]) && std::isfinite(d[1]) && std::isfinite(d[2]) && std::isfinite(d[3]) &&
+                  d[3] >= 0.0 && d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > 0.0))
+                throw InputError(w + "shadow_directions must be (x, y, z, weight): finite, not zero, weight >= 0");
+            sum += d[3];
+        }
+        if (!(sum > 0.0)) throw InputError(w + "shadow_directions' weights must not all be 0");
+    }
     // The phase fields the light sets (the others, NaN, are the render's).
     const std::pair<const char*, double> own[] = {
         {"phase_g", L.phase_g}, {"phase_g2", L.phase_g2}, {"phase_w", L.phase_w}, {"droplet_um", L.droplet_um}};
