@@ -5,7 +5,7 @@ built) and warm (the same folder again: both read back, as every frame after
 the first of a shot whose cloud and light do not change). The whole
 ``render()`` time (maps, source, march), REPEAT rounds, medians.
 
-    .venv/bin/python bench/ms_cost.py [--cloud bench|demo] [--repeat 3] [--width 1920]
+    .venv/bin/python bench/ms_cost.py [--cloud bench|demo] [--repeat 3] [--width 1920] [--voxels 4 3]
 
 ``bench``: bench/results/cloud_310.vdb (render_bench.py's 13.9 M-voxel cloud,
 its camera, sun and K); ``demo``: out/demo.vdb with the validation set's
@@ -46,34 +46,43 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--width", type=int, default=1920)
     ap.add_argument("--phase", default="dual", help="the phase of both (default: the default, dual)")
+    ap.add_argument("--voxels", type=int, nargs="*", default=[],
+                    help="full at each of these ms_voxel sizes, alternated in the same rounds (default: the default)")
     a = ap.parse_args(argv)
     from cumulo import render as rn
     vdb, cam, sun, K = scene_parts(a.cloud, a.width)
-    times = {(m, t): [] for m in ("none", "full") for t in ("cold", "warm")}
-    march = {m: [] for m in ("none", "full")}
+    runs = [("none", None)] + [("full", v) for v in (a.voxels or [None])]
+    name = {r: r[0] if r[1] is None else f"{r[0]}@{r[1]}" for r in runs}
+    times = {(r, t): [] for r in runs for t in ("cold", "warm")}
+    march = {r: [] for r in runs}
     for _ in range(a.repeat):
-        for mode in ("none", "full"):
+        for run in runs:
+            mode, voxel = run
             cache = tempfile.mkdtemp(prefix="ms_cost_")
+            extra = {} if voxel is None else {"ms_voxel": voxel}
             try:
                 for temp in ("cold", "warm"):
-                    st = rn.RenderSettings(K=K, multiple_scattering=mode, dsm_cache=cache, phase=a.phase)
+                    st = rn.RenderSettings(K=K, multiple_scattering=mode, dsm_cache=cache, phase=a.phase, **extra)
                     import time
                     t0 = time.perf_counter()
                     r = rn.render(rn.Scene(volume=vdb, camera=cam, lights=[sun], settings=st))
-                    times[(mode, temp)].append(time.perf_counter() - t0)
+                    times[(run, temp)].append(time.perf_counter() - t0)
                     if temp == "warm":
-                        march[mode].append(r.stats.seconds)
+                        march[run].append(r.stats.seconds)
                     if temp == "cold" and mode == "full":
                         print("# " + " | ".join(line for line in r.log if "source" in line), flush=True)
             finally:
                 shutil.rmtree(cache, ignore_errors=True)
     med = {k: statistics.median(v) for k, v in times.items()}
     for k, v in times.items():
-        print(f"{k[0]:>4} {k[1]}: {med[k]:.2f} s ({', '.join(f'{t:.2f}' for t in v)})")
-    print(f"march alone: single {statistics.median(march['none']):.2f} s, full {statistics.median(march['full']):.2f} s")
-    print(f"full cold / single cold: {med[('full', 'cold')] / med[('none', 'cold')]:.2f}x; "
-          f"full cold / single warm: {med[('full', 'cold')] / med[('none', 'warm')]:.2f}x; "
-          f"full warm / single warm: {med[('full', 'warm')] / med[('none', 'warm')]:.2f}x")
+        print(f"{name[k[0]]:>7} {k[1]}: {med[k]:.2f} s ({', '.join(f'{t:.2f}' for t in v)})")
+    single = runs[0]
+    for run in runs[1:]:
+        print(f"{name[run]}: march alone: single {statistics.median(march[single]):.2f} s, "
+              f"full {statistics.median(march[run]):.2f} s")
+        print(f"{name[run]}: full cold / single cold: {med[(run, 'cold')] / med[(single, 'cold')]:.2f}x; "
+              f"full cold / single warm: {med[(run, 'cold')] / med[(single, 'warm')]:.2f}x; "
+              f"full warm / single warm: {med[(run, 'warm')] / med[(single, 'warm')]:.2f}x")
     return 0
 
 

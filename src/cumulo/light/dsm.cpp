@@ -346,16 +346,6 @@ Vec3 map_world(const DeepShadowMap& dsm, const FrustumMap& F, const openvdb::Coo
     return Vec3{float(w.x()), float(w.y()), float(w.z())};
 }
 
-/// Makes @a dsm (built along the light's centre direction) the map of its
-/// whole disc or region (soft_shadow's τ_eff): at each of its voxels X,
-/// τ(X) += −ln(Σ_m w_m T_m(X) / T_c(X)) / K, where T_m is e^(−K τ) of the
-/// direction m's half-resolution map and T_c that of the centre
-/// direction's, all read at X the same way (trilinear). Reading the
-/// centre the way the directions are read matters: a trilinear τ read off
-/// the voxels is itself darker than the truth where the light falls off
-/// within a voxel (5 % on the demo cloud at 128³), and a ratio of like with
-/// like cancels it (a spread of 0.5° then changes the image by 0.1 %, not
-/// 3.4 %: tests/python/test_environment.py).
 /// A frustum map as a dense array, every column swept to its far end (so a
 /// lookup anywhere behind the cloud reads the column's whole depth): the
 /// soft maps' form, small (≤ 128³) and read at other maps' voxels.
@@ -416,7 +406,7 @@ void soften(DeepShadowMap& dsm, const render::Volume& v, const LightDesc& light,
 {
     // Half the map's resolution, at most 128 across (a ratio of smooth
     // transmittances needs no more, and it bounds the memory of the maps
-    // held at once: 9 × 8 MiB), with steps as long as their voxels are
+    // held at once to 8 MiB each: 9 for a region), with steps as long as their voxels are
     // wide (two density voxels at the default 256³).
     LightDesc low = light;
     low.shadow = ShadowGrid::Frustum;
@@ -428,12 +418,13 @@ void soften(DeepShadowMap& dsm, const render::Volume& v, const LightDesc& light,
         for (int a = 0; a < 3; ++a) l.direction[a] = dir[a];
         return dense_frustum(v, l, lopt, weight);
     };
+    const auto spread = soft_directions(light, kSoftDirs);
+    if (spread.size() > size_t(kMaxSoftDirs))  // (validate_light refuses them first)
+        throw InputError("light '" + light.name + "': at most " + std::to_string(kMaxSoftDirs) +
+                         " shadow_directions (it has " + std::to_string(spread.size()) + ")");
     const DenseFrustum centre = map_of(light.direction, 1.0);
     std::vector<DenseFrustum> dirs;
-    for (const auto& w : soft_directions(light, kSoftDirs)) dirs.push_back(map_of(w.data(), w[3]));
-    if (dirs.size() > size_t(kMaxSoftDirs))
-        throw InputError("light '" + light.name + "': at most " + std::to_string(kMaxSoftDirs) +
-                         " shadow_directions (it has " + std::to_string(dirs.size()) + ")");
+    for (const auto& w : spread) dirs.push_back(map_of(w.data(), w[3]));
     const FrustumMap F = dsm.kind == ShadowGrid::Frustum ? light_frustum(v, light) : FrustumMap{};
     const float K = float(light.dsm_k);
     openvdb::tree::LeafManager<openvdb::FloatTree>(dsm.grid->tree())
@@ -442,8 +433,8 @@ void soften(DeepShadowMap& dsm, const render::Volume& v, const LightDesc& light,
                 // Every voxel, the deep ones too: a point deep along the
                 // centre may be near the surface along part of the region
                 // (skipping those of light below 1e-7 made the kitten's
-                // sky 1 % darker).
-                // In logarithms (log-sum-exp), so that no depth underflows.
+                // sky 1 % darker). In logarithms (log-sum-exp), so that no
+                // depth underflows.
                 const Vec3 X = map_world(dsm, F, it.getCoord());
                 float a[kMaxSoftDirs], top = -3.4e38f;
                 for (size_t m = 0; m < dirs.size(); ++m) top = std::max(top, a[m] = -K * dirs[m](X));
