@@ -18,6 +18,7 @@ bench/env_validation.py.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -310,6 +311,31 @@ def test_a_soft_shadow_map_holds_its_directions_mean_transmittance(slab):
     disc = -np.log(np.exp(-K * SLAB_RHO * d[:, None] / mu[None, :]).mean(axis=1)) / K
     np.testing.assert_allclose(tau(angle=40.0), disc, rtol=0.03)
     assert np.all(disc > 1.02 * hard)
+
+
+def test_a_soft_box_map_holds_the_same_where_its_marches_stopped_too(slab):
+    # Box maps stop marching once exp(−dsm_k τ) < 1e-7 (τ_cap = 16.1 / K):
+    # there the stored value is a bound, and the soft map must still hold
+    # the directions' mean depth, not a ratio applied to the bound.
+    K = 40.0                                   # τ_cap 0.40
+    dirs = ((0.0, 0.0, 0.4), (40.0, 30.0, 0.3), (55.0, 200.0, 0.3))
+    rng = np.random.default_rng(6)
+    d = rng.uniform(0.3, 1.2, 400)
+    pts = np.stack([rng.uniform(2.8, 3.6, 400), SLAB_TOP * SLAB_VS - d, rng.uniform(2.8, 3.6, 400)], axis=1)
+    pts = np.ascontiguousarray(pts, dtype=np.float32)
+    w = np.array([w for *_, w in dirs])
+    cos = np.cos(np.radians([t for t, *_ in dirs]))
+    expect = -np.log((w[None, :] * np.exp(-K * SLAB_RHO * d[:, None] / cos[None, :])).sum(axis=1)) / K
+    L = rn.Light("k", direction=(0.0, -1.0, 0.0), resolution=(64, 64, 64), dsm_k=K, shadow="box",
+                 box_voxel_size=SLAB_VS, shadow_directions=tuple((*tilted(t, p), w) for t, p, w in dirs))
+    o = _core.DsmOptions()
+    o.dsm_step = 0.25          # a first batch of 32 samples spans 0.8: deeper points stop there, at τ 0.8
+    got = _core.build_dsm(slab, rn.to_core(L, K=K), o).sample(pts).astype(np.float64)
+    plain = dataclasses.replace(L, shadow_directions=())
+    bound = _core.build_dsm(slab, rn.to_core(plain, K=K), o).sample(pts).astype(np.float64)
+    capped = bound < 0.97 * SLAB_RHO * d
+    assert capped.sum() > 100 and (~capped).sum() > 100     # both kinds of voxel are tested
+    np.testing.assert_allclose(got, expect, rtol=0.04)
 
 
 def test_each_region_shadows_over_its_sub_regions():

@@ -427,6 +427,11 @@ void soften(DeepShadowMap& dsm, const render::Volume& v, const LightDesc& light,
     for (const auto& w : spread) dirs.push_back(map_of(w.data(), w[3]));
     const FrustumMap F = dsm.kind == ShadowGrid::Frustum ? light_frustum(v, light) : FrustumMap{};
     const float K = float(light.dsm_k);
+    // A box map's marches stop past box_tau_cap: a value at or past it is
+    // a bound, not the depth, so there the centre's own low-resolution
+    // depth stands in for it (else a ratio would lift a capped voxel deep
+    // in the cloud to daylight).
+    const float cap = dsm.kind == ShadowGrid::Box ? box_tau_cap(light) : std::numeric_limits<float>::infinity();
     openvdb::tree::LeafManager<openvdb::FloatTree>(dsm.grid->tree())
         .foreach([&](openvdb::FloatTree::LeafNodeType& leaf, size_t) {
             for (auto it = leaf.beginValueOn(); it; ++it) {
@@ -441,7 +446,8 @@ void soften(DeepShadowMap& dsm, const render::Volume& v, const LightDesc& light,
                 float sum = 0.f;
                 for (size_t m = 0; m < dirs.size(); ++m) sum += dirs[m].weight * render::exp_fast(a[m] - top);
                 const float ln_mean = top + render::log_f(sum);  // ln Σ w_m e^(−K τ_m)
-                it.setValue(std::max(0.f, it.getValue() - ln_mean / K - centre(X)));
+                const float tc = centre(X), own = it.getValue() < cap ? it.getValue() : std::max(tc, cap);
+                it.setValue(std::max(0.f, own - ln_mean / K - tc));
             }
         });
 }
