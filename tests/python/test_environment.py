@@ -273,21 +273,31 @@ def tilted(theta_deg, phi_deg):
     return (math.sin(t) * math.cos(p), -math.cos(t), math.sin(t) * math.sin(p))
 
 
+# Three directions θ off the zenith (degrees), their azimuths and weights.
+SLAB_DIRS = ((0.0, 0.0, 0.4), (40.0, 30.0, 0.3), (55.0, 200.0, 0.3))
+
+
+def slab_case(seed, K):
+    """SLAB_DIRS as shadow_directions, 400 points at depths d in [0.3, 1.2]
+    below the slab's top, d, and the depth of their mean transmittance
+    there, −ln(Σ w e^(−K ρ d / cos θ)) / K."""
+    rng = np.random.default_rng(seed)
+    d = rng.uniform(0.3, 1.2, 400)
+    pts = np.stack([rng.uniform(2.8, 3.6, 400), SLAB_TOP * SLAB_VS - d, rng.uniform(2.8, 3.6, 400)], axis=1)
+    pts = np.ascontiguousarray(pts, dtype=np.float32)
+    w = np.array([w for *_, w in SLAB_DIRS])
+    cos = np.cos(np.radians([t for t, *_ in SLAB_DIRS]))
+    expect = -np.log((w[None, :] * np.exp(-K * SLAB_RHO * d[:, None] / cos[None, :])).sum(axis=1)) / K
+    return tuple((*tilted(t, p), w) for t, p, w in SLAB_DIRS), pts, d, expect
+
+
 def test_a_soft_shadow_map_holds_its_directions_mean_transmittance(slab):
     # Inside the slab at depth d below its top, light from θ off the
     # zenith has crossed ρ d / cos θ: the map of several such directions
     # must hold τ_eff = −ln(Σ w e^(−K ρ d / cos θ)) / K, the depth of their
     # mean transmittance (dsm.cpp, soft shadows), not the vertical's ρ d.
     K = 2.0
-    dirs = ((0.0, 0.0, 0.4), (40.0, 30.0, 0.3), (55.0, 200.0, 0.3))
-    soft = [(*tilted(t, p), w) for t, p, w in dirs]
-    rng = np.random.default_rng(5)
-    d = rng.uniform(0.3, 1.2, 400)
-    pts = np.stack([rng.uniform(2.8, 3.6, 400), SLAB_TOP * SLAB_VS - d, rng.uniform(2.8, 3.6, 400)], axis=1)
-    pts = np.ascontiguousarray(pts, dtype=np.float32)
-    w = np.array([w for *_, w in dirs])
-    cos = np.cos(np.radians([t for t, *_ in dirs]))
-    expect = -np.log((w[None, :] * np.exp(-K * SLAB_RHO * d[:, None] / cos[None, :])).sum(axis=1)) / K
+    soft, pts, d, expect = slab_case(5, K)
 
     def tau(**kw):
         L = rn.Light("k", direction=(0.0, -1.0, 0.0), resolution=(64, 64, 64), dsm_k=K, **kw)
@@ -318,16 +328,9 @@ def test_a_soft_box_map_holds_the_same_where_its_marches_stopped_too(slab):
     # there the stored value is a bound, and the soft map must still hold
     # the directions' mean depth, not a ratio applied to the bound.
     K = 40.0                                   # τ_cap 0.40
-    dirs = ((0.0, 0.0, 0.4), (40.0, 30.0, 0.3), (55.0, 200.0, 0.3))
-    rng = np.random.default_rng(6)
-    d = rng.uniform(0.3, 1.2, 400)
-    pts = np.stack([rng.uniform(2.8, 3.6, 400), SLAB_TOP * SLAB_VS - d, rng.uniform(2.8, 3.6, 400)], axis=1)
-    pts = np.ascontiguousarray(pts, dtype=np.float32)
-    w = np.array([w for *_, w in dirs])
-    cos = np.cos(np.radians([t for t, *_ in dirs]))
-    expect = -np.log((w[None, :] * np.exp(-K * SLAB_RHO * d[:, None] / cos[None, :])).sum(axis=1)) / K
+    soft, pts, d, expect = slab_case(6, K)
     L = rn.Light("k", direction=(0.0, -1.0, 0.0), resolution=(64, 64, 64), dsm_k=K, shadow="box",
-                 box_voxel_size=SLAB_VS, shadow_directions=tuple((*tilted(t, p), w) for t, p, w in dirs))
+                 box_voxel_size=SLAB_VS, shadow_directions=soft)
     o = _core.DsmOptions()
     o.dsm_step = 0.25          # a first batch of 32 samples spans 0.8: deeper points stop there, at τ 0.8
     got = _core.build_dsm(slab, rn.to_core(L, K=K), o).sample(pts).astype(np.float64)

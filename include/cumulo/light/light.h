@@ -55,6 +55,14 @@ struct LightDesc {
     double gobo_size[2] = {10, 10};
 };
 
+/// The most shadow_directions a light may have (validate_light).
+constexpr int kMaxShadowDirections = 64;
+
+/// A light's shadow_directions of weight > 0, the weights normalised to sum
+/// to 1 (what its soft map and its photons spread over); empty when it has
+/// none.
+std::vector<std::array<double, 4>> shadow_spread(const LightDesc& light);
+
 const char* to_string(LightType t);
 const char* to_string(ShadowGrid g);
 const char* to_string(Decay d);

@@ -31,6 +31,16 @@ namespace cumulo::light {
 using cumulo::Vec3;
 using render::BrickView;
 
+std::vector<std::array<double, 4>> shadow_spread(const LightDesc& light)
+{
+    double sum = 0.0;
+    for (const auto& d : light.shadow_directions) sum += d[3];
+    std::vector<std::array<double, 4>> out;
+    for (const auto& d : light.shadow_directions)
+        if (d[3] > 0.0) out.push_back({d[0], d[1], d[2], d[3] / sum});
+    return out;
+}
+
 const char* to_string(LightType t)
 {
     switch (t) {
@@ -296,7 +306,6 @@ DeepShadowMap build_box(const render::Volume& v, const LightDesc& light, const D
 /// stays.
 constexpr double kSoftAngle = 2.0;  ///< degrees
 constexpr int kSoftDirs = 8;
-constexpr int kMaxSoftDirs = 64;  ///< shadow_directions' limit (validate_light)
 
 bool soft_shadow(const LightDesc& light)
 {
@@ -311,13 +320,8 @@ bool soft_shadow(const LightDesc& light)
 /// Fibonacci cap), so any n covers the disc evenly.
 std::vector<std::array<double, 4>> soft_directions(const LightDesc& light, int n)
 {
+    if (!light.shadow_directions.empty()) return shadow_spread(light);
     std::vector<std::array<double, 4>> out;
-    if (!light.shadow_directions.empty()) {
-        double sum = 0.0;
-        for (const auto& d : light.shadow_directions) sum += d[3];
-        for (const auto& d : light.shadow_directions) out.push_back({d[0], d[1], d[2], d[3] / sum});
-        return out;
-    }
     const double* dir = light.direction;
     const double angle_deg = light.angle;
     const double a = 0.5 * angle_deg * M_PI / 180.0;
@@ -419,8 +423,8 @@ void soften(DeepShadowMap& dsm, const render::Volume& v, const LightDesc& light,
         return dense_frustum(v, l, lopt, weight);
     };
     const auto spread = soft_directions(light, kSoftDirs);
-    if (spread.size() > size_t(kMaxSoftDirs))  // (validate_light refuses them first)
-        throw InputError("light '" + light.name + "': at most " + std::to_string(kMaxSoftDirs) +
+    if (spread.size() > size_t(kMaxShadowDirections))  // (validate_light refuses them first)
+        throw InputError("light '" + light.name + "': at most " + std::to_string(kMaxShadowDirections) +
                          " shadow_directions (it has " + std::to_string(spread.size()) + ")");
     const DenseFrustum centre = map_of(light.direction, 1.0);
     std::vector<DenseFrustum> dirs;
@@ -441,7 +445,7 @@ void soften(DeepShadowMap& dsm, const render::Volume& v, const LightDesc& light,
                 // sky 1 % darker). In logarithms (log-sum-exp), so that no
                 // depth underflows.
                 const Vec3 X = map_world(dsm, F, it.getCoord());
-                float a[kMaxSoftDirs], top = -3.4e38f;
+                float a[kMaxShadowDirections], top = -3.4e38f;
                 for (size_t m = 0; m < dirs.size(); ++m) top = std::max(top, a[m] = -K * dirs[m](X));
                 float sum = 0.f;
                 for (size_t m = 0; m < dirs.size(); ++m) sum += dirs[m].weight * render::exp_fast(a[m] - top);

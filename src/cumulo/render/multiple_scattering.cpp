@@ -765,14 +765,8 @@ MsSource trace_source(const Volume& volume, const std::vector<RenderLight>& ligh
     for (size_t k = 0; k < lights.size(); ++k) {
         const light::LightDesc& D = lights[k].desc;
         std::vector<std::array<double, 4>> dirs;
-        if (D.type == light::LightType::Distant && D.shadow_directions.size() > 1) {
-            double sum = 0.0;
-            for (const auto& d : D.shadow_directions) sum += d[3];
-            for (const auto& d : D.shadow_directions)
-                if (d[3] > 0.0) dirs.push_back({d[0], d[1], d[2], d[3] / sum});
-        } else {
-            dirs.push_back({D.direction[0], D.direction[1], D.direction[2], 1.0});
-        }
+        if (D.type == light::LightType::Distant && D.shadow_directions.size() > 1) dirs = light::shadow_spread(D);
+        else dirs.push_back({D.direction[0], D.direction[1], D.direction[2], 1.0});
         for (const auto& d : dirs) {
             emitters.push_back(emitter(volume, lights[k], S, tables, d.data()));
             emitters.back().light = k;

@@ -73,7 +73,8 @@ void validate_light(const light::LightDesc& L)
         throw InputError(w + "box_voxel_size must be > 0 (or 0 for automatic)");
     if (!(L.angle >= 0.0 && L.angle <= 90.0)) throw InputError(w + "angle must be in [0, 90] degrees");
     if (!L.shadow_directions.empty()) {
-        if (L.shadow_directions.size() > 64) throw InputError(w + "shadow_directions: at most 64");
+        if (L.shadow_directions.size() > size_t(light::kMaxShadowDirections))
+            throw InputError(w + "shadow_directions: at most " + std::to_string(light::kMaxShadowDirections));
         double sum = 0.0;
         for (const auto& d : L.shadow_directions) {
             if (!(std::isfinite(d[0]) && std::isfinite(d[1]) && std::isfinite(d[2]) && std::isfinite(d[3]) &&
