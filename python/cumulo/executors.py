@@ -64,6 +64,13 @@ def run_local(jobs: List[FrameJob], workers: int, threads: int, emit: Callable[[
         # but a queue manager's SIGTERM should leave a clean folder now).
         for p in mine:
             p.join(timeout=5.0)
+        # One that outlived SIGTERM would keep the shot's stdout and stderr
+        # open (it inherited them) and keep rendering after the command
+        # said it stopped: it is killed.
+        for p in mine:
+            if p.is_alive():
+                p.kill()
+                p.join(timeout=5.0)
         for j in jobs:
             for path in j.outputs.values():
                 clean_temporaries(path)

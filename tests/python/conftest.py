@@ -81,3 +81,74 @@ def soft_ball(n: int, voxel: float, radius: float, edge: float):
     r = np.sqrt((idx ** 2).sum(axis=0))
     a = np.clip((radius - r) / edge, 0.0, 1.0).astype(np.float32)
     return io.dense_to_grid(a, voxel_size=voxel, origin=(-n // 2, -n // 2, -n // 2))
+
+
+def popen_cli(*args: Union[str, os.PathLike], **kw) -> "subprocess.Popen[str]":
+    """``python -m cumulo ARGS...`` started, not waited for (stdout and
+    stderr piped, text), with Python's faulthandler on in it and in the
+    worker processes it spawns, so that :func:`communicate_or_explain` can
+    show where a process that does not end is stuck."""
+    env = dict(kw.pop("env", None) or os.environ)
+    env["PYTHONFAULTHANDLER"] = "1"
+    cmd = [sys.executable, "-m", "cumulo", *(os.fspath(a) for a in args)]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, **kw)
+
+
+def _holding(pipe) -> list:
+    """The processes (other than this one) holding the other end of @a pipe:
+    the command and whatever it started that inherited its stdout or stderr,
+    orphaned or not (from /proc)."""
+    link = f"pipe:[{os.fstat(pipe.fileno()).st_ino}]"
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit() or int(d.name) == os.getpid():
+            continue
+        try:
+            if any(os.readlink(f) == link for f in (d / "fd").iterdir()):
+                out.append(int(d.name))
+        except OSError:
+            continue
+    return sorted(out)
+
+
+def _describe_process(pid: int) -> str:
+    try:
+        cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace").strip()
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return f"{pid}: gone"
+    return f"{pid} [{state}]: {cmd}"
+
+
+def communicate_or_explain(proc: "subprocess.Popen[str]", timeout: float):
+    """``proc.communicate(timeout)``; if it does not end in time, fail with
+    what was left running and where each Python process was stuck: every
+    process still holding its stderr is listed (spawned workers inherit it,
+    so a finished command's pipes stay open while one of them lives), then
+    SIGABRT makes faulthandler (see :func:`popen_cli`) print every thread's
+    stack to that stderr, and everything left is killed."""
+    import signal
+    try:
+        return proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        pass
+    holders = _holding(next(f for f in (proc.stderr, proc.stdout) if f is not None and not f.closed))
+    listing = "\n".join(_describe_process(p) for p in holders) or "(none)"
+    alive = proc.poll() is None
+    for p in holders:
+        try:
+            os.kill(p, signal.SIGABRT)
+        except OSError:
+            pass
+    try:
+        out, err = proc.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        for p in holders:
+            try:
+                os.kill(p, signal.SIGKILL)
+            except OSError:
+                pass
+        out, err = proc.communicate()
+    pytest.fail(f"not ended {timeout:.0f} s after it was asked to (the command itself "
+                f"{'still running' if alive else f'exited {proc.returncode}'}); holding its stderr:\n{listing}\n"
+                f"--- stdout\n{out}\n--- stderr (with faulthandler's stacks)\n{err}", pytrace=False)

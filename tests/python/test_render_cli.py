@@ -19,7 +19,7 @@ import pytest
 import cumulo
 from cumulo import _core, _imageio, io
 
-from conftest import error_line, listing
+from conftest import communicate_or_explain, error_line, listing, popen_cli
 
 CAMERA = {"position": "0 0.3 8", "aim": "0 0 0", "fov": "35", "width": "64", "height": "48"}
 KEY = {"name": "key", "type": "distant", "direction": "-0.5 -1 -0.3", "resolution": "48 48 48"}
@@ -148,16 +148,23 @@ def test_progress_reports_every_tile(tmp_path, blob_vdb):
     assert [d for d, _ in calls] == sorted(d for d, _ in calls)
 
 
-@pytest.mark.parametrize("sig,code,said", [(signal.SIGINT, 130, "interrupted"),
-                                            (signal.SIGTERM, 143, "terminated (SIGTERM)")])
-def test_a_signal_stops_the_render_and_writes_nothing(tmp_path, blob_vdb, sig, code, said):
+@pytest.mark.parametrize("sigint,sent,code,said", [
+    (signal.SIG_DFL, [signal.SIGINT], 130, "interrupted"),
+    (signal.SIG_DFL, [signal.SIGTERM], 143, "terminated (SIGTERM)"),
+    # Started with SIGINT ignored (nohup, a background job of a
+    # non-interactive shell): Ctrl-C stays ignored, as Python's convention
+    # has it, and SIGTERM still stops the march.
+    (signal.SIG_IGN, [signal.SIGINT, signal.SIGTERM], 143, "terminated (SIGTERM)")])
+def test_a_signal_stops_the_render_and_writes_nothing(tmp_path, blob_vdb, sigint, sent, code, said):
     """Ctrl-C, or SIGTERM (what queue managers send), during the march: exit
     128 + signal within seconds with one line, no output, no temporary file
     (a march at 1/100 voxel would take minutes)."""
     xml = write_settings(tmp_path, blob_vdb, settings={"step": "0.01"},
                          camera={**CAMERA, "width": "1280", "height": "960"})
-    p = subprocess.Popen([sys.executable, "-m", "cumulo", "render", str(xml)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # The child's SIGINT disposition is set, not inherited: a shell starts a
+    # background job (`make test &`, a CI runner) with SIGINT ignored, and
+    # the child would then never see a Ctrl-C.
+    p = popen_cli("render", xml, preexec_fn=lambda: signal.signal(signal.SIGINT, sigint))
     try:
         # The second DSM's line comes just before the march starts.
         seen = []
@@ -165,11 +172,12 @@ def test_a_signal_stops_the_render_and_writes_nothing(tmp_path, blob_vdb, sig, c
             line = p.stderr.readline()
             assert line, seen
             seen.append(line)
-        time.sleep(0.5)
-        assert p.poll() is None
-        p.send_signal(sig)
+        for sig in sent:
+            time.sleep(0.5)
+            assert p.poll() is None, p.communicate()[1]
+            p.send_signal(sig)
         t0 = time.monotonic()
-        out, err = p.communicate(timeout=60)
+        out, err = communicate_or_explain(p, timeout=60)
         stopped_in = time.monotonic() - t0
     finally:
         if p.poll() is None:

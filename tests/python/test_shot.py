@@ -23,7 +23,7 @@ from cumulo import _core, _imageio, io, jobs
 from cumulo import render as rn
 from cumulo import shot as sh
 
-from conftest import error_line
+from conftest import communicate_or_explain, error_line, popen_cli
 
 W, H = 48, 32
 
@@ -597,8 +597,7 @@ def test_sigterm_ends_a_shot_with_workers_cleanly_and_a_rerun_resumes(blob_vdb, 
     define = f"shot = Shot(scene, frames='1-{n}', exr='out/t.####.exr', per_frame=orbit)"
     p = write_script(tmp_path, blob_vdb, define=define, w=320, h=200, step=0.1)
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "cumulo", "shot", str(p), "--workers", "2"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = popen_cli("shot", p, "--workers", "2")
     try:
         lines = []
         while not any(": rendered in" in line for line in lines):
@@ -608,7 +607,7 @@ def test_sigterm_ends_a_shot_with_workers_cleanly_and_a_rerun_resumes(blob_vdb, 
         assert proc.poll() is None, "the shot ended before SIGTERM"
         proc.send_signal(signal.SIGTERM)
         t0 = time.monotonic()
-        _, err = proc.communicate(timeout=60)
+        _, err = communicate_or_explain(proc, timeout=60)
         stopped_in = time.monotonic() - t0
     finally:
         if proc.poll() is None:
