@@ -16,10 +16,11 @@ the sky shadows the cloud), cached like every DSM:
   cumulo's units: a distant light of I gives the march ``I·p·4π``; so a map
   of radiance L gives what Mitsuba's ``envmap`` of L gives). Its phase is
   averaged over a disc of the region's solid angle (up to 90°), its shadow
-  is its one map along the mean direction. A cloud's forward lobe seen
-  against a wide region is where this approximation is weakest (single
-  scattering with the dual phase; BENCHMARKS.md): more samples, smaller
-  regions.
+  map averages the transmittance of its sub-regions' directions (soft
+  shadows, light/dsm.cpp), and with an anisotropic phase those are
+  weighted by the phase each sends toward the camera
+  (:func:`view_weighted`: the forward lobe's directions are the most
+  shadowed ones).
 - With ``multiple_scattering="full"`` the regions' photons are traced
   together into one source (render/multiple_scattering.h, a group source):
   the photon budget is the light's, not ``samples`` times it.
@@ -48,7 +49,7 @@ if TYPE_CHECKING:
     import numpy as np
 
 __all__ = ["direction", "map_uv", "procedural_sky", "read_map", "radiance_map", "median_cut", "EnvSample",
-           "expand", "sample_names"]
+           "expand", "view_weighted", "sample_names"]
 
 #: The size of the procedural sky's map (width; the height is half).
 SKY_WIDTH = 256
@@ -249,6 +250,62 @@ def _sub_directions(power, dw, rect, rotate, h, w) -> tuple:
         d = -_mean_direction(power, dw, r, rotate, h, w)
         out.append((float(d[0]), float(d[1]), float(d[2]), float(power[r[0]:r[1], r[2]:r[3]].sum()) / total))
     return tuple(out)
+
+
+def _table_value(table, c: float) -> float:
+    """A phase table (cumulo._core.phase_table) at cos θ = c, read as the
+    kernel reads it (kernels/phase.h: s = ((1 − c)/2)^¼, linear)."""
+    n = len(table)
+    x = (0.5 * (1.0 - max(-1.0, min(1.0, c)))) ** 0.25 * (n - 1)
+    i = min(int(x), n - 2)
+    return float(table[i] + (table[i + 1] - table[i]) * (x - i))
+
+
+def view_weighted(light, toward_camera, region_table, point_table) -> "object":
+    """A region's light (from :func:`expand`) as the camera sees it through
+    an anisotropic phase: its shadow map's sub-directions weighted by the
+    phase each scatters toward the camera, and its colour scaled so that,
+    seen from ``toward_camera`` (a unit vector from the cloud to the
+    camera), its single scattering is Σ_m w_m p(ω_m) T_m over its
+    sub-directions instead of p(centre)·Σ_m w_m T_m. ``region_table`` is
+    the phase table its march reads (cumulo._core.phase_table: averaged
+    over its disc), ``point_table`` the same phase for a disc of 0°.
+
+    Why: within a region the phase and the shadow are correlated. The
+    directions a forward lobe sends toward the camera come from behind the
+    cloud and cross it, so they are the most shadowed; a phase averaged
+    over the region times a shadow averaged over it is then too bright, the
+    centre's phase times that shadow too dark (the demo cloud under the
+    plain sky, dual phase, single scattering: 0.946 of Mitsuba at 16
+    samples; weighted, 0.977; BENCHMARKS.md). The phase per pixel is still
+    the region's (its disc-averaged table at the pixel's own angle), so the
+    weighting is exact toward the camera and first order across the frame.
+
+    An isotropic phase, a region of one direction (a sun) or a camera at the
+    cloud's centre give the light back unchanged. The multiple-scattering
+    photons are emitted by the unweighted light (cumulo.render keeps it):
+    its source is view-independent, so its cache survives a camera move,
+    whereas these maps are rebuilt when the camera's direction from the
+    cloud changes."""
+    import numpy as np
+    dirs = light.shadow_directions
+    if len(dirs) < 2:
+        return light
+    wo = np.asarray(toward_camera, dtype=float)
+    n = float(np.linalg.norm(wo))
+    if not (n > 0.0) or not math.isfinite(n):
+        return light
+    wo = wo / n
+    if all(v == 1.0 for v in region_table):   # isotropic
+        return light
+    p = [_table_value(point_table, float(np.dot(d[:3], wo))) for d in dirs]
+    total = sum(d[3] * q for d, q in zip(dirs, p))
+    centre = _table_value(region_table, float(np.dot(light.direction, wo)))
+    if not (total > 0.0 and centre > 0.0):
+        return light
+    scale = total / centre
+    weighted = tuple((d[0], d[1], d[2], d[3] * q / total) for d, q in zip(dirs, p))
+    return dataclasses.replace(light, shadow_directions=weighted, color=tuple(c * scale for c in light.color))
 
 
 def disc_angle(solid_angle: float) -> float:

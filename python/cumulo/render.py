@@ -467,7 +467,16 @@ def render(scene: Scene, progress: Optional[Callable[[int, int], None]] = None,
     lights = ex.lights
     group_of = {i: g for g, idx in ex.groups.items() for i in idx}
     descs, gobos = [], []
-    for L in lights:
+    # An environment region's shadow map and single scattering are weighted
+    # by the phase toward the camera (cumulo.environment.view_weighted); its
+    # photons (the group source below) come from the unweighted light.
+    from . import environment
+    centre = [0.5 * (a + b) for a, b in zip(*vol.bounds)]
+    toward = [c - m for c, m in zip(scene.camera.position, centre)]
+    for i, L in enumerate(lights):
+        if i in group_of and len(L.shadow_directions) > 1:
+            L = environment.view_weighted(L, toward, _core.phase_table(rs, to_core(L, K=s.K)),
+                                          _core.phase_table(rs, to_core(dataclasses.replace(L, angle=0.0), K=s.K)))
         desc = to_core(L, K=s.K)
         _core.validate_light(desc)
         _core.check_light_placement(vol, desc)

@@ -201,7 +201,7 @@ TEST(MultipleScattering, AGroupIsPerUnitOfItsSummedLightAndSplitsThePhotonsByPow
     EXPECT_DOUBLE_EQ(g.radiance[1], 0.0);
     EXPECT_DOUBLE_EQ(g.radiance[2], blue.desc.intensity);
     const MsSource w = build_ms_source(vol, sun(), S);
-    EXPECT_TRUE(std::isnan(w.radiance[0]));
+    for (int c = 0; c < 3; ++c) EXPECT_DOUBLE_EQ(w.radiance[c], sun().desc.intensity * sun().desc.color[c]);
     double gr = 0, gg = 0, gb = 0, ww = 0;
     for (size_t i = 0; i < g.data.size(); i += 3) {
         gr += g.data[i];

@@ -394,3 +394,89 @@ def test_a_light_of_several_directions_emits_its_photons_from_each(blob):
     err = np.abs(both - mix).sum() / mix.sum()
     assert err < 0.08, err                                  # cell by cell, 80k photons either way (0.047)
     assert np.abs(hard - mix).sum() / mix.sum() > 2 * err    # what it tells apart: one direction (0.118)
+
+
+def test_a_region_s_weights_toward_the_camera_give_its_sub_directions_sum():
+    """view_weighted's identity: seen from the direction it was weighted
+    for, a region's light × its phase there × its weighted mean
+    transmittance is Σ_m w_m p(ω_m) T_m, for any transmittances T_m; an
+    isotropic phase or a one-direction region is left as it was."""
+    lights, _ = env.expand(sky(samples=8), "ACEScg")
+    rs = rn.to_core(rn.RenderSettings(phase="dual", phase_g=0.8, phase_g2=-0.4, phase_w=0.3))
+    wo = np.array([0.2, 0.3, 1.0]) / np.linalg.norm([0.2, 0.3, 1.0])
+    rng = np.random.default_rng(3)
+    for L in lights:
+        dirs = np.array(L.shadow_directions)
+        assert len(dirs) > 1
+        point = _core.phase_table(rs, rn.to_core(dataclasses.replace(L, angle=0.0), K=1.0))
+        region = _core.phase_table(rs, rn.to_core(L, K=1.0))
+        V = env.view_weighted(L, 5.0 * wo, region, point)        # any length: a direction
+        vd = np.array(V.shadow_directions)
+        np.testing.assert_allclose(vd[:, :3], dirs[:, :3])
+        assert vd[:, 3].sum() == pytest.approx(1.0, abs=1e-12)
+        p = np.array([env._table_value(point, float(d[:3] @ wo)) for d in dirs])
+        for _ in range(3):
+            T = rng.uniform(0.0, 1.0, len(dirs))
+            want = np.array(L.color) * float((dirs[:, 3] * p * T).sum())
+            got = np.array(V.color) * env._table_value(region, float(np.dot(L.direction, wo))) * float(vd[:, 3] @ T)
+            np.testing.assert_allclose(got, want, rtol=1e-9)
+    iso = _core.phase_table(rn.to_core(rn.RenderSettings(phase="isotropic")), rn.to_core(lights[0], K=1.0))
+    assert env.view_weighted(lights[0], wo, iso, iso) is lights[0]
+    one = dataclasses.replace(lights[0], shadow_directions=lights[0].shadow_directions[:1])
+    assert env.view_weighted(one, wo, region, point) is one
+
+
+def test_a_sky_seen_through_a_forward_lobe_is_the_sum_of_its_sub_directions(blob, monkeypatch):
+    """The demo's miss (single scattering, dual phase, plain sky: the
+    forward lobe's directions cross the cloud): rendered, the sky is the sum
+    of every sub-direction as its own hard-shadowed distant light (the
+    quadrature its soft maps stand for) where the camera looks along the
+    direction the weights were made for (the ball's inner pixels), and
+    closer to it over the whole ball than without the weighting."""
+    look = dict(multiple_scattering="none", phase="dual", phase_g=0.8, phase_g2=-0.4, phase_w=0.3, K=4.0)
+    light = sky(samples=8, intensity=1.0)
+    got = render(blob, [light], **look).image.array[..., :3]
+    subs = []
+    for L in env.expand(light, "ACEScg")[0]:
+        for k, (x, y, z, w) in enumerate(L.shadow_directions):
+            subs.append(rn.Light(f"{L.name}_{k}", type="distant", direction=(x, y, z), angle=0.0,
+                                 color=tuple(c * w for c in L.color), intensity=L.intensity,
+                                 resolution=L.resolution))
+    ref = sum(render(blob, subs[i:i + 48], **look).image.array[..., :3] for i in range(0, len(subs), 48))
+    monkeypatch.setattr(env, "view_weighted", lambda L, *tables: L)
+    centre = render(blob, [light], **look).image.array[..., :3]
+    # The ball (radius 1.2 at 9 units, 30° over 48 pixels) is ~12 pixels
+    # across its radius on the screen: its inner pixels are within 7 of the
+    # middle, where the view direction is within 4.5° of the weights'.
+    h, w = ref.shape[:2]
+    yy, xx = np.mgrid[0:h, 0:w]
+    inner = (yy - (h - 1) / 2) ** 2 + (xx - (w - 1) / 2) ** 2 < 7 ** 2
+    err_in = got[inner].mean() / ref[inner].mean() - 1.0
+    err_in_centre = centre[inner].mean() / ref[inner].mean() - 1.0
+    err = got.mean() / ref.mean() - 1.0
+    err_centre = centre.mean() / ref.mean() - 1.0
+    print(f"\nsky / sub-directions: inner pixels weighted {1 + err_in:.4f} (centre's phase "
+          f"{1 + err_in_centre:.4f}); all {1 + err:.4f} ({1 + err_centre:.4f})")
+    assert abs(err_in) < 0.01
+    assert abs(err_in_centre) > 0.05
+    assert abs(err) < 0.5 * abs(err_centre)
+
+
+@pytest.mark.parametrize("samples", [1, 4])
+def test_the_weighting_toward_the_camera_changes_only_the_single_scattering(blob, monkeypatch, samples):
+    """The photons of multiple_scattering="full" leave from the unweighted
+    sky: with and without view_weighted, the full frames differ by exactly
+    what the single-scattering frames do (a sky of one region too, whose
+    source is that one light's own)."""
+    look = dict(phase="dual", phase_g=0.8, phase_g2=-0.4, phase_w=0.3, K=4.0, ms_delta_m=0.0,
+                ms_photons=1 << 15)
+    light = sky(samples=samples, intensity=1.0)
+
+    def frames():
+        return [render(blob, [light], multiple_scattering=m, **look).image.array[..., :3] for m in ("none", "full")]
+
+    single, full = frames()
+    monkeypatch.setattr(env, "view_weighted", lambda L, *tables: L)
+    single0, full0 = frames()
+    assert abs(single.mean() / single0.mean() - 1.0) > 0.01      # the weighting did something
+    np.testing.assert_allclose(full - full0, single - single0, atol=2e-6 * float(full.max()))

@@ -81,10 +81,13 @@ struct MsSource {
     int o[3] = {0, 0, 0};     ///< the density index of cell 0's first voxel
     Affine world_to_grid;
     openvdb::math::Transform::Ptr grid_transform;  ///< cell index → world (cell centres)
-    /// The I · C_light its M is per unit of: NaN for one light's source
-    /// (the light's own); a group's (build_ms_source of several lights)
-    /// is per unit of their sum, which the march's light carrying it uses
-    /// (LightView::ms_radiance).
+    /// The I · C_light its M is per unit of, from the lights it was built
+    /// for: a group's (build_ms_source of several lights) their sum, one
+    /// light's its own. The march's light carrying it uses it
+    /// (LightView::ms_radiance), so a light marched with another colour
+    /// than its photons had (an environment region weighted toward the
+    /// camera, cumulo.environment.view_weighted) keeps its source's. NaN
+    /// (not built by build_ms_source): the march light's own.
     double radiance[3] = {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN(),
                           std::numeric_limits<double>::quiet_NaN()};
     std::uint64_t key = 0;

@@ -715,12 +715,13 @@ MsSource trace_source(const Volume& volume, const std::vector<RenderLight>& ligh
         const openvdb::Mat4d M = volume.grid->transform().baseMap()->getAffineMap()->getMat4();
         ms.grid_transform = openvdb::math::Transform::createLinearTransform(Sg * M);
     }
-    // A group's source is per unit of its lights' summed I · C_light.
-    if (group)
-        for (int c = 0; c < 3; ++c) {
-            ms.radiance[c] = 0.0;
-            for (const RenderLight& l : lights) ms.radiance[c] += l.desc.intensity * l.desc.color[c];
-        }
+    // The source is per unit of its lights' summed I · C_light (one
+    // light's own): set from these descs, cached or not (the key leaves
+    // intensity and colour out).
+    for (int c = 0; c < 3; ++c) {
+        ms.radiance[c] = 0.0;
+        for (const RenderLight& l : lights) ms.radiance[c] += l.desc.intensity * l.desc.color[c];
+    }
     ms.key = ms_key(volume, lights, S);
     std::string path;
     if (!cache.empty()) {
@@ -787,9 +788,7 @@ MsSource trace_source(const Volume& volume, const std::vector<RenderLight>& ligh
     emitters[0].count = N;
     if (emitters.size() > 1) {
         const double albedo_lum = luminance(S.ground_albedo);
-        double own[3];  // the radiance the source is per unit of
-        for (int c = 0; c < 3; ++c)
-            own[c] = group ? ms.radiance[c] : lights[0].desc.intensity * lights[0].desc.color[c];
+        const double* own = ms.radiance;  // the radiance the source is per unit of
         std::vector<double> share(emitters.size());
         double total = 0.0;
         for (size_t k = 0; k < emitters.size(); ++k) {

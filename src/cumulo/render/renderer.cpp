@@ -218,7 +218,7 @@ LightView light_view(const RenderLight& light, const RenderSettings& S, std::vec
     L.radiance = {I * float(D.color[0] * S.color[0]), I * float(D.color[1] * S.color[1]),
                   I * float(D.color[2] * S.color[2])};
     L.ms_radiance = L.radiance;
-    if (light.ms && !std::isnan(light.ms->radiance[0]))  // a group's source: per unit of its summed I·C
+    if (light.ms && !std::isnan(light.ms->radiance[0]))  // per unit of the I·C it was built for
         L.ms_radiance = {float(light.ms->radiance[0] * S.color[0]), float(light.ms->radiance[1] * S.color[1]),
                          float(light.ms->radiance[2] * S.color[2])};
     L.dir = normalize(v3(D.direction));
