@@ -238,6 +238,7 @@ void bind_render(nb::module_& m)
             [](light::LightDesc& l, const std::string& s) { l.gobo_channel = gobo_channel(s); })
         .def_rw("angle", &light::LightDesc::angle)
         .def_rw("shadow_directions", &light::LightDesc::shadow_directions)
+        .def_rw("phase_directions", &light::LightDesc::phase_directions)
         .def_prop_rw(
             "phase",
             [](const light::LightDesc& l) {

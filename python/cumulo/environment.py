@@ -17,10 +17,10 @@ the sky shadows the cloud), cached like every DSM:
   of radiance L gives what Mitsuba's ``envmap`` of L gives). Its phase is
   averaged over a disc of the region's solid angle (up to 90°), its shadow
   map averages the transmittance of its sub-regions' directions (soft
-  shadows, light/dsm.cpp), and with an anisotropic phase those are
-  weighted by the phase each sends toward the camera
-  (:func:`view_weighted`: the forward lobe's directions are the most
-  shadowed ones).
+  shadows, light/dsm.cpp); with an anisotropic phase its scattering sums
+  its sub-regions' phases and its map's directions are weighted by the
+  phase each sends toward the camera (:func:`view_weighted`: the forward
+  lobe's directions are the most shadowed ones).
 - With ``multiple_scattering="full"`` the regions' photons are traced
   together into one source (render/multiple_scattering.h, a group source):
   the photon budget is the light's, not ``samples`` times it.
@@ -261,15 +261,18 @@ def _table_value(table, c: float) -> float:
     return float(table[i] + (table[i + 1] - table[i]) * (x - i))
 
 
-def view_weighted(light, toward_camera, region_table, point_table) -> "object":
+def view_weighted(light, toward_camera, point_table) -> "object":
     """A region's light (from :func:`expand`) as the camera sees it through
-    an anisotropic phase: its shadow map's sub-directions weighted by the
-    phase each scatters toward the camera, and its colour scaled so that,
-    seen from ``toward_camera`` (a unit vector from the cloud to the
-    camera), its single scattering is Σ_m w_m p(ω_m) T_m over its
-    sub-directions instead of p(centre)·Σ_m w_m T_m. ``region_table`` is
-    the phase table its march reads (cumulo._core.phase_table: averaged
-    over its disc), ``point_table`` the same phase for a disc of 0°.
+    an anisotropic phase: its single scattering sums its sub-directions'
+    phases, each by its own angle to the ray (``phase_directions``: the
+    region's sub-directions and power shares), and its shadow map's
+    sub-directions are weighted by the phase each scatters toward
+    ``toward_camera`` (a vector from the cloud to the camera),
+    w'_m ∝ w_m p(ω_m · ω_cam). Seen along ω_cam its single scattering is
+    then Σ_m w_m p_m · Σ_m w'_m T_m = Σ_m w_m p_m T_m, the sum of its
+    sub-directions as separate lights. ``point_table`` is the light's phase
+    table for a disc of 0° (cumulo._core.phase_table), what the march reads
+    at each sub-direction.
 
     Why: within a region the phase and the shadow are correlated. The
     directions a forward lobe sends toward the camera come from behind the
@@ -277,16 +280,17 @@ def view_weighted(light, toward_camera, region_table, point_table) -> "object":
     over the region times a shadow averaged over it is then too bright, the
     centre's phase times that shadow too dark (the demo cloud under the
     plain sky, dual phase, single scattering: 0.946 of Mitsuba at 16
-    samples; weighted, 0.977; BENCHMARKS.md). The phase per pixel is still
-    the region's (its disc-averaged table at the pixel's own angle), so the
-    weighting is exact toward the camera and first order across the frame.
+    samples; BENCHMARKS.md). Elsewhere in the frame each pixel has its own
+    phases, and only the shadow's weights are ω_cam's.
 
     An isotropic phase, a region of one direction (a sun) or a camera at the
     cloud's centre give the light back unchanged. The multiple-scattering
     photons are emitted by the unweighted light (cumulo.render keeps it):
     its source is view-independent, so its cache survives a camera move,
     whereas these maps are rebuilt when the camera's direction from the
-    cloud changes."""
+    cloud changes. Octaves (multiple_scattering="octaves") read one phase
+    per octave about the light's direction: cumulo.render leaves their
+    regions unweighted."""
     import numpy as np
     dirs = light.shadow_directions
     if len(dirs) < 2:
@@ -296,16 +300,14 @@ def view_weighted(light, toward_camera, region_table, point_table) -> "object":
     if not (n > 0.0) or not math.isfinite(n):
         return light
     wo = wo / n
-    if all(v == 1.0 for v in region_table):   # isotropic
+    if all(v == 1.0 for v in point_table):   # isotropic
         return light
     p = [_table_value(point_table, float(np.dot(d[:3], wo))) for d in dirs]
     total = sum(d[3] * q for d, q in zip(dirs, p))
-    centre = _table_value(region_table, float(np.dot(light.direction, wo)))
-    if not (total > 0.0 and centre > 0.0):
+    if not (total > 0.0):
         return light
-    scale = total / centre
     weighted = tuple((d[0], d[1], d[2], d[3] * q / total) for d, q in zip(dirs, p))
-    return dataclasses.replace(light, shadow_directions=weighted, color=tuple(c * scale for c in light.color))
+    return dataclasses.replace(light, shadow_directions=weighted, phase_directions=tuple(dirs))
 
 
 def disc_angle(solid_angle: float) -> float:

@@ -100,6 +100,10 @@ class Light:
     # shadow map holds (an environment light's regions set them); (): its
     # disc's, where the disc is wider than 2 degrees (docs/rendering.md).
     shadow_directions: Tuple[Tuple[float, float, float, float], ...] = ()
+    # Distant: (x, y, z, weight) directions whose phases its single
+    # scattering sums (an environment light's regions, weighted toward the
+    # camera, set them); (): its direction's phase, averaged over its disc.
+    phase_directions: Tuple[Tuple[float, float, float, float], ...] = ()
     # The phase its scattering sees; None: the render's (RenderSettings.phase ...).
     phase: Optional[str] = None       # isotropic | hg | dual | mie
     phase_g: Optional[float] = None
@@ -474,9 +478,9 @@ def render(scene: Scene, progress: Optional[Callable[[int, int], None]] = None,
     centre = [0.5 * (a + b) for a, b in zip(*vol.bounds)]
     toward = [c - m for c, m in zip(scene.camera.position, centre)]
     for i, L in enumerate(lights):
-        if i in group_of and len(L.shadow_directions) > 1:
-            L = environment.view_weighted(L, toward, _core.phase_table(rs, to_core(L, K=s.K)),
-                                          _core.phase_table(rs, to_core(dataclasses.replace(L, angle=0.0), K=s.K)))
+        if i in group_of and len(L.shadow_directions) > 1 and not _core.uses_octaves(to_core(L, K=s.K), rs):
+            L = environment.view_weighted(
+                L, toward, _core.phase_table(rs, to_core(dataclasses.replace(L, angle=0.0), K=s.K)))
         desc = to_core(L, K=s.K)
         _core.validate_light(desc)
         _core.check_light_placement(vol, desc)

@@ -366,10 +366,17 @@ def test_each_region_shadows_over_its_sub_regions():
     (((0.0, -1.0, 0.0, 0.0), (0.0, -1.0, 0.1, 0.0)), "weights must not all be 0"),
     (((math.nan, -1.0, 0.0, 1.0),), "shadow_directions must be"),
 ])
-def test_bad_shadow_directions_name_the_light_and_the_field(blob, value, expect):
+@pytest.mark.parametrize("field", ["shadow_directions", "phase_directions"])
+def test_bad_shadow_directions_name_the_light_and_the_field(blob, value, expect, field):
     with pytest.raises(_core.InputError, match="light 'key'") as e:
-        render(blob, [rn.Light("key", shadow_directions=value, resolution=(32, 32, 32))])
-    assert expect in str(e.value)
+        render(blob, [rn.Light("key", **{field: value}, resolution=(32, 32, 32))])
+    assert expect.replace("shadow_directions", field) in str(e.value)
+
+
+def test_too_many_phase_directions_is_refused(blob):
+    many = tuple((0.0, -1.0, 0.01 * k, 1.0) for k in range(17))
+    with pytest.raises(_core.InputError, match="light 'key': phase_directions: at most 16"):
+        render(blob, [rn.Light("key", phase_directions=many, resolution=(32, 32, 32))])
 
 
 def test_a_light_of_several_directions_emits_its_photons_from_each(blob):
@@ -398,9 +405,10 @@ def test_a_light_of_several_directions_emits_its_photons_from_each(blob):
 
 def test_a_region_s_weights_toward_the_camera_give_its_sub_directions_sum():
     """view_weighted's identity: seen from the direction it was weighted
-    for, a region's light × its phase there × its weighted mean
-    transmittance is Σ_m w_m p(ω_m) T_m, for any transmittances T_m; an
-    isotropic phase or a one-direction region is left as it was."""
+    for, a region's summed phases (its phase_directions) × its weighted
+    mean transmittance is Σ_m w_m p(ω_m) T_m, for any transmittances T_m;
+    its colour is unchanged; an isotropic phase or a one-direction region
+    is left as it was."""
     lights, _ = env.expand(sky(samples=8), "ACEScg")
     rs = rn.to_core(rn.RenderSettings(phase="dual", phase_g=0.8, phase_g2=-0.4, phase_w=0.3))
     wo = np.array([0.2, 0.3, 1.0]) / np.linalg.norm([0.2, 0.3, 1.0])
@@ -409,30 +417,44 @@ def test_a_region_s_weights_toward_the_camera_give_its_sub_directions_sum():
         dirs = np.array(L.shadow_directions)
         assert len(dirs) > 1
         point = _core.phase_table(rs, rn.to_core(dataclasses.replace(L, angle=0.0), K=1.0))
-        region = _core.phase_table(rs, rn.to_core(L, K=1.0))
-        V = env.view_weighted(L, 5.0 * wo, region, point)        # any length: a direction
+        V = env.view_weighted(L, 5.0 * wo, point)        # any length: a direction
         vd = np.array(V.shadow_directions)
         np.testing.assert_allclose(vd[:, :3], dirs[:, :3])
         assert vd[:, 3].sum() == pytest.approx(1.0, abs=1e-12)
+        assert V.phase_directions == L.shadow_directions and V.color == L.color
         p = np.array([env._table_value(point, float(d[:3] @ wo)) for d in dirs])
+        lobes = np.array(V.phase_directions)
+        phase = sum(w * env._table_value(point, float(np.dot(d, wo))) for *d, w in lobes) / lobes[:, 3].sum()
         for _ in range(3):
             T = rng.uniform(0.0, 1.0, len(dirs))
-            want = np.array(L.color) * float((dirs[:, 3] * p * T).sum())
-            got = np.array(V.color) * env._table_value(region, float(np.dot(L.direction, wo))) * float(vd[:, 3] @ T)
-            np.testing.assert_allclose(got, want, rtol=1e-9)
+            assert phase * float(vd[:, 3] @ T) == pytest.approx(float((dirs[:, 3] * p * T).sum()), rel=1e-9)
     iso = _core.phase_table(rn.to_core(rn.RenderSettings(phase="isotropic")), rn.to_core(lights[0], K=1.0))
-    assert env.view_weighted(lights[0], wo, iso, iso) is lights[0]
+    assert env.view_weighted(lights[0], wo, iso) is lights[0]
     one = dataclasses.replace(lights[0], shadow_directions=lights[0].shadow_directions[:1])
-    assert env.view_weighted(one, wo, region, point) is one
+    assert env.view_weighted(one, wo, point) is one
+
+
+def test_a_light_s_phase_directions_sum_their_phases(blob):
+    """A distant light with phase_directions scatters, per ray, the weighted
+    mean of its directions' phases: without shadows its frame is that mean
+    of the frames of lights along each direction."""
+    look = dict(multiple_scattering="none", phase="dual", phase_g=0.8, phase_g2=-0.4, phase_w=0.3, K=4.0)
+    a, b = (0.3, -0.2, -1.0), (-0.6, -0.5, -0.4)
+    one = rn.Light("k", direction=(0.0, -1.0, 0.0), angle=0.0, shadow="none",
+                   phase_directions=((*a, 3.0), (*b, 1.0)))
+    got = render(blob, [one], **look).image.array[..., :3]
+    fa, fb = (render(blob, [rn.Light("k", direction=d, angle=0.0, shadow="none")], **look).image.array[..., :3]
+              for d in (a, b))
+    np.testing.assert_allclose(got, 0.75 * fa + 0.25 * fb, rtol=1e-5, atol=1e-7)
+    assert np.abs(fa - fb).max() > 0.1 * fa.max()                  # the two phases differ
 
 
 def test_a_sky_seen_through_a_forward_lobe_is_the_sum_of_its_sub_directions(blob, monkeypatch):
     """The demo's miss (single scattering, dual phase, plain sky: the
     forward lobe's directions cross the cloud): rendered, the sky is the sum
     of every sub-direction as its own hard-shadowed distant light (the
-    quadrature its soft maps stand for) where the camera looks along the
-    direction the weights were made for (the ball's inner pixels), and
-    closer to it over the whole ball than without the weighting."""
+    quadrature its soft maps stand for), pixel by pixel; without the
+    weighting toward the camera it is not."""
     look = dict(multiple_scattering="none", phase="dual", phase_g=0.8, phase_g2=-0.4, phase_w=0.3, K=4.0)
     light = sky(samples=8, intensity=1.0)
     got = render(blob, [light], **look).image.array[..., :3]
@@ -443,23 +465,16 @@ def test_a_sky_seen_through_a_forward_lobe_is_the_sum_of_its_sub_directions(blob
                                  color=tuple(c * w for c in L.color), intensity=L.intensity,
                                  resolution=L.resolution))
     ref = sum(render(blob, subs[i:i + 48], **look).image.array[..., :3] for i in range(0, len(subs), 48))
-    monkeypatch.setattr(env, "view_weighted", lambda L, *tables: L)
+    monkeypatch.setattr(env, "view_weighted", lambda L, *args: L)
     centre = render(blob, [light], **look).image.array[..., :3]
-    # The ball (radius 1.2 at 9 units, 30° over 48 pixels) is ~12 pixels
-    # across its radius on the screen: its inner pixels are within 7 of the
-    # middle, where the view direction is within 4.5° of the weights'.
-    h, w = ref.shape[:2]
-    yy, xx = np.mgrid[0:h, 0:w]
-    inner = (yy - (h - 1) / 2) ** 2 + (xx - (w - 1) / 2) ** 2 < 7 ** 2
-    err_in = got[inner].mean() / ref[inner].mean() - 1.0
-    err_in_centre = centre[inner].mean() / ref[inner].mean() - 1.0
-    err = got.mean() / ref.mean() - 1.0
-    err_centre = centre.mean() / ref.mean() - 1.0
-    print(f"\nsky / sub-directions: inner pixels weighted {1 + err_in:.4f} (centre's phase "
-          f"{1 + err_in_centre:.4f}); all {1 + err:.4f} ({1 + err_centre:.4f})")
-    assert abs(err_in) < 0.01
-    assert abs(err_in_centre) > 0.05
-    assert abs(err) < 0.5 * abs(err_centre)
+    lit = ref.mean(axis=2) > 0.02 * ref.mean(axis=2).max()
+    ratio = got.mean(axis=2)[lit] / ref.mean(axis=2)[lit]
+    ratio_centre = centre.mean(axis=2)[lit] / ref.mean(axis=2)[lit]
+    err, err_centre = got.mean() / ref.mean() - 1.0, centre.mean() / ref.mean() - 1.0
+    print(f"\nsky / sub-directions: mean {1 + err:.4f} (centre's phase {1 + err_centre:.4f}), per pixel "
+          f"{ratio.min():.3f}..{ratio.max():.3f} ({ratio_centre.min():.3f}..{ratio_centre.max():.3f})")
+    assert abs(err) < 0.01 and abs(err_centre) > 0.05
+    assert np.abs(ratio - 1.0).max() < 0.06 < np.abs(ratio_centre - 1.0).max()
 
 
 @pytest.mark.parametrize("samples", [1, 4])
@@ -476,7 +491,7 @@ def test_the_weighting_toward_the_camera_changes_only_the_single_scattering(blob
         return [render(blob, [light], multiple_scattering=m, **look).image.array[..., :3] for m in ("none", "full")]
 
     single, full = frames()
-    monkeypatch.setattr(env, "view_weighted", lambda L, *tables: L)
+    monkeypatch.setattr(env, "view_weighted", lambda L, *args: L)
     single0, full0 = frames()
     assert abs(single.mean() / single0.mean() - 1.0) > 0.01      # the weighting did something
     np.testing.assert_allclose(full - full0, single - single0, atol=2e-6 * float(full.max()))

@@ -17,5 +17,8 @@ enum class GoboChannel { Alpha, Luminance };
 /// scattering from a photon-traced source (render/multiple_scattering.h);
 /// Inherit: a light that takes the render's.
 enum class MultipleScattering { Inherit, None, Octaves, Full };
+/// The most phase_directions a light may have (light.h; validate_light):
+/// the march sums their phases per ray (render/kernels/light_view.h).
+constexpr int kMaxPhaseDirections = 16;
 
 } // namespace cumulo::light

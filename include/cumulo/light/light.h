@@ -33,6 +33,12 @@ struct LightDesc {
     /// transmittance (an environment light's region, cumulo.environment);
     /// empty: its disc's, where the disc is wide (dsm.h, soft shadows).
     std::vector<std::array<double, 4>> shadow_directions;
+    /// Distant: directions and weights, (x, y, z, w) each, whose phases its
+    /// single scattering sums, Σ w p(ω·ω_o) / Σ w (an environment region's
+    /// sub-regions: each scatters toward the camera by its own angle,
+    /// cumulo.environment.view_weighted); empty: its direction's phase,
+    /// averaged over its disc.
+    std::vector<std::array<double, 4>> phase_directions;
     /// The phase function this light's scattering sees: Inherit (and NaN
     /// parameters) take the render's (RenderSettings::phase ...).
     render::PhaseKind phase = render::PhaseKind::Inherit;

@@ -72,18 +72,22 @@ void validate_light(const light::LightDesc& L)
     if (L.shadow == light::ShadowGrid::Box && L.box_voxel_size < 0)
         throw InputError(w + "box_voxel_size must be > 0 (or 0 for automatic)");
     if (!(L.angle >= 0.0 && L.angle <= 90.0)) throw InputError(w + "angle must be in [0, 90] degrees");
-    if (!L.shadow_directions.empty()) {
-        if (L.shadow_directions.size() > size_t(light::kMaxShadowDirections))
-            throw InputError(w + "shadow_directions: at most " + std::to_string(light::kMaxShadowDirections));
+    // (x, y, z, weight) lists: at most `most`, each finite, not zero, weight
+    // >= 0, the weights not all 0.
+    auto check_directions = [&](const std::vector<std::array<double, 4>>& dirs, const char* field, int most) {
+        if (dirs.empty()) return;
+        if (dirs.size() > size_t(most)) throw InputError(w + field + ": at most " + std::to_string(most));
         double sum = 0.0;
-        for (const auto& d : L.shadow_directions) {
+        for (const auto& d : dirs) {
             if (!(std::isfinite(d[0]) && std::isfinite(d[1]) && std::isfinite(d[2]) && std::isfinite(d[3]) &&
                   d[3] >= 0.0 && d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > 0.0))
-                throw InputError(w + "shadow_directions must be (x, y, z, weight): finite, not zero, weight >= 0");
+                throw InputError(w + field + " must be (x, y, z, weight): finite, not zero, weight >= 0");
             sum += d[3];
         }
-        if (!(sum > 0.0)) throw InputError(w + "shadow_directions' weights must not all be 0");
-    }
+        if (!(sum > 0.0)) throw InputError(w + field + "' weights must not all be 0");
+    };
+    check_directions(L.shadow_directions, "shadow_directions", light::kMaxShadowDirections);
+    check_directions(L.phase_directions, "phase_directions", light::kMaxPhaseDirections);
     // The phase fields the light sets (the others, NaN, are the render's).
     const std::pair<const char*, double> own[] = {
         {"phase_g", L.phase_g}, {"phase_g2", L.phase_g2}, {"phase_w", L.phase_w}, {"droplet_um", L.droplet_um}};
@@ -197,6 +201,21 @@ LightView light_view(const RenderLight& light, const RenderSettings& S, std::vec
     if (!is_isotropic(phase)) {
         tables.push_back(phase_table(phase, angle));
         L.phase.table = tables.back().data();
+        // A distant light's single scattering summing its
+        // phase_directions' phases (each a point: they stand for parts of
+        // its disc), per ray (kernels/march.h).
+        if (D.type == light::LightType::Distant && !D.phase_directions.empty() && !uses_octaves(D, S)) {
+            tables.push_back(phase_table(phase, 0.0));
+            L.lobe_phase.table = tables.back().data();
+            double sum = 0.0;
+            for (const auto& d : D.phase_directions) sum += d[3];
+            for (const auto& d : D.phase_directions) {
+                if (!(d[3] > 0.0)) continue;
+                L.lobe_dir[L.lobes] = normalize(v3(d.data()));
+                L.lobe_w[L.lobes] = float(d[3] / sum);
+                ++L.lobes;
+            }
+        }
     }
     if (uses_octaves(D, S)) {
         L.octaves = S.octaves;

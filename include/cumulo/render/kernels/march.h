@@ -133,10 +133,16 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
     // A distant light's phase is the same all along the ray (its light
     // travels one way; the ray looks one way): once per ray, not per sample.
     float ray_phase[kMaxLights];
-    for (int l = 0; l < nlights; ++l)
-        ray_phase[l] = lights[l].type == light::LightType::Distant && lights[l].octaves <= 1
-            ? eval_phase(lights[l].phase, lights[l].dir, wo)
-            : 1.f;
+    for (int l = 0; l < nlights; ++l) {
+        const LightView& L = lights[l];
+        ray_phase[l] = L.type == light::LightType::Distant && L.octaves <= 1 ? eval_phase(L.phase, L.dir, wo) : 1.f;
+        if (L.lobes > 0 && L.phase.table) {
+            // Its parts' phases, each by its own angle to the ray.
+            float p = 0.f;
+            for (int k = 0; k < L.lobes; ++k) p += L.lobe_w[k] * eval_phase(L.lobe_phase, L.lobe_dir[k], wo);
+            ray_phase[l] = p;
+        }
+    }
     float T = 1.f, wsum = 0.f, zsum = 0.f;
     // 3D DDA over 8³ cells in index space.
     Vec3 p = oi + di * t0;
