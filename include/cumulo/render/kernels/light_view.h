@@ -56,13 +56,6 @@ struct LightView {
     int gobo_w = 0, gobo_h = 0;
     Vec3 plane_point, plane_u, plane_v, plane_n;  ///< u, v scaled by 1/size
     PhaseView phase;  ///< the phase its scattering sees (averaged over its disc)
-    /// A distant light whose single scattering sums the phases of several
-    /// directions (LightDesc::phase_directions, weights summing to 1):
-    /// lobe_phase (the same phase, no disc) at each. 0: phase at dir.
-    int lobes = 0;
-    Vec3 lobe_dir[light::kMaxPhaseDirections];
-    float lobe_w[light::kMaxPhaseDirections] = {};
-    PhaseView lobe_phase;
     /// Multiple scattering by octaves (MarchParams::octaves): octave i's
     /// shadow exp(−octave_k[i]·τ), octave_k[i] = a^i·K_dsm, and its phase
     /// with eccentricity c^i (octave_phase[0] is phase). 1: single.
@@ -75,6 +68,14 @@ struct LightView {
     /// directions), the group's summed I · C_light · C^S.
     MsView ms;
     Vec3 ms_radiance;
+    /// A distant light whose single scattering sums the phases of several
+    /// directions (LightDesc::phase_directions, weights summing to 1):
+    /// lobe_phase (the same phase, no disc) at each. 0: phase at dir. Read
+    /// once per ray, so last: the per-sample fields above keep their lines.
+    int lobes = 0;
+    Vec3 lobe_dir[light::kMaxPhaseDirections];
+    float lobe_w[light::kMaxPhaseDirections] = {};
+    PhaseView lobe_phase;
 };
 
 CUMULO_HOSTDEV inline float bilinear(const float* img, int w, int h, float u, float v)
