@@ -495,3 +495,22 @@ def test_the_weighting_toward_the_camera_changes_only_the_single_scattering(blob
     single0, full0 = frames()
     assert abs(single.mean() / single0.mean() - 1.0) > 0.01      # the weighting did something
     np.testing.assert_allclose(full - full0, single - single0, atol=2e-6 * float(full.max()))
+
+
+def test_with_a_forward_lobe_the_sky_s_maps_follow_the_camera_and_its_source_does_not(blob, tmp_path):
+    """With the dual phase a still camera reads every map and the source
+    back; a camera that moved round the cloud rebuilds the maps (weighted
+    toward it) and still reads the source (view-independent)."""
+    look = dict(K=5.0, multiple_scattering="full", ms_photons=30000, ms_voxel=2, dsm_cache=str(tmp_path),
+                phase="dual", phase_g=0.8, phase_g2=-0.4, phase_w=0.3)
+
+    def frame(position):
+        scene = rn.Scene(volume=blob, camera=rn.Camera(**{**CAMERA, "position": position}),
+                         lights=[sky(samples=5)], settings=rn.RenderSettings(**look))
+        return "\n".join(rn.render(scene).log)
+
+    assert "(0 read from cache)" in frame(CAMERA["position"])
+    still = frame(CAMERA["position"])
+    assert "(5 read from cache)" in still and "multiple-scattering source read from cache" in still
+    moved = frame((6.0, 0.4, 6.0))
+    assert "(0 read from cache)" in moved and "multiple-scattering source read from cache" in moved
