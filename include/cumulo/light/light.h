@@ -64,10 +64,16 @@ struct LightDesc {
 /// The most shadow_directions a light may have (validate_light).
 constexpr int kMaxShadowDirections = 64;
 
-/// A light's shadow_directions of weight > 0, the weights normalised to sum
-/// to 1 (what its soft map and its photons spread over); empty when it has
-/// none.
-std::vector<std::array<double, 4>> shadow_spread(const LightDesc& light);
+/// The (x, y, z, w) directions of weight > 0, the weights normalised to
+/// sum to 1; empty when there are none.
+std::vector<std::array<double, 4>> spread(const std::vector<std::array<double, 4>>& directions);
+
+/// A light's shadow_directions as a spread (what its soft map and its
+/// photons spread over).
+inline std::vector<std::array<double, 4>> shadow_spread(const LightDesc& light)
+{
+    return spread(light.shadow_directions);
+}
 
 const char* to_string(LightType t);
 const char* to_string(ShadowGrid g);

@@ -31,12 +31,12 @@ namespace cumulo::light {
 using cumulo::Vec3;
 using render::BrickView;
 
-std::vector<std::array<double, 4>> shadow_spread(const LightDesc& light)
+std::vector<std::array<double, 4>> spread(const std::vector<std::array<double, 4>>& directions)
 {
     double sum = 0.0;
-    for (const auto& d : light.shadow_directions) sum += d[3];
+    for (const auto& d : directions) sum += d[3];
     std::vector<std::array<double, 4>> out;
-    for (const auto& d : light.shadow_directions)
+    for (const auto& d : directions)
         if (d[3] > 0.0) out.push_back({d[0], d[1], d[2], d[3] / sum});
     return out;
 }

@@ -207,12 +207,9 @@ LightView light_view(const RenderLight& light, const RenderSettings& S, std::vec
         if (D.type == light::LightType::Distant && !D.phase_directions.empty() && !uses_octaves(D, S)) {
             tables.push_back(phase_table(phase, 0.0));
             L.lobe_phase.table = tables.back().data();
-            double sum = 0.0;
-            for (const auto& d : D.phase_directions) sum += d[3];
-            for (const auto& d : D.phase_directions) {
-                if (!(d[3] > 0.0)) continue;
+            for (const auto& d : light::spread(D.phase_directions)) {
                 L.lobe_dir[L.lobes] = normalize(v3(d.data()));
-                L.lobe_w[L.lobes] = float(d[3] / sum);
+                L.lobe_w[L.lobes] = float(d[3]);
                 ++L.lobes;
             }
         }

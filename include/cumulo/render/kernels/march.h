@@ -135,12 +135,14 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
     float ray_phase[kMaxLights];
     for (int l = 0; l < nlights; ++l) {
         const LightView& L = lights[l];
-        ray_phase[l] = L.type == light::LightType::Distant && L.octaves <= 1 ? eval_phase(L.phase, L.dir, wo) : 1.f;
-        if (L.lobes > 0 && L.phase.table) {
-            // Its parts' phases, each by its own angle to the ray.
+        if (L.lobes > 0) {
+            // Its parts' phases, each by its own angle to the ray (lobes are
+            // set for a distant light of one octave only: light_view).
             float p = 0.f;
             for (int k = 0; k < L.lobes; ++k) p += L.lobe_w[k] * eval_phase(L.lobe_phase, L.lobe_dir[k], wo);
             ray_phase[l] = p;
+        } else {
+            ray_phase[l] = L.type == light::LightType::Distant && L.octaves <= 1 ? eval_phase(L.phase, L.dir, wo) : 1.f;
         }
     }
     float T = 1.f, wsum = 0.f, zsum = 0.f;
