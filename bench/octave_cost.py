@@ -1,10 +1,12 @@
 """What multiple-scattering octaves cost: the bench's one-light HD frame
 (bench/results/cloud_310.vdb, made by render_bench.py; its camera and sun)
 rendered alternately with multiple_scattering none, octaves with every
-step (octave_strides=False) and octaves with strides (the defaults), the
-march time ("rendered ... in") of each, REPEAT rounds; then each octave
-image against a march of every step at a quarter of the step (mean ratio,
-per-pixel L1, p95 of the per-pixel relative difference).
+step (octave_strides=False), octaves with strides (octave_camera: the
+octaves scale the camera's extinction too) and octaves of the light only
+(octave_camera=False), the march time ("rendered ... in") of each, REPEAT
+rounds; then each octave image against its own model marching every step
+at a quarter of the step (mean ratio, per-pixel L1, p95 of the per-pixel
+relative difference).
 
     .venv/bin/python bench/octave_cost.py [--repeat 3] [--width 1920] [--vdb PATH] [--light x,y,z]
 """
@@ -38,8 +40,9 @@ def main(argv=None) -> int:
     direction = tuple(float(v) for v in a.light.split(",")) if a.light else tuple(rb.LIGHT_DIR)
     sun = rn.Light("key", direction=direction, color=tuple(rb.LIGHT_COLOR))
     modes = {"single": dict(multiple_scattering="none"),
-             "octaves, every step": dict(multiple_scattering="octaves", octave_strides=False),
-             "octaves, strides": dict(multiple_scattering="octaves")}
+             "octaves, every step": dict(multiple_scattering="octaves", octave_strides=False, octave_camera=True),
+             "octaves, strides": dict(multiple_scattering="octaves", octave_camera=True),
+             "octaves of the light only": dict(multiple_scattering="octaves", octave_camera=False)}
 
     def render(**kw):
         return rn.render(rn.Scene(volume=vdb, camera=cam, lights=[sun],
@@ -53,11 +56,13 @@ def main(argv=None) -> int:
             times[m].append(r.stats.seconds)
             images[m] = r.array[..., :3].astype(np.float64)
             lookups[m] = r.stats.density_lookups + r.stats.dsm_lookups
-    ref = render(multiple_scattering="octaves", octave_strides=False, step=0.25).array[..., :3].astype(np.float64)
-    cover = ref.sum(-1) > 1e-3
+    # Each octave model against itself marching every step at a quarter of the step.
+    refs = {c: render(multiple_scattering="octaves", octave_strides=False, octave_camera=c, step=0.25)
+            .array[..., :3].astype(np.float64) for c in (True, False)}
+    cover = refs[True].sum(-1) > 1e-3
     t0 = statistics.median(times["single"])
-    print(f"{os.path.basename(vdb)}, {w}x{w * 9 // 16}, light travelling {direction}; errors against octaves "
-          "with every step at ¼ voxel\n")
+    print(f"{os.path.basename(vdb)}, {w}x{w * 9 // 16}, light travelling {direction}; errors against each "
+          "octave model with every step at ¼ voxel\n")
     print("| mode | march (median) | × single | lookups | mean ratio | per-pixel L1 | p95 |")
     print("|---|---|---|---|---|---|---|")
     for m in modes:
@@ -65,6 +70,7 @@ def main(argv=None) -> int:
         if m == "single":
             err = "– | – | –"
         else:
+            ref = refs[modes[m]["octave_camera"]]
             d = np.abs(images[m] - ref)
             rel = (d.sum(-1) / np.maximum(ref.sum(-1), 1e-3))[cover]
             err = (f"{images[m][cover].sum() / ref[cover].sum():.4f} | {d[cover].sum() / ref[cover].sum() * 100:.2f} % | "

@@ -128,14 +128,18 @@ def main(argv=None) -> int:
     ap.add_argument("--a", type=float, default=None, help="octave_extinction")
     ap.add_argument("--b", type=float, default=None, help="octave_scattering")
     ap.add_argument("--c", type=float, default=None, help="octave_eccentricity")
+    ap.add_argument("--camera", choices=("on", "off"), default=None,
+                    help="octave_camera: the octaves scale the camera's extinction too (on) or only the light's "
+                         "(off); default: the render setting's default")
     ap.add_argument("--json")
     a = ap.parse_args(argv)
+    cam = {} if a.camera is None else {"octave_camera": a.camera == "on"}
     res = tuple(a.res)
     refs = {n: reference(n, res, a.spp, a.passes) for n in a.lightings}
     if a.fit:
         best = None
         for N, ea, sb in itertools.product(a.grid_n, a.grid_a, a.grid_b):
-            st = dict(multiple_scattering="octaves", octaves=N, octave_extinction=ea, octave_scattering=sb)
+            st = dict(multiple_scattering="octaves", octaves=N, octave_extinction=ea, octave_scattering=sb, **cam)
             cost, rows = 0.0, []
             for n in a.lightings:
                 rgb, alpha, _, _ = cumulo_frame(n, res, st)
@@ -148,7 +152,7 @@ def main(argv=None) -> int:
                 best = (cost, N, ea, sb)
         print(f"# best: N {best[1]} a {best[2]} b {best[3]} (cost {best[0]:.4f})")
         return 0
-    st = {"multiple_scattering": "octaves"}
+    st = {"multiple_scattering": "octaves", **cam}
     for k, v in (("octaves", a.octaves), ("octave_extinction", a.a), ("octave_scattering", a.b),
                  ("octave_eccentricity", a.c)):
         if v is not None:

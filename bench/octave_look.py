@@ -1,6 +1,7 @@
-"""Single scattering, octaves and Mitsuba's full multiple scattering side by
-side (docs/gallery/ms_octaves_vs_mitsuba.png): the demo cloud front-lit (top)
-and back-lit (bottom), 80x45 each (Mitsuba's cached references of
+"""Single scattering, the two octave models and Mitsuba's full multiple
+scattering side by side (docs/gallery/ms_octaves_vs_mitsuba.png): single |
+octaves of the light (the default) | octaves with octave_camera | Mitsuba;
+the demo cloud front-lit (top) and back-lit (bottom), 80x45 each (Mitsuba's cached references of
 bench/octave_fit.py, 256 spp), the same tone curve x/(1+x), gamma 2.2.
 
     .venv/bin/python bench/octave_look.py [OUT.png]
@@ -17,8 +18,9 @@ rows = []
 for n in ["front", "back"]:
     ref = np.load(of.RESULTS / f"ms_ref_{n}_80x45_256.npy").mean(axis=0)
     tiles = []
-    for mode in ["none", "octaves"]:
-        rgb, alpha, _, _ = of.cumulo_frame(n, (80, 45), {"multiple_scattering": mode})
+    for st in [{"multiple_scattering": "none"}, {"multiple_scattering": "octaves"},
+               {"multiple_scattering": "octaves", "octave_camera": True}]:
+        rgb, alpha, _, _ = of.cumulo_frame(n, (80, 45), st)
         tiles.append(rgb)
     tiles.append(ref)
     rows.append(np.hstack(tiles))

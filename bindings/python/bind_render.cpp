@@ -280,6 +280,8 @@ void bind_render(nb::module_& m)
     m.def("validate_settings", &render::validate_settings, arg("settings"));
     m.def("uses_octaves", &render::uses_octaves, arg("light"), arg("settings"),
           "Whether the light's scattering is computed by multiple-scattering octaves.");
+    m.def("dsm_read_k", &render::dsm_read_k, arg("light"), arg("settings"),
+          "The smallest extinction the light's shadow map is read with (DsmOptions.read_k).");
     m.def("uses_full", &render::uses_full, arg("light"), arg("settings"),
           "Whether the light's scattering is computed by full (photon-traced) multiple scattering.");
     m.def(
@@ -335,11 +337,35 @@ void bind_render(nb::module_& m)
             "multiple_scattering",
             [](const render::RenderSettings& r) { return std::string(light::to_string(r.multiple_scattering)); },
             [](render::RenderSettings& r, const std::string& s) { r.multiple_scattering = multiple_scattering(s); })
-        .def_rw("octaves", &render::RenderSettings::octaves)
-        .def_rw("octave_extinction", &render::RenderSettings::octave_extinction)
-        .def_rw("octave_scattering", &render::RenderSettings::octave_scattering)
+        // None: the values fitted for octave_camera's model (octave_params);
+        // a NaN given is bad input, not "unset".
+        .def_prop_rw(
+            "octaves",
+            [](const render::RenderSettings& r) {
+                return r.octaves > 0 ? std::optional<int>(r.octaves) : std::nullopt;
+            },
+            [](render::RenderSettings& r, std::optional<int> v) {
+                if (v && *v < 1) throw InputError("render setting octaves must be 1..8");
+                r.octaves = v ? *v : 0;
+            },
+            "None: fitted for octave_camera's model")
+        .def_prop_rw(
+            "octave_extinction", [](const render::RenderSettings& r) { return own(r.octave_extinction); },
+            [](render::RenderSettings& r, std::optional<double> v) {
+                if (v && std::isnan(*v)) throw InputError("render setting octave_extinction must be in (0, 1]");
+                r.octave_extinction = own_or_nan(v);
+            },
+            "None: fitted for octave_camera's model")
+        .def_prop_rw(
+            "octave_scattering", [](const render::RenderSettings& r) { return own(r.octave_scattering); },
+            [](render::RenderSettings& r, std::optional<double> v) {
+                if (v && std::isnan(*v)) throw InputError("render setting octave_scattering must be in (0, 1]");
+                r.octave_scattering = own_or_nan(v);
+            },
+            "None: fitted for octave_camera's model")
         .def_rw("octave_eccentricity", &render::RenderSettings::octave_eccentricity)
         .def_rw("octave_strides", &render::RenderSettings::octave_strides)
+        .def_rw("octave_camera", &render::RenderSettings::octave_camera)
         .def_rw("ms_photons", &render::RenderSettings::ms_photons)
         .def_rw("ms_voxel", &render::RenderSettings::ms_voxel)
         .def_rw("ms_max_bounces", &render::RenderSettings::ms_max_bounces)
@@ -372,7 +398,8 @@ void bind_render(nb::module_& m)
     nb::class_<light::DsmOptions>(m, "DsmOptions")
         .def(nb::init<>())
         .def_rw("dsm_step", &light::DsmOptions::dsm_step)
-        .def_rw("dsm_cache", &light::DsmOptions::dsm_cache);
+        .def_rw("dsm_cache", &light::DsmOptions::dsm_cache)
+        .def_rw("read_k", &light::DsmOptions::read_k);
     nb::class_<light::DeepShadowMap>(m, "DeepShadowMap")
         .def_prop_ro("kind", [](const light::DeepShadowMap& d) { return std::string(light::to_string(d.kind)); })
         .def_ro("from_cache", &light::DeepShadowMap::from_cache)

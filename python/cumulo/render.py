@@ -142,21 +142,31 @@ class RenderSettings:
     phase_w: float = 0.3
     droplet_um: float = 20.0
     # Multiple scattering (docs/rendering.md): none (single scattering, the
-    # thesis) or octaves (Wrenninge et al. 2013): octave i scales the light's
-    # optical depth by octave_extinction^i, its weight by octave_scattering^i
-    # and the phase's g by octave_eccentricity^i; fitted to Mitsuba's full
-    # multiple scattering (BENCHMARKS.md); or full (the default): photons
-    # traced from each light through the cloud into a coarse source grid the
-    # march reads (render/multiple_scattering.h), cached beside the DSMs.
+    # thesis); octaves (Hillaire 2016 after Wrenninge et al. 2013): octave i
+    # scales the light's optical depth by octave_extinction^i, its weight by
+    # octave_scattering^i and the phase's g by octave_eccentricity^i, about
+    # single scattering's cost; or full (the default): photons traced from
+    # each light through the cloud into a coarse source grid the march reads
+    # (render/multiple_scattering.h), cached beside the DSMs.
     # The thesis's look: multiple_scattering="none", phase="isotropic".
     multiple_scattering: str = "full"
-    octaves: int = 3
-    octave_extinction: float = 0.4
-    octave_scattering: float = 0.7
+    # None: the values fitted to Mitsuba's full multiple scattering for the
+    # octave model octave_camera picks (BENCHMARKS.md): 5 / 0.45 / 1.0 for
+    # the light's octaves, 3 / 0.4 / 0.7 with octave_camera.
+    octaves: Optional[int] = None
+    octave_extinction: Optional[float] = None
+    octave_scattering: Optional[float] = None
     octave_eccentricity: float = 0.5
-    # Octaves: once the camera no longer sees octaves 0..j-1 (deep in the
-    # cloud), a march sample stands for floor(1/octave_extinction^j) steps;
-    # False: every step (the reference the strides are measured against).
+    # Octaves: False (the default), only the light's optical depth is scaled
+    # (Hillaire 2016: one march as single scattering's, deep output allowed);
+    # True, the camera ray's extinction too (Wrenninge et al. 2013: the
+    # camera sees deeper into the cloud per octave, brighter front-lit,
+    # ~2x single scattering's march).
+    octave_camera: bool = False
+    # Octaves with octave_camera: once the camera no longer sees octaves
+    # 0..j-1 (deep in the cloud), a march sample stands for
+    # floor(1/octave_extinction^j) steps; False: every step (the reference
+    # the strides are measured against).
     octave_strides: bool = True
     ms_photons: int = 1 << 20         # full: photons per light
     ms_voxel: int = 4                 # full: the source grid's cell, density voxels
@@ -366,17 +376,22 @@ def _check_frame_memory(vol, cam, lights, descs, opts, layers: int) -> None:
     _core.check_memory(total, what, advice)
 
 
-def _build_dsms(vol, lights, descs, opts) -> list:
+def _build_dsms(vol, lights, descs, opts, rs) -> list:
     """Every light's DSM (None for shadow="none"), in the lights' order.
 
     Up to as many at once as there are threads: each build is parallel
     inside, but reading or writing a cache file and building a map's
     topology are not, and they overlap with another light's work (warm: nine
     cache reads in about half the time). The maps do not depend on it; the
-    first failing light, in order, is the error raised."""
+    first failing light, in order, is the error raised. A map is built for
+    the smallest extinction the render reads it with (its octaves', its
+    delta-M's: DsmOptions.read_k)."""
     def build(i):
+        o = _core.DsmOptions()
+        o.dsm_step, o.dsm_cache = opts.dsm_step, opts.dsm_cache
+        o.read_k = _core.dsm_read_k(descs[i], rs)
         try:
-            return _core.build_dsm(vol, descs[i], opts)
+            return _core.build_dsm(vol, descs[i], o)
         except InputError as e:
             raise InputError(f"light '{lights[i].name}': {e}") from None
 
@@ -501,11 +516,12 @@ def render(scene: Scene, progress: Optional[Callable[[int, int], None]] = None,
         if not any(_core.uses_full(d, rs) for d in descs):
             raise InputError('render setting ground: the ground\'s light is traced with the photons of '
                              'multiple_scattering="full", which no light uses')
-    if (want_deep or scene.deep) and any(_core.uses_octaves(d, rs) for d in descs):
-        raise InputError('deep output with multiple_scattering="octaves" is not supported yet (its octaves see '
-                         'through the cloud\'s alpha): render the deep image with multiple_scattering="none"')
+    if (want_deep or scene.deep) and s.octave_camera and any(_core.uses_octaves(d, rs) for d in descs):
+        raise InputError('deep output with multiple_scattering="octaves" and octave_camera is not supported (its '
+                         'octaves see through the cloud\'s alpha): render the deep image with octave_camera=false '
+                         'or multiple_scattering="none"')
     _check_frame_memory(vol, cam, lights, descs, opts, len(scene.lights))
-    dsms = _build_dsms(vol, lights, descs, opts)
+    dsms = _build_dsms(vol, lights, descs, opts, rs)
     for g, idx in ex.groups.items():
         built = [dsms[i] for i in idx if dsms[i] is not None]
         cached = sum(1 for d in built if d.from_cache)
@@ -728,7 +744,7 @@ SETTINGS_ATTRS = {"step": _F(0, min_exclusive=True), "step_world": _F(0), "K": _
                   "octave_extinction": _F(0, 1, min_exclusive=True), "octave_scattering": _F(0, 1, min_exclusive=True),
                   "octave_eccentricity": _F(0, 1),
                   "seed": xmlset.int_attr(0, 2**32 - 1), "jitter": xmlset.bool_attr(),
-                  "octave_strides": xmlset.bool_attr(),
+                  "octave_strides": xmlset.bool_attr(), "octave_camera": xmlset.bool_attr(),
                   "dsm_step": _F(0, 8, min_exclusive=True), "dsm_cache": xmlset.str_attr(), "half": xmlset.bool_attr(),
                   "frame": xmlset.int_attr(-10**6, 10**6), "deep_per_light": xmlset.bool_attr(),
                   "deep_half": xmlset.bool_attr(), "deep_max_alpha": _F(0, 0.9, min_exclusive=True),

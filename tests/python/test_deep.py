@@ -3,6 +3,7 @@ the flat render (checked with our own compositing and with Debian's
 oiiotool/idiff)."""
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import subprocess
 
@@ -86,6 +87,24 @@ def test_flattening_gives_the_flat_image(rendered):
                                        atol=2e-5)
     S = np.asarray(r.deep.samples)
     np.testing.assert_allclose(S[:, ch.index("R")], S[:, ch.index("key.R")] + S[:, ch.index("fill.R")], atol=1e-6)
+
+
+def test_octaves_of_the_light_only_flatten_to_the_flat_image():
+    """Octaves of the light only (octave_camera=False) are seen through the
+    camera's own transmittance, so their deep samples are single
+    scattering's with a brighter light: flattened, the flat image."""
+    scene = rn.Scene(volume=blob_grid(),
+                     camera=rn.Camera(position=(0.4, 0.5, 6.0), aim=(0, 0, 0), fov=40, width=48, height=36),
+                     lights=[rn.Light("key", direction=(-0.5, -0.7, -0.4), resolution=(64, 64, 64))],
+                     settings=rn.RenderSettings(K=6.0, half=False, deep_per_light=True, **{
+                         **rn.THESIS_LOOK, "multiple_scattering": "octaves", "octave_camera": False}))
+    r = rn.render(scene, want_deep=True)
+    single = rn.render(dataclasses.replace(scene, settings=dataclasses.replace(
+        scene.settings, multiple_scattering="none")))
+    comp, ch = composite(r)
+    for c in ("R", "G", "B", "A", "key.R"):
+        np.testing.assert_allclose(comp[..., ch.index(c)], r.array[..., r.channels.index(c)], atol=2e-5)
+    assert r.array[..., 0].mean() > 1.2 * single.array[..., 0].mean()  # the octaves did brighten it
 
 
 def test_header_is_tidy_zips(rendered):

@@ -800,7 +800,8 @@ def test_bad_phase_settings_fail_before_any_work(blob, settings, lt, want, tmp_p
 # ---- multiple scattering: octaves -----------------------------------------------------
 
 
-OCTAVES = dict(multiple_scattering="octaves", octaves=4, octave_extinction=0.5, octave_scattering=0.8)
+OCTAVES = dict(multiple_scattering="octaves", octaves=4, octave_extinction=0.5, octave_scattering=0.8,
+               octave_camera=True)
 
 
 def test_octaves_leave_a_thin_wisp_single_scattered(blob):
@@ -834,7 +835,8 @@ def test_octave_strides_agree_with_a_fine_march_for_fewer_lookups(blob, K, step,
     that of a march with every step at a quarter of the step, for fewer
     lookups, and does not depend on the thread count."""
     scene = dict(volume=blob, camera=rn.Camera(**BLOB_CAMERA), lights=[light("sun", direction=(-0.5, -1.0, -0.3))])
-    octv = dict(multiple_scattering="octaves", octaves=3, octave_extinction=0.4, octave_scattering=0.7, K=K)
+    octv = dict(multiple_scattering="octaves", octave_camera=True, octaves=3, octave_extinction=0.4,
+                octave_scattering=0.7, K=K)
 
     def run(**kw):
         return rn.render(rn.Scene(**scene, settings=thesis(**octv, **kw)))
@@ -859,8 +861,9 @@ def test_xml_turns_octave_strides_off_and_refuses_a_bad_value(tmp_path):
     xml = tmp_path / "o.xml"
     body = '<render>\n  <volume file="cloud.vdb"/>\n  <settings multiple_scattering="octaves" {}/>\n' \
            '  <light name="sun"/>\n</render>\n'
-    xml.write_text(body.format('octave_strides="false"'))
+    xml.write_text(body.format('octave_strides="false" octave_camera="false"'))
     assert rn.load_scene(xml).settings.octave_strides is False
+    assert rn.load_scene(xml).settings.octave_camera is False
     assert rn.RenderSettings().octave_strides is True
     xml.write_text(body.format('octave_strides="sometimes"'))
     with pytest.raises(cumulo.ParseError, match="octave_strides: .sometimes. is not a boolean"):
@@ -880,12 +883,80 @@ def test_a_light_can_stay_single_scattered_in_an_octave_render(blob):
     assert mixed[..., 4].mean() > 1.2 * single[..., 4].mean()  # the sun's pass is multiply scattered
 
 
+@pytest.mark.parametrize("sun, dsm_step", [
+    (light("sun", direction=(-0.5, -1.0, -0.3), dsm_k=8.0), 1.0),
+    # An interior light's box map stops marching where its own light is
+    # below 1e-7 (past 64 samples): for octaves, where the last octave's is
+    # (DsmOptions.read_k). Stopping at dsm_k's own depth made this 1.40x
+    # the sum.
+    (light("inner", type="point", position=(0.2, 0.1, 0.0), shadow="box", box_voxel_size=0.2, dsm_k=40.0), 0.25),
+    # A spot's cone and decay: the octaves' light sample by sample.
+    (light("spot", type="spot", position=(4.0, 1.0, 4.0), direction=(-4.0, -1.0, -4.0), cone=20.0,
+           decay="quadratic", dsm_k=8.0), 1.0),
+], ids=["distant", "box", "spot"])
+def test_octaves_of_the_light_only_are_single_scattering_of_lighter_shadows(blob, sun, dsm_step):
+    """With octave_camera=False (Hillaire 2016) octave i is single scattering
+    whose light is shadowed by a^i K_dsm, weighted b^i / Σ b^k: the image is
+    that sum of single-scatter renders, from one march with single
+    scattering's samples, lookups and alpha."""
+    N, a, b = 3, 0.4, 0.7
+    scene = dict(volume=blob, camera=rn.Camera(**BLOB_CAMERA))
+    oct_ = rn.render(rn.Scene(**scene, lights=[sun], settings=thesis(
+        K=8.0, dsm_step=dsm_step, multiple_scattering="octaves", octaves=N, octave_extinction=a,
+        octave_scattering=b, octave_camera=False)))
+    single = rn.render(rn.Scene(**scene, lights=[sun], settings=thesis(K=8.0, dsm_step=dsm_step)))
+    want = np.zeros_like(single.array[..., :3], dtype=np.float64)
+    norm = sum(b ** i for i in range(N))
+    for i in range(N):
+        r = rn.render(rn.Scene(**scene, lights=[dataclasses.replace(sun, dsm_k=sun.dsm_k * a ** i)],
+                               settings=thesis(K=8.0, dsm_step=dsm_step)))
+        want += b ** i / norm * r.array[..., :3]
+    got = oct_.array[..., :3].astype(np.float64)
+    # (A map splits optically thick samples by its light's dsm_k, so the
+    # single renders' maps of a box or spot differ by ~1e-4.)
+    np.testing.assert_allclose(got, want, rtol=2e-5 if sun.type == "distant" else 1e-3, atol=1e-6 * want.max())
+    assert got.mean() > 1.2 * single.array[..., 0].mean()  # lighter shadows: brighter (1.26)
+    np.testing.assert_array_equal(oct_.array[..., 3], single.array[..., 3])
+    assert oct_.stats.density_lookups == single.stats.density_lookups
+    assert oct_.stats.dsm_lookups == single.stats.dsm_lookups
+    np.testing.assert_allclose(oct_.array[..., 4:7], oct_.array[..., 0:3], rtol=1e-6)  # passes sum to the beauty
+
+
+@pytest.mark.parametrize("camera, fitted", [(False, (5, 0.45, 1.0)), (True, (3, 0.4, 0.7))])
+def test_unset_octave_settings_are_the_values_fitted_for_the_model(blob, camera, fitted):
+    """octaves, octave_extinction and octave_scattering left None are the
+    values bench/octave_fit.py fitted for the model octave_camera picks."""
+    scene = dict(volume=blob, camera=rn.Camera(**BLOB_CAMERA), lights=[light("sun", direction=(-0.5, -1.0, -0.3))])
+    s = rn.RenderSettings()
+    assert (s.octaves, s.octave_extinction, s.octave_scattering, s.octave_camera) == (None, None, None, False)
+    base = dict(K=8.0, multiple_scattering="octaves", octave_camera=camera)
+    unset = rn.render(rn.Scene(**scene, settings=thesis(**base))).array
+    N, a, b = fitted
+    given = rn.render(rn.Scene(**scene, settings=thesis(**base, octaves=N, octave_extinction=a,
+                                                        octave_scattering=b))).array
+    np.testing.assert_array_equal(unset, given)
+    other = rn.render(rn.Scene(**scene, settings=thesis(**base, octaves=2))).array
+    assert not np.array_equal(unset, other)
+
+
+def test_octaves_of_the_light_only_leave_a_thin_wisp_single_scattered(blob):
+    scene = dict(volume=blob, camera=rn.Camera(**BLOB_CAMERA), lights=[light("sun", direction=(-0.5, -1.0, -0.3))])
+    thin = dict(K=0.02, cutoff=0.0)
+    single = rn.render(rn.Scene(**scene, settings=thesis(**thin))).array.astype(np.float64)
+    octaves = rn.render(rn.Scene(**scene, settings=thesis(**thin, **{**OCTAVES, "octave_camera": False}))).array
+    lit = single[..., 3] > 1e-4
+    np.testing.assert_allclose(octaves[..., 0][lit], single[..., 0][lit], rtol=0.015)  # measured 0.97 %
+
+
 @pytest.mark.parametrize("settings, want", [
     (dict(multiple_scattering="twice"), "multiple_scattering 'twice' (use none, octaves or full)"),
     (dict(multiple_scattering="octaves", octaves=9), "render setting octaves must be 1..8"),
     (dict(multiple_scattering="octaves", octave_extinction=0.0), "octave_extinction must be in (0, 1]"),
     (dict(multiple_scattering="octaves", octave_scattering=1.5), "octave_scattering must be in (0, 1]"),
     (dict(multiple_scattering="octaves", octave_eccentricity=-0.1), "octave_eccentricity must be in [0, 1]"),
+    (dict(multiple_scattering="octaves", octaves=0), "render setting octaves must be 1..8"),
+    (dict(multiple_scattering="octaves", octave_extinction=float("nan")), "octave_extinction must be in (0, 1]"),
+    (dict(multiple_scattering="octaves", octave_scattering=float("nan")), "octave_scattering must be in (0, 1]"),
 ])
 def test_bad_octave_settings_fail_before_any_work(blob, settings, want, tmp_path):
     scene = rn.Scene(volume=blob, camera=rn.Camera(**BLOB_CAMERA), lights=[light("sun")],
@@ -898,10 +969,13 @@ def test_bad_octave_settings_fail_before_any_work(blob, settings, want, tmp_path
 
 
 def test_deep_output_with_octaves_is_refused_before_any_work(blob, tmp_path):
+    """Octaves that scale the camera's extinction are refused (their light
+    comes from behind the alpha); octaves of the light only are not
+    (test_deep.py flattens them)."""
     scene = rn.Scene(volume=blob, camera=rn.Camera(**BLOB_CAMERA), lights=[light("sun")],
                      settings=thesis(dsm_cache=str(tmp_path / "cache"), **OCTAVES),
                      deep=str(tmp_path / "d.exr"))
-    with pytest.raises(cumulo.InputError, match="deep output with multiple_scattering"):
+    with pytest.raises(cumulo.InputError, match="deep output with multiple_scattering=.octaves. and octave_camera"):
         rn.render(scene)
     assert not (tmp_path / "cache").exists()
 

@@ -26,6 +26,11 @@ struct DsmOptions {
     double dsm_step = 1.0;
     /// Folder for cached DSMs; "" = no cache.
     std::string dsm_cache;
+    /// The smallest extinction the map is read with, where less than the
+    /// light's dsm_k (0: dsm_k): a light with multiple-scattering octaves
+    /// reads it at a^(N−1)·dsm_k, so its box map marches deeper before it
+    /// stops (box_tau_cap).
+    double read_k = 0.0;
 };
 
 struct DeepShadowMap {

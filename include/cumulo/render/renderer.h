@@ -12,6 +12,7 @@
 
 #include <atomic>
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 namespace cumulo::render {
@@ -34,18 +35,28 @@ struct RenderSettings {
     double phase_w = 0.3;         ///< dual: the second lobe's weight
     double droplet_um = 20.0;     ///< mie: droplet diameter, µm (5–50)
     /// Multiple scattering by octaves (Wrenninge, Kulla & Lundqvist 2013,
-    /// "Oz: the great and volumetric"): Σ_{i<octaves} b^i · exp(−a^i K_dsm
-    /// DSM) · p(θ; c^i g), normalised by Σ b^i so that a thin wisp is
-    /// single scattering; a = octave_extinction, b = octave_scattering,
-    /// c = octave_eccentricity (one DSM lookup serves every octave).
+    /// "Oz: the great and volumetric"; Hillaire 2016): Σ_{i<octaves} b^i ·
+    /// exp(−a^i K_dsm DSM) · p(θ; c^i g), normalised by Σ b^i so that a thin
+    /// wisp is single scattering; a = octave_extinction, b =
+    /// octave_scattering, c = octave_eccentricity (one DSM lookup serves
+    /// every octave). octaves 0 and NaN a, b: the values fitted to Mitsuba
+    /// for octave_camera's model (octave_params).
     light::MultipleScattering multiple_scattering = light::MultipleScattering::None;
-    int octaves = 3;
-    double octave_extinction = 0.4;
-    double octave_scattering = 0.7;
+    int octaves = 0;
+    double octave_extinction = std::numeric_limits<double>::quiet_NaN();
+    double octave_scattering = std::numeric_limits<double>::quiet_NaN();
     double octave_eccentricity = 0.5;
-    /// Octaves: past the depth where the camera stops seeing octaves
-    /// 0..j−1, one sample per ⌊1/a^j⌋ steps (MarchParams::octave_strides).
+    /// Octaves with octave_camera: past the depth where the camera stops
+    /// seeing octaves 0..j−1, one sample per ⌊1/a^j⌋ steps
+    /// (MarchParams::octave_strides).
     bool octave_strides = true;
+    /// Octaves: false (the default), only the light's optical depth is
+    /// scaled (Hillaire 2016: the camera sees the cloud as in single
+    /// scattering, one march, ~1.15× its cost); true, each octave scales
+    /// the camera ray's extinction too (Wrenninge et al. 2013: the whole
+    /// render per octave, T^(a^i) toward the camera, albedo (b/a)^i;
+    /// brighter front-lit, ~2× the cost). MarchParams::octave_camera.
+    bool octave_camera = false;
     /// Full multiple scattering (multiple_scattering.h): photons traced per
     /// light, the coarse grid's cell in density voxels, and the most real
     /// collisions a photon's walk takes.
@@ -143,6 +154,23 @@ light::MultipleScattering multiple_scattering_of(const light::LightDesc& light, 
 /// multiple_scattering, or the render's when it inherits, with more than
 /// one octave.
 bool uses_octaves(const light::LightDesc& light, const RenderSettings& settings);
+
+/// The octave parameters a render uses: its settings', and where octaves,
+/// octave_extinction or octave_scattering is unset (0, NaN) the value
+/// fitted to Mitsuba's full multiple scattering for its model
+/// (bench/octave_fit.py --fit, BENCHMARKS.md): 5 / 0.45 / 1.0 for octaves
+/// of the light only, 3 / 0.4 / 0.7 with octave_camera.
+struct OctaveParams {
+    int octaves = 1;
+    double extinction = 1.0, scattering = 1.0, eccentricity = 0.5;
+};
+OctaveParams octave_params(const RenderSettings& settings);
+
+/// The smallest extinction a light's shadow map is read with in a render of
+/// @a settings: a^(N−1)·dsm_k for its octaves, (1 − f ω̄)·dsm_k for full
+/// multiple scattering's delta-M, else dsm_k (DsmOptions::read_k: how deep
+/// a box map marches).
+double dsm_read_k(const light::LightDesc& light, const RenderSettings& settings);
 
 /// One light as the kernels read it: radiance (colour × intensity ×
 /// material), geometry, its shadow map's view, its gobo, its phase tables

@@ -124,11 +124,13 @@ float optical_depth(const render::Volume& v, const BrickView& density, const Lig
 /// EXR holds (6e-8) and a ten-thousandth of a half's step at 1. An interior
 /// light is local by design (the thesis's dsm_k 3–24), and most of a box
 /// map's voxels lie deep in the cloud, far past that: their marches toward
-/// the light are what the cap saves. It depends on dsm_k, so box maps'
-/// cache key includes it.
-float box_tau_cap(const LightDesc& light)
+/// the light are what the cap saves. It depends on dsm_k (or on the
+/// octaves' smallest a^(N−1)·dsm_k, DsmOptions::read_k), so box maps' cache
+/// key includes it.
+float box_tau_cap(const LightDesc& light, const DsmOptions& opt)
 {
-    return light.dsm_k > 0.0 ? float(-std::log(1e-7) / light.dsm_k) : std::numeric_limits<float>::infinity();
+    const double k = opt.read_k > 0.0 && opt.read_k < light.dsm_k ? opt.read_k : light.dsm_k;
+    return k > 0.0 ? float(-std::log(1e-7) / k) : std::numeric_limits<float>::infinity();
 }
 
 DeepShadowMap build_frustum(const render::Volume& v, const LightDesc& light, const DsmOptions& opt)
@@ -268,7 +270,7 @@ DeepShadowMap build_box(const render::Volume& v, const LightDesc& light, const D
     auto grid = box_topology(v, b);
     const openvdb::math::Transform::Ptr xform = grid->transformPtr();
     const float step = float(opt.dsm_step * v.voxel_size);
-    const float cap = box_tau_cap(light);
+    const float cap = box_tau_cap(light, opt);
     const BrickView& density = v.view();
     openvdb::tree::LeafManager<openvdb::FloatTree> leaves(grid->tree());
     leaves.foreach([&](openvdb::FloatTree::LeafNodeType& leaf, size_t) {
@@ -435,7 +437,7 @@ void soften(DeepShadowMap& dsm, const render::Volume& v, const LightDesc& light,
     // a bound, not the depth, so there the centre's own low-resolution
     // depth stands in for it (else a ratio would lift a capped voxel deep
     // in the cloud to daylight).
-    const float cap = dsm.kind == ShadowGrid::Box ? box_tau_cap(light) : std::numeric_limits<float>::infinity();
+    const float cap = dsm.kind == ShadowGrid::Box ? box_tau_cap(light, opt) : std::numeric_limits<float>::infinity();
     openvdb::tree::LeafManager<openvdb::FloatTree>(dsm.grid->tree())
         .foreach([&](openvdb::FloatTree::LeafNodeType& leaf, size_t) {
             for (auto it = leaf.beginValueOn(); it; ++it) {
@@ -492,7 +494,7 @@ std::uint64_t dsm_key(const render::Volume& volume, const LightDesc& light, cons
     if (light.type == LightType::Spot) h.add(light.cone);
     if (light.shadow == ShadowGrid::Box) {
         h.add(box_voxel(volume, light));
-        h.add(double(box_tau_cap(light)));
+        h.add(double(box_tau_cap(light, options)));
     }
     // Which samples are split follows dsm_k, where any can be.
     if (const float k = split_k(volume, light, options); k > 0.f) {

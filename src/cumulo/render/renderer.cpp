@@ -146,9 +146,32 @@ light::MultipleScattering multiple_scattering_of(const light::LightDesc& D, cons
     return D.multiple_scattering != light::MultipleScattering::Inherit ? D.multiple_scattering : S.multiple_scattering;
 }
 
+OctaveParams octave_params(const RenderSettings& S)
+{
+    // Fitted on the demo cloud's four lightings (bench/octave_fit.py --fit,
+    // least Σ (log mean ratio)² + L1²; BENCHMARKS.md): the light-only
+    // model's best is N 5, a 0.45, b 1.0; the camera model's N 3, a 0.4,
+    // b 0.7 (its own best, N 6 / 0.7 / 0.95, costs twice the octaves).
+    OctaveParams O;
+    O.octaves = S.octaves > 0 ? S.octaves : (S.octave_camera ? 3 : 5);
+    O.extinction = !std::isnan(S.octave_extinction) ? S.octave_extinction : (S.octave_camera ? 0.4 : 0.45);
+    O.scattering = !std::isnan(S.octave_scattering) ? S.octave_scattering : (S.octave_camera ? 0.7 : 1.0);
+    O.eccentricity = S.octave_eccentricity;
+    return O;
+}
+
 bool uses_octaves(const light::LightDesc& D, const RenderSettings& S)
 {
-    return multiple_scattering_of(D, S) == light::MultipleScattering::Octaves && S.octaves > 1;
+    return multiple_scattering_of(D, S) == light::MultipleScattering::Octaves && octave_params(S).octaves > 1;
+}
+
+double dsm_read_k(const light::LightDesc& D, const RenderSettings& S)
+{
+    if (uses_octaves(D, S)) {
+        const OctaveParams O = octave_params(S);
+        return D.dsm_k * std::pow(O.extinction, O.octaves - 1);
+    }
+    return D.dsm_k * ms_delta_m_scale(D, S);
 }
 
 void validate_settings(const RenderSettings& S)
@@ -178,10 +201,11 @@ void validate_settings(const RenderSettings& S)
         if (!(S.ground_radius >= 0.0) || !std::isfinite(S.ground_radius))
             throw InputError("render setting ground_radius must be >= 0 (0: automatic)");
     }
-    if (S.octaves < 1 || S.octaves > kMaxOctaves) throw InputError("render setting octaves must be 1..8");
-    if (!(S.octave_extinction > 0.0 && S.octave_extinction <= 1.0))
+    // (0 and NaN: unset, the fitted values; octave_params.)
+    if (S.octaves < 0 || S.octaves > kMaxOctaves) throw InputError("render setting octaves must be 1..8");
+    if (!std::isnan(S.octave_extinction) && !(S.octave_extinction > 0.0 && S.octave_extinction <= 1.0))
         throw InputError("render setting octave_extinction must be in (0, 1]");
-    if (!(S.octave_scattering > 0.0 && S.octave_scattering <= 1.0))
+    if (!std::isnan(S.octave_scattering) && !(S.octave_scattering > 0.0 && S.octave_scattering <= 1.0))
         throw InputError("render setting octave_scattering must be in (0, 1]");
     if (!(S.octave_eccentricity >= 0.0 && S.octave_eccentricity <= 1.0))
         throw InputError("render setting octave_eccentricity must be in [0, 1]");
@@ -215,11 +239,12 @@ LightView light_view(const RenderLight& light, const RenderSettings& S, std::vec
         }
     }
     if (uses_octaves(D, S)) {
-        L.octaves = S.octaves;
-        for (int i = 0; i < S.octaves; ++i) {
-            L.octave_k[i] = float(std::pow(S.octave_extinction, i) * D.dsm_k);
+        const OctaveParams O = octave_params(S);
+        L.octaves = O.octaves;
+        for (int i = 0; i < O.octaves; ++i) {
+            L.octave_k[i] = float(std::pow(O.extinction, i) * D.dsm_k);
             PhaseDesc pi = phase;
-            pi.eccentricity = std::pow(S.octave_eccentricity, i);
+            pi.eccentricity = std::pow(O.eccentricity, i);
             if (i == 0) {
                 L.octave_phase[0] = L.phase;
             } else if (!is_isotropic(pi)) {
@@ -384,14 +409,18 @@ MarchParams march_params(const RenderSettings& S, double step, const std::vector
     bool octaves = false;
     for (const LightView& v : views) octaves = octaves || v.octaves > 1;
     if (octaves) {
-        // Octave i: extinction a^i, scattering b^i (albedo (b/a)^i),
-        // normalised by Σ b^k so that a thin wisp is single scattering.
-        P.octaves = S.octaves;
+        // Octave i: extinction a^i, scattering b^i (albedo (b/a)^i where
+        // the camera sees the octave's extinction, weight b^i where only
+        // the light does), normalised by Σ b^k so that a thin wisp is
+        // single scattering.
+        const OctaveParams O = octave_params(S);
+        P.octaves = O.octaves;
         double norm = 0.0;
-        for (int i = 0; i < S.octaves; ++i) norm += std::pow(S.octave_scattering, i);
-        for (int i = 0; i < S.octaves; ++i) {
-            P.octave_a[i] = float(std::pow(S.octave_extinction, i));
-            P.octave_w[i] = float(std::pow(S.octave_scattering / S.octave_extinction, i) / norm);
+        for (int i = 0; i < O.octaves; ++i) norm += std::pow(O.scattering, i);
+        const double wb = S.octave_camera ? O.scattering / O.extinction : O.scattering;
+        for (int i = 0; i < O.octaves; ++i) {
+            P.octave_a[i] = float(std::pow(O.extinction, i));
+            P.octave_w[i] = float(std::pow(wb, i) / norm);
         }
     }
     P.step = float(step);
@@ -401,6 +430,7 @@ MarchParams march_params(const RenderSettings& S, double step, const std::vector
     P.seed = S.seed;
     P.jitter = S.jitter;
     P.octave_strides = S.octave_strides;
+    P.octave_camera = S.octave_camera;
     return P;
 }
 
@@ -587,9 +617,10 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
     }
     F.params = march_params(S, step, views);
     F.deep = deep_params(S, deep != nullptr);
-    if (F.deep.enabled && F.params.octaves > 1)
-        throw InputError("deep output with multiple_scattering=\"octaves\" is not supported yet (its octaves see "
-                         "through the cloud's alpha): render the deep image with multiple_scattering=\"none\"");
+    if (F.deep.enabled && F.params.octaves > 1 && F.params.octave_camera)
+        throw InputError("deep output with multiple_scattering=\"octaves\" and octave_camera is not supported (its "
+                         "octaves see through the cloud's alpha): render the deep image with octave_camera=false or "
+                         "multiple_scattering=\"none\"");
     const DeepParams& DP = F.deep;
 
     // Every value of every pixel is written by the march (in parallel,

@@ -69,6 +69,14 @@ struct MarchParams {
     /// end. Measured in BENCHMARKS.md (issue 15): ~0.6× the lookups,
     /// within 0.2 % (L1) of a ¼-step march.
     bool octave_strides = true;
+    /// Octaves: whether they scale the camera ray's extinction too (true:
+    /// each octave the whole render with extinction a^i, as above) or only
+    /// the light's (false; Hillaire 2016, "Physically based sky, atmosphere
+    /// and cloud rendering in Frostbite"): one march, as single scattering,
+    /// whose step adds T (1 − ΔT) Σ_i octave_w[i] exp(−a^i K_dsm τ) p_i
+    /// (octave_w[i] = b^i / Σ b^k, so that a thin wisp is single
+    /// scattering); no strides, and deep samples as single scattering's.
+    bool octave_camera = true;
 };
 
 struct DensityView {
@@ -192,13 +200,17 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
     float ltc[kBatch], lst[kBatch], lc[kBatch];
     float lwo[kMaxOctaves][kBatch];
     const int no = P.octaves > 1 ? P.octaves : 1;
+    // Octaves that scale the camera's extinction (MarchParams::octave_camera)
+    // march on past single scattering's cutoff, each sample weighted per
+    // octave; octaves of the light only march as single scattering does.
+    const bool cam_oct = no > 1 && P.octave_camera;
     float tau_cam = 0.f;
     const float tau_cut = -log_fast(P.cutoff > 1e-30f ? P.cutoff : 1e-30f);
-    const float tau_stop = no > 1 ? tau_cut / P.octave_a[no - 1] : 0.f;
+    const float tau_stop = cam_oct ? tau_cut / P.octave_a[no - 1] : 0.f;
     // Strides (MarchParams::octave_strides): base steps per sample, set at
     // batch ends from the lowest octave still in sight (`live`); the step
     // lengths of a strided batch, for shade().
-    const bool strides = no > 1 && P.octave_strides;
+    const bool strides = cam_oct && P.octave_strides;
     const int blim = strides ? kOctaveBatch : kBatch;
     int stride = 1, live = 0;
     float bh[kBatch];
@@ -220,7 +232,7 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
         // octaves: where the last octave's T^(a^(N-1)) does).
         int m = 0;
         float Tk = T;
-        if (no > 1) {
+        if (cam_oct) {
             float tau = tau_cam;
             for (int k = 0; k < cnt; ++k) {
                 if (rho_[k] <= 0.f) continue;
@@ -297,39 +309,54 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
                     }
                 for (int j = 0; j < m; ++j) lc[j] = lf[j] * lw[j];
             } else {
-                // Octaves (Wrenninge et al. 2013): Σ_i lwo_i · exp(−a^i K_dsm
-                // τ) · p_i(θ), one DSM lookup for all; a distant light's p_i
-                // are one per ray.
+                // Octaves (Wrenninge et al. 2013; of the light only,
+                // Hillaire 2016): Σ_i w_i · exp(−a^i K_dsm τ) · p_i(θ), one
+                // DSM lookup for all; a distant light's p_i are one per ray.
                 const int lo_ = L.octaves < no ? L.octaves : no;
                 float ok[kMaxOctaves], op[kMaxOctaves];
                 for (int i = 0; i < lo_; ++i) {
                     ok[i] = -L.octave_k[i];
                     op[i] = L.type == light::LightType::Distant ? eval_phase(L.octave_phase[i], L.dir, wo) : 1.f;
                 }
-                if (!per_sample) {
-                    // A distant light (or an isotropic one) without cone,
-                    // decay or gobo: octave by octave over the batch, which
-                    // the compiler vectorises (the same sums, in the same
-                    // order, as the general loop below).
-                    for (int j = 0; j < m; ++j) lc[j] = 0.f;
-                    for (int i = 0; i < lo_; ++i) {
-                        const float k_ = ok[i], p_ = op[i];
-                        const float* w_ = lwo[i];
-                        for (int j = 0; j < m; ++j) lc[j] += w_[j] * exp_fast(k_ * ltau[j]) * p_;
-                    }
-                    for (int j = 0; j < m; ++j) lf[j] = 0.f;  // (deep output is refused with octaves)
-                } else
+                if (per_sample) {
+                    // A cone, decay, gobo or a local light's phase: sample
+                    // by sample. The camera's octaves carry their own step
+                    // weights (lwo); the light's octaves (Hillaire 2016)
+                    // share the camera's T (1 − ΔT) (lw), so lf is their
+                    // light, as for deep samples.
                     for (int j = 0; j < m; ++j) {
                         Vec3 wi = L.dir;
                         const float f = light_factor(L, Vec3{lx[j], ly[j], lz[j]}, Vec3{fx[j], fy[j], fz[j]}, wi);
                         float sum = 0.f;
                         for (int i = 0; i < lo_; ++i) {
                             const float p = local_phase ? eval_phase(L.octave_phase[i], wi, wo) : op[i];
-                            sum += lwo[i][j] * exp_fast(ok[i] * ltau[j]) * p;
+                            sum += (cam_oct ? lwo[i][j] : P.octave_w[i]) * exp_fast(ok[i] * ltau[j]) * p;
                         }
-                        lc[j] = f * sum;
-                        lf[j] = 0.f;  // (deep output is refused with octaves)
+                        lf[j] = cam_oct ? 0.f : f * sum;  // (deep output is refused with camera octaves)
+                        lc[j] = cam_oct ? f * sum : lf[j] * lw[j];
                     }
+                } else if (!cam_oct) {
+                    // A distant light (or an isotropic one) without cone,
+                    // decay or gobo: octave by octave over the batch, which
+                    // the compiler vectorises (the same sums, in the same
+                    // order, as the loop above). The light's octaves:
+                    // Σ_i w_i exp(−a^i K_dsm τ) p_i through T (1 − ΔT).
+                    for (int j = 0; j < m; ++j) lf[j] = 0.f;
+                    for (int i = 0; i < lo_; ++i) {
+                        const float k_ = ok[i], p_ = op[i] * P.octave_w[i];
+                        for (int j = 0; j < m; ++j) lf[j] += exp_fast(k_ * ltau[j]) * p_;
+                    }
+                    for (int j = 0; j < m; ++j) lc[j] = lf[j] * lw[j];
+                } else {
+                    // The camera's octaves, each with its step weight lwo.
+                    for (int j = 0; j < m; ++j) lc[j] = 0.f;
+                    for (int i = 0; i < lo_; ++i) {
+                        const float k_ = ok[i], p_ = op[i];
+                        const float* w_ = lwo[i];
+                        for (int j = 0; j < m; ++j) lc[j] += w_[j] * exp_fast(k_ * ltau[j]) * p_;
+                    }
+                    for (int j = 0; j < m; ++j) lf[j] = 0.f;  // (deep output is refused with camera octaves)
+                }
             }
             const Vec3 rad = L.radiance * ray_phase[l];
             Vec3 acc = out.light[l];
