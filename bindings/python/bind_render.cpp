@@ -363,7 +363,13 @@ void bind_render(nb::module_& m)
                 r.octave_scattering = own_or_nan(v);
             },
             "None: fitted for octave_camera's model")
-        .def_rw("octave_eccentricity", &render::RenderSettings::octave_eccentricity)
+        .def_prop_rw(
+            "octave_eccentricity", [](const render::RenderSettings& r) { return own(r.octave_eccentricity); },
+            [](render::RenderSettings& r, std::optional<double> v) {
+                if (v && std::isnan(*v)) throw InputError("render setting octave_eccentricity must be in [0, 1]");
+                r.octave_eccentricity = own_or_nan(v);
+            },
+            "None: fitted for octave_camera's model")
         .def_rw("octave_strides", &render::RenderSettings::octave_strides)
         .def_rw("octave_camera", &render::RenderSettings::octave_camera)
         .def_rw("ms_photons", &render::RenderSettings::ms_photons)

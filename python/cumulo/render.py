@@ -151,12 +151,13 @@ class RenderSettings:
     # The thesis's look: multiple_scattering="none", phase="isotropic".
     multiple_scattering: str = "full"
     # None: the values fitted to Mitsuba's full multiple scattering for the
-    # octave model octave_camera picks (BENCHMARKS.md): 5 / 0.45 / 1.0 for
-    # the light's octaves, 3 / 0.4 / 0.7 with octave_camera.
+    # octave model octave_camera picks (BENCHMARKS.md): N / a / b / c
+    # 5 / 0.45 / 1.0 / 0.65 for the light's octaves, 3 / 0.4 / 0.7 / 0.5 with
+    # octave_camera.
     octaves: Optional[int] = None
     octave_extinction: Optional[float] = None
     octave_scattering: Optional[float] = None
-    octave_eccentricity: float = 0.5
+    octave_eccentricity: Optional[float] = None
     # Octaves: False (the default), only the light's optical depth is scaled
     # (Hillaire 2016: one march as single scattering's, deep output allowed);
     # True, the camera ray's extinction too (Wrenninge et al. 2013: the

@@ -922,21 +922,24 @@ def test_octaves_of_the_light_only_are_single_scattering_of_lighter_shadows(blob
     np.testing.assert_allclose(oct_.array[..., 4:7], oct_.array[..., 0:3], rtol=1e-6)  # passes sum to the beauty
 
 
-@pytest.mark.parametrize("camera, fitted", [(False, (5, 0.45, 1.0)), (True, (3, 0.4, 0.7))])
+@pytest.mark.parametrize("camera, fitted", [(False, (5, 0.45, 1.0, 0.65)), (True, (3, 0.4, 0.7, 0.5))])
 def test_unset_octave_settings_are_the_values_fitted_for_the_model(blob, camera, fitted):
-    """octaves, octave_extinction and octave_scattering left None are the
-    values bench/octave_fit.py fitted for the model octave_camera picks."""
+    """octaves, octave_extinction, octave_scattering and octave_eccentricity
+    left None are the values bench/octave_fit.py and octave_phase_fit.py
+    fitted for the model octave_camera picks."""
     scene = dict(volume=blob, camera=rn.Camera(**BLOB_CAMERA), lights=[light("sun", direction=(-0.5, -1.0, -0.3))])
     s = rn.RenderSettings()
-    assert (s.octaves, s.octave_extinction, s.octave_scattering, s.octave_camera) == (None, None, None, False)
-    base = dict(K=8.0, multiple_scattering="octaves", octave_camera=camera)
-    unset = rn.render(rn.Scene(**scene, settings=thesis(**base))).array
-    N, a, b = fitted
-    given = rn.render(rn.Scene(**scene, settings=thesis(**base, octaves=N, octave_extinction=a,
-                                                        octave_scattering=b))).array
+    assert (s.octaves, s.octave_extinction, s.octave_scattering, s.octave_eccentricity, s.octave_camera) == \
+        (None, None, None, None, False)
+    base = dict(K=8.0, multiple_scattering="octaves", octave_camera=camera, phase="hg", phase_g=0.8)
+    unset = rn.render(rn.Scene(**scene, settings=rn.RenderSettings(**base))).array
+    N, a, b, c = fitted
+    given = rn.render(rn.Scene(**scene, settings=rn.RenderSettings(
+        **base, octaves=N, octave_extinction=a, octave_scattering=b, octave_eccentricity=c))).array
     np.testing.assert_array_equal(unset, given)
-    other = rn.render(rn.Scene(**scene, settings=thesis(**base, octaves=2))).array
-    assert not np.array_equal(unset, other)
+    for k, v in (("octaves", 2), ("octave_eccentricity", 0.3)):
+        other = rn.render(rn.Scene(**scene, settings=rn.RenderSettings(**base, **{k: v}))).array
+        assert not np.array_equal(unset, other), k
 
 
 def test_octaves_of_the_light_only_leave_a_thin_wisp_single_scattered(blob):
@@ -957,6 +960,7 @@ def test_octaves_of_the_light_only_leave_a_thin_wisp_single_scattered(blob):
     (dict(multiple_scattering="octaves", octaves=0), "render setting octaves must be 1..8"),
     (dict(multiple_scattering="octaves", octave_extinction=float("nan")), "octave_extinction must be in (0, 1]"),
     (dict(multiple_scattering="octaves", octave_scattering=float("nan")), "octave_scattering must be in (0, 1]"),
+    (dict(multiple_scattering="octaves", octave_eccentricity=float("nan")), "octave_eccentricity must be in [0, 1]"),
 ])
 def test_bad_octave_settings_fail_before_any_work(blob, settings, want, tmp_path):
     scene = rn.Scene(volume=blob, camera=rn.Camera(**BLOB_CAMERA), lights=[light("sun")],

@@ -39,13 +39,13 @@ struct RenderSettings {
     /// exp(−a^i K_dsm DSM) · p(θ; c^i g), normalised by Σ b^i so that a thin
     /// wisp is single scattering; a = octave_extinction, b =
     /// octave_scattering, c = octave_eccentricity (one DSM lookup serves
-    /// every octave). octaves 0 and NaN a, b: the values fitted to Mitsuba
-    /// for octave_camera's model (octave_params).
+    /// every octave). octaves 0 and NaN a, b, c: the values fitted to
+    /// Mitsuba for octave_camera's model (octave_params).
     light::MultipleScattering multiple_scattering = light::MultipleScattering::None;
     int octaves = 0;
     double octave_extinction = std::numeric_limits<double>::quiet_NaN();
     double octave_scattering = std::numeric_limits<double>::quiet_NaN();
-    double octave_eccentricity = 0.5;
+    double octave_eccentricity = std::numeric_limits<double>::quiet_NaN();
     /// Octaves with octave_camera: past the depth where the camera stops
     /// seeing octaves 0..j−1, one sample per ⌊1/a^j⌋ steps
     /// (MarchParams::octave_strides).
@@ -156,10 +156,12 @@ light::MultipleScattering multiple_scattering_of(const light::LightDesc& light, 
 bool uses_octaves(const light::LightDesc& light, const RenderSettings& settings);
 
 /// The octave parameters a render uses: its settings', and where octaves,
-/// octave_extinction or octave_scattering is unset (0, NaN) the value
-/// fitted to Mitsuba's full multiple scattering for its model
-/// (bench/octave_fit.py --fit, BENCHMARKS.md): 5 / 0.45 / 1.0 for octaves
-/// of the light only, 3 / 0.4 / 0.7 with octave_camera.
+/// octave_extinction, octave_scattering or octave_eccentricity is unset (0,
+/// NaN) the value fitted to Mitsuba's full multiple scattering for its
+/// model (bench/octave_fit.py --fit for N, a, b on isotropic clouds;
+/// bench/octave_phase_fit.py for c on dual HG and Mie; BENCHMARKS.md):
+/// 5 / 0.45 / 1.0 / 0.65 for octaves of the light only, 3 / 0.4 / 0.7 / 0.5
+/// with octave_camera.
 struct OctaveParams {
     int octaves = 1;
     double extinction = 1.0, scattering = 1.0, eccentricity = 0.5;

@@ -156,7 +156,8 @@ OctaveParams octave_params(const RenderSettings& S)
     O.octaves = S.octaves > 0 ? S.octaves : (S.octave_camera ? 3 : 5);
     O.extinction = !std::isnan(S.octave_extinction) ? S.octave_extinction : (S.octave_camera ? 0.4 : 0.45);
     O.scattering = !std::isnan(S.octave_scattering) ? S.octave_scattering : (S.octave_camera ? 0.7 : 1.0);
-    O.eccentricity = S.octave_eccentricity;
+    // c on the validation set's dual-HG and Mie cases (bench/octave_phase_fit.py).
+    O.eccentricity = !std::isnan(S.octave_eccentricity) ? S.octave_eccentricity : (S.octave_camera ? 0.5 : 0.65);
     return O;
 }
 
@@ -207,7 +208,7 @@ void validate_settings(const RenderSettings& S)
         throw InputError("render setting octave_extinction must be in (0, 1]");
     if (!std::isnan(S.octave_scattering) && !(S.octave_scattering > 0.0 && S.octave_scattering <= 1.0))
         throw InputError("render setting octave_scattering must be in (0, 1]");
-    if (!(S.octave_eccentricity >= 0.0 && S.octave_eccentricity <= 1.0))
+    if (!std::isnan(S.octave_eccentricity) && !(S.octave_eccentricity >= 0.0 && S.octave_eccentricity <= 1.0))
         throw InputError("render setting octave_eccentricity must be in [0, 1]");
     for (int c = 0; c < 3; ++c)
         if (!(S.color[c] >= 0.0) || !std::isfinite(S.color[c])) throw InputError("render setting color must be >= 0");
