@@ -170,7 +170,9 @@ class RenderSettings:
     # the strides are measured against).
     octave_strides: bool = True
     ms_photons: int = 1 << 20         # full: photons per light
-    ms_voxel: int = 4                 # full: the source grid's cell, density voxels
+    # Full: the source grid's cell, density voxels; 0: about one mean free
+    # path at the densest value, 3..8 (render/multiple_scattering.h ms_cell).
+    ms_voxel: int = 0
     ms_max_bounces: int = 4096        # full: the most scatterings a photon's walk takes
     # Full: light a phase scatters by less than this many degrees counts as
     # unscattered (delta-M, Wiscombe 1977): a droplet's forward peak flies
@@ -738,7 +740,7 @@ SETTINGS_ATTRS = {"step": _F(0, min_exclusive=True), "step_world": _F(0), "K": _
                   "phase_g2": _F(-0.99, 0.99), "phase_w": _F(0, 1), "droplet_um": _F(5, 50),
                   "multiple_scattering": xmlset.choice_attr("none", "octaves", "full"),
                   "octaves": xmlset.int_attr(1, 8), "ms_photons": xmlset.int_attr(1000, 10**10),
-                  "ms_voxel": xmlset.int_attr(1, 32), "ms_max_bounces": xmlset.int_attr(1, 1 << 24),
+                  "ms_voxel": xmlset.int_attr(0, 32), "ms_max_bounces": xmlset.int_attr(1, 1 << 24),
                   "ms_delta_m": _F(0, 30),
                   "ground": xmlset.bool_attr(), "ground_height": _F(), "ground_albedo": _V(),
                   "ground_radius": _F(0),

@@ -14,6 +14,7 @@
 #include <openvdb/tools/Dense.h>
 #include <tbb/global_control.h>
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
@@ -273,13 +274,35 @@ TEST(MultipleScattering, RefusesBadSettingsAndSingleScatteredLights)
 {
     const Volume vol = cube();
     RenderSettings S = settings(1);
-    S.ms_voxel = 0;
+    S.ms_voxel = -1;
+    EXPECT_THROW(build_ms_source(vol, sun(), S), InputError);
+    S.ms_voxel = 33;
     EXPECT_THROW(build_ms_source(vol, sun(), S), InputError);
     S = settings(1, 10.0);
     EXPECT_THROW(build_ms_source(vol, sun(), S), InputError);
     S = settings(1);
     S.multiple_scattering = light::MultipleScattering::None;
     EXPECT_THROW(build_ms_source(vol, sun(), S), InputError);
+}
+
+TEST(MultipleScattering, AutomaticCellIsAboutOneOpticalDepth)
+{
+    // ms_voxel 0: round(1 / (K · scale · max · voxel)) within [3, 8]; a
+    // cell given is kept.
+    const Volume vol = cube();
+    RenderSettings S = settings(1);
+    S.ms_voxel = 0;
+    const double per_voxel = double(vol.max_value) * vol.voxel_size;
+    for (const double tau : {0.2, 0.25, 0.4, 0.01, 5.0}) {
+        S.K = tau / per_voxel;
+        const int want = int(std::lround(std::clamp(1.0 / tau, 3.0, 8.0)));
+        EXPECT_EQ(ms_cell(vol, S), want) << tau;
+    }
+    S.K = 0.2 / per_voxel;
+    S.density_scale = 2.0;  // twice as dense: half the cell
+    EXPECT_EQ(ms_cell(vol, S), 3);
+    S.ms_voxel = 2;
+    EXPECT_EQ(ms_cell(vol, S), 2);
 }
 
 TEST(PhaseSampler, MeanCosineIsTheLobes)

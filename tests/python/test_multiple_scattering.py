@@ -21,6 +21,7 @@ against Mitsuba's full multiple scattering, bench/ms_validation.py.
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -155,10 +156,29 @@ def test_the_defaults_are_the_cloud_look_and_the_thesis_one_setting_away():
     assert (t.multiple_scattering, t.phase) == ("none", "isotropic")
 
 
+@pytest.mark.parametrize("K, cell", [(2.0, 5), (4.0, 3)])
+def test_the_default_cell_is_about_one_mean_free_path(blob, K, cell):
+    """ms_voxel 0 (the default) picks round(1 / (K · max density · voxel))
+    voxels within [3, 8]: here peak density 1 and voxel 0.1, so K 2 gives 5
+    and K 4 gives 2.5, raised to 3. The source, its log line and the image
+    are those of the cell given by hand."""
+    assert rn.RenderSettings().ms_voxel == 0
+    base = dict(K=K, multiple_scattering="full", ms_photons=20000)
+    auto = render(blob, [sun()], **base)
+    given = render(blob, [sun()], **base, ms_voxel=cell)
+    other = render(blob, [sun()], **base, ms_voxel=cell + 1)
+    np.testing.assert_array_equal(auto.array, given.array)
+    assert not np.array_equal(auto.array, other.array)
+    def cells(r):
+        return [re.search(r"\(\d+x\d+x\d+ cells", m).group(0) for m in r.log if "multiple-scattering source" in m]
+    assert cells(auto) and cells(auto) == cells(given) != cells(other)
+
+
 @pytest.mark.parametrize("settings, want", [
     (dict(multiple_scattering="twice"), "multiple_scattering 'twice' (use none, octaves or full)"),
     (dict(multiple_scattering="full", ms_photons=10), "ms_photons must be a whole number in [1000, 1e10]"),
-    (dict(multiple_scattering="full", ms_voxel=0), "ms_voxel must be 1..32"),
+    (dict(multiple_scattering="full", ms_voxel=-1), "ms_voxel must be 1..32"),
+    (dict(multiple_scattering="full", ms_voxel=33), "ms_voxel must be 1..32"),
     (dict(multiple_scattering="full", ms_max_bounces=0), "ms_max_bounces must be 1..16777216"),
     (dict(multiple_scattering="full", ms_delta_m=-1.0), "ms_delta_m must be in [0, 30] (degrees)"),
 ])

@@ -153,6 +153,17 @@ std::vector<float> phase_cdf(const PhaseDesc& phase, double cap_degrees);
 /// full, its phase isotropic or ms_delta_m 0.
 double ms_delta_m_scale(const light::LightDesc& light, const RenderSettings& settings);
 
+/// The source grid's cell, in density voxels: settings.ms_voxel, or where
+/// it is 0 the cell whose optical depth at the grid's densest value is
+/// about 1, K · density_scale · max · cell · voxel ≈ 1, rounded, within
+/// [3, 8]. A cell's fluence falls across it toward the lit side's inside,
+/// and the camera sees its outer part, so a cell of several optical depths
+/// renders dark (BENCHMARKS.md: the demo cloud, albedo 0.95, 0.969 at 4
+/// voxels = 1.52 optical depths, 0.981 at 3); thin media are smooth and
+/// need no fine cells. Never below 3 unless asked: a finer grid's memory (2.4× per step
+/// below 4) is for a user to ask for.
+int ms_cell(const Volume& volume, const RenderSettings& settings);
+
 /// Rough bytes the build holds (tallies, majorants, the source).
 double estimate_ms_bytes(const Volume& volume, const RenderSettings& settings);
 

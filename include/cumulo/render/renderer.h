@@ -58,10 +58,11 @@ struct RenderSettings {
     /// brighter front-lit, ~2× the cost). MarchParams::octave_camera.
     bool octave_camera = false;
     /// Full multiple scattering (multiple_scattering.h): photons traced per
-    /// light, the coarse grid's cell in density voxels, and the most real
+    /// light, the coarse grid's cell in density voxels (0: about one mean
+    /// free path at the densest value, 3..8; ms_cell), and the most real
     /// collisions a photon's walk takes.
     double ms_photons = 1 << 20;
-    int ms_voxel = 4;
+    int ms_voxel = 0;
     int ms_max_bounces = 4096;
     /// Full: a light's paths count the light its phase scatters by less
     /// than this many degrees as unscattered (the delta-M method, Wiscombe

@@ -17,6 +17,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <map>
@@ -503,7 +504,7 @@ std::uint64_t ms_key(const Volume& volume, const RenderLight& light, const Rende
     h.add(S.density_scale);
     for (int c = 0; c < 3; ++c) h.add(S.color[c]);
     h.add(S.ms_photons);
-    h.add(S.ms_voxel);
+    h.add(ms_cell(volume, S));  // (the cell itself: 0, auto, keys as the cell it picks)
     h.add(S.ms_max_bounces);
     h.add(S.seed);
     if (S.ground) {
@@ -535,10 +536,18 @@ std::uint64_t ms_key(const Volume& volume, const std::vector<RenderLight>& light
     return h.h;
 }
 
+int ms_cell(const Volume& volume, const RenderSettings& S)
+{
+    if (S.ms_voxel > 0) return S.ms_voxel;
+    const double tau = S.K * S.density_scale * double(volume.max_value) * volume.voxel_size;  // per voxel
+    if (!(tau > 0.0) || !std::isfinite(tau)) return 8;
+    return int(std::lround(std::clamp(1.0 / tau, 3.0, 8.0)));
+}
+
 double estimate_ms_bytes(const Volume& volume, const RenderSettings& S)
 {
     int o[3], n[3];
-    grid_geometry(volume, std::max(1, S.ms_voxel), o, n);
+    grid_geometry(volume, ms_cell(volume, S), o, n);
     const double cells = double(n[0]) * n[1] * n[2];
     // Tallies and the source (3 channels per cell, kMsBins per direction
     // cell: an eighth as many), majorants.
@@ -692,7 +701,7 @@ MsSource trace_source(const Volume& volume, const std::vector<RenderLight>& ligh
         throw InputError("render setting ground_height (" + std::to_string(S.ground_height) +
                          ") must be at or below the cloud's base (y = " + std::to_string(volume.lo[1]) + ")");
     MsSource ms;
-    ms.cell = S.ms_voxel;
+    ms.cell = ms_cell(volume, S);
     grid_geometry(volume, ms.cell, ms.o, ms.n);
     for (int a = 0; a < 3; ++a) ms.nd[a] = (ms.n[a] + 1) / 2;
     const size_t cells = size_t(ms.n[0]) * ms.n[1] * ms.n[2];

@@ -189,7 +189,8 @@ void validate_settings(const RenderSettings& S)
         throw InputError("render setting multiple_scattering must be none, octaves or full");
     if (!(S.ms_photons >= 1000.0 && S.ms_photons <= 1e10) || S.ms_photons != std::floor(S.ms_photons))
         throw InputError("render setting ms_photons must be a whole number in [1000, 1e10]");
-    if (S.ms_voxel < 1 || S.ms_voxel > 32) throw InputError("render setting ms_voxel must be 1..32 (density voxels)");
+    if (S.ms_voxel < 0 || S.ms_voxel > 32)
+        throw InputError("render setting ms_voxel must be 1..32 (density voxels), or 0: automatic");
     if (!(S.ms_delta_m >= 0.0 && S.ms_delta_m <= 30.0))
         throw InputError("render setting ms_delta_m must be in [0, 30] (degrees)");
     if (S.ms_max_bounces < 1 || S.ms_max_bounces > (1 << 24))
