@@ -8,14 +8,19 @@ SIGTERM too — the march is cancelled within 50 ms (the render binding polls
 for signals), the frame in flight is abandoned, temporary files are
 removed, local worker processes are stopped — and the exit code says which
 signal it was (:func:`exit_code`: 130 for SIGINT, 143 for SIGTERM, the
-shell's 128 + signal number). A rerun resumes (complete frames are skipped).
+shell's 128 + signal number), at once: the command exits without the
+interpreter's teardown (cumulo.cli.run), which could wait on what other
+libraries left running. A rerun resumes (complete frames are skipped).
 """
 from __future__ import annotations
 
 import signal
 import threading
 
-__all__ = ["Terminated", "install", "exit_code", "describe"]
+__all__ = ["Terminated", "install", "exit_code", "describe", "EXIT_CODES"]
+
+#: The exit codes of a command a signal stopped (exit_code's values).
+EXIT_CODES = (128 + signal.SIGINT, 128 + signal.SIGTERM)
 
 
 class Terminated(KeyboardInterrupt):

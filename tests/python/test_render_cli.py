@@ -189,6 +189,52 @@ def test_a_signal_stops_the_render_and_writes_nothing(tmp_path, blob_vdb, sigint
     assert listing(tmp_path / "out") == []
 
 
+def _cumulo_with_exit_handler(handler: str, *args) -> list:
+    """A ``python -m cumulo ARGS`` command line whose interpreter has an exit
+    handler registered first (``handler``: a Python expression)."""
+    code = (f"import atexit, runpy, sys, time; atexit.register(lambda: {handler}); "
+            f"sys.argv = ['cumulo', *{[os.fspath(a) for a in args]!r}]; "
+            "runpy.run_module('cumulo', run_name='__main__')")
+    return [sys.executable, "-c", code]
+
+
+def test_a_stopped_command_exits_without_waiting_on_the_interpreters_teardown(tmp_path, blob_vdb):
+    """SIGTERM mid-march: once the command has cleaned up and said so, it
+    exits 143 at once (cumulo.cli.run), not after what the interpreter's
+    exit would wait on. Here an exit handler would take 120 s; CPython
+    3.11's process pool (a shot's workers) can hang at the same point, and a
+    queue manager would SIGKILL the command. A command that ends normally
+    still runs its exit handlers."""
+    xml = write_settings(tmp_path, blob_vdb, settings={"step": "0.01"},
+                         camera={**CAMERA, "width": "1280", "height": "960"})
+    env = dict(os.environ, PYTHONFAULTHANDLER="1")
+    p = subprocess.Popen(_cumulo_with_exit_handler("time.sleep(120)", "render", xml), stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        seen = []
+        while not any("'fill'" in line for line in seen):
+            line = p.stderr.readline()
+            assert line, seen
+            seen.append(line)
+        time.sleep(0.5)
+        p.send_signal(signal.SIGTERM)
+        t0 = time.monotonic()
+        out, err = communicate_or_explain(p, timeout=60)
+        stopped_in = time.monotonic() - t0
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 143, (p.returncode, err)
+    assert stopped_in < 5.0, stopped_in
+    assert "cumulo: terminated (SIGTERM); nothing written" in err
+    assert listing(tmp_path / "out") == []
+    marker = tmp_path / "exit_handler_ran"
+    done = subprocess.run(_cumulo_with_exit_handler(f"open({str(marker)!r}, 'w').close()", "info", blob_vdb),
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert marker.exists()
+
+
 def test_exr_channel_list_from_iinfo(cli, tmp_path, blob_vdb):
     iinfo = shutil.which("iinfo")
     if iinfo is None:

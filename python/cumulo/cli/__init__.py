@@ -62,5 +62,27 @@ def main(argv: Optional[List[str]] = None) -> int:
         return signals.exit_code(e)
 
 
+def run() -> None:
+    """The ``cumulo`` command (and ``python -m cumulo``): :func:`main`, then
+    exit with its code. A command stopped by Ctrl-C or SIGTERM has done its
+    own cleanup by then (the march cancelled, workers stopped, temporaries
+    removed, its line printed), and exits at once, without the interpreter's
+    teardown: that joins the threads and processes other libraries left
+    (concurrent.futures' manager thread, multiprocessing's children), and a
+    queue manager that sent SIGTERM would SIGKILL a command still waiting on
+    them (CPython 3.11's ProcessPoolExecutor could hang there with killed
+    workers; fixed upstream only from 3.12)."""
+    from .. import signals
+    code = main()
+    if code in signals.EXIT_CODES:
+        for f in (sys.stdout, sys.stderr):
+            try:
+                f.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())
