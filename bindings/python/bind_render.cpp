@@ -79,6 +79,17 @@ double own_or_nan(std::optional<double> v) { return v ? *v : std::numeric_limits
         #field, [](const light::LightDesc& l) { return own(l.field); },                                                \
         [](light::LightDesc& l, std::optional<double> v) { l.field = own_or_nan(v); }, "None: the render's " #field)
 
+// A RenderSettings field whose None (NaN) is the value fitted for the
+// octave model (render::octave_params); a NaN given is bad input, not unset.
+#define FITTEDPROP(field, range)                                                                                       \
+    def_prop_rw(                                                                                                       \
+        #field, [](const render::RenderSettings& r) { return own(r.field); },                                          \
+        [](render::RenderSettings& r, std::optional<double> v) {                                                       \
+            if (v && std::isnan(*v)) throw InputError("render setting " #field " must be in " range);                  \
+            r.field = own_or_nan(v);                                                                                   \
+        },                                                                                                             \
+        "None: fitted for octave_camera's model")
+
 light::MultipleScattering multiple_scattering(const std::string& s)
 {
     if (s == "none") return light::MultipleScattering::None;
@@ -337,8 +348,7 @@ void bind_render(nb::module_& m)
             "multiple_scattering",
             [](const render::RenderSettings& r) { return std::string(light::to_string(r.multiple_scattering)); },
             [](render::RenderSettings& r, const std::string& s) { r.multiple_scattering = multiple_scattering(s); })
-        // None: the values fitted for octave_camera's model (octave_params);
-        // a NaN given is bad input, not "unset".
+        // None: the values fitted for octave_camera's model (octave_params).
         .def_prop_rw(
             "octaves",
             [](const render::RenderSettings& r) {
@@ -349,27 +359,9 @@ void bind_render(nb::module_& m)
                 r.octaves = v ? *v : 0;
             },
             "None: fitted for octave_camera's model")
-        .def_prop_rw(
-            "octave_extinction", [](const render::RenderSettings& r) { return own(r.octave_extinction); },
-            [](render::RenderSettings& r, std::optional<double> v) {
-                if (v && std::isnan(*v)) throw InputError("render setting octave_extinction must be in (0, 1]");
-                r.octave_extinction = own_or_nan(v);
-            },
-            "None: fitted for octave_camera's model")
-        .def_prop_rw(
-            "octave_scattering", [](const render::RenderSettings& r) { return own(r.octave_scattering); },
-            [](render::RenderSettings& r, std::optional<double> v) {
-                if (v && std::isnan(*v)) throw InputError("render setting octave_scattering must be in (0, 1]");
-                r.octave_scattering = own_or_nan(v);
-            },
-            "None: fitted for octave_camera's model")
-        .def_prop_rw(
-            "octave_eccentricity", [](const render::RenderSettings& r) { return own(r.octave_eccentricity); },
-            [](render::RenderSettings& r, std::optional<double> v) {
-                if (v && std::isnan(*v)) throw InputError("render setting octave_eccentricity must be in [0, 1]");
-                r.octave_eccentricity = own_or_nan(v);
-            },
-            "None: fitted for octave_camera's model")
+        .FITTEDPROP(octave_extinction, "(0, 1]")
+        .FITTEDPROP(octave_scattering, "(0, 1]")
+        .FITTEDPROP(octave_eccentricity, "[0, 1]")
         .def_rw("octave_strides", &render::RenderSettings::octave_strides)
         .def_rw("octave_camera", &render::RenderSettings::octave_camera)
         .def_rw("ms_photons", &render::RenderSettings::ms_photons)
@@ -403,6 +395,7 @@ void bind_render(nb::module_& m)
 
     nb::class_<light::DsmOptions>(m, "DsmOptions")
         .def(nb::init<>())
+        .def(nb::init<const light::DsmOptions&>(), arg("other"), "A copy.")
         .def_rw("dsm_step", &light::DsmOptions::dsm_step)
         .def_rw("dsm_cache", &light::DsmOptions::dsm_cache)
         .def_rw("read_k", &light::DsmOptions::read_k);

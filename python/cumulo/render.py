@@ -390,8 +390,7 @@ def _build_dsms(vol, lights, descs, opts, rs) -> list:
     the smallest extinction the render reads it with (its octaves', its
     delta-M's: DsmOptions.read_k)."""
     def build(i):
-        o = _core.DsmOptions()
-        o.dsm_step, o.dsm_cache = opts.dsm_step, opts.dsm_cache
+        o = _core.DsmOptions(opts)
         o.read_k = _core.dsm_read_k(descs[i], rs)
         try:
             return _core.build_dsm(vol, descs[i], o)

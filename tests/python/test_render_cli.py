@@ -148,23 +148,16 @@ def test_progress_reports_every_tile(tmp_path, blob_vdb):
     assert [d for d, _ in calls] == sorted(d for d, _ in calls)
 
 
-@pytest.mark.parametrize("sigint,sent,code,said", [
-    (signal.SIG_DFL, [signal.SIGINT], 130, "interrupted"),
-    (signal.SIG_DFL, [signal.SIGTERM], 143, "terminated (SIGTERM)"),
-    # Started with SIGINT ignored (nohup, a background job of a
-    # non-interactive shell): Ctrl-C stays ignored, as Python's convention
-    # has it, and SIGTERM still stops the march.
-    (signal.SIG_IGN, [signal.SIGINT, signal.SIGTERM], 143, "terminated (SIGTERM)")])
-def test_a_signal_stops_the_render_and_writes_nothing(tmp_path, blob_vdb, sigint, sent, code, said):
-    """Ctrl-C, or SIGTERM (what queue managers send), during the march: exit
-    128 + signal within seconds with one line, no output, no temporary file
-    (a march at 1/100 voxel would take minutes)."""
-    xml = write_settings(tmp_path, blob_vdb, settings={"step": "0.01"},
-                         camera={**CAMERA, "width": "1280", "height": "960"})
-    # The child's SIGINT disposition is set, not inherited: a shell starts a
-    # background job (`make test &`, a CI runner) with SIGINT ignored, and
-    # the child would then never see a Ctrl-C.
-    p = popen_cli("render", xml, preexec_fn=lambda: signal.signal(signal.SIGINT, sigint))
+def _slow_render_xml(tmp_path, blob_vdb) -> Path:
+    """A render whose march at 1/100 voxel would take minutes."""
+    return write_settings(tmp_path, blob_vdb, settings={"step": "0.01"},
+                          camera={**CAMERA, "width": "1280", "height": "960"})
+
+
+def _signal_mid_march(p: "subprocess.Popen[str]", sent) -> tuple:
+    """Sends @a sent, half a second apart, once @a p (a render of
+    _slow_render_xml) is marching; returns its stderr and how long it took
+    to end after the last signal."""
     try:
         # The second DSM's line comes just before the march starts.
         seen = []
@@ -177,11 +170,30 @@ def test_a_signal_stops_the_render_and_writes_nothing(tmp_path, blob_vdb, sigint
             assert p.poll() is None, p.communicate()[1]
             p.send_signal(sig)
         t0 = time.monotonic()
-        out, err = communicate_or_explain(p, timeout=60)
-        stopped_in = time.monotonic() - t0
+        _, err = communicate_or_explain(p, timeout=60)
+        return err, time.monotonic() - t0
     finally:
         if p.poll() is None:
             p.kill()
+
+
+@pytest.mark.parametrize("sigint,sent,code,said", [
+    (signal.SIG_DFL, [signal.SIGINT], 130, "interrupted"),
+    (signal.SIG_DFL, [signal.SIGTERM], 143, "terminated (SIGTERM)"),
+    # Started with SIGINT ignored (nohup, a background job of a
+    # non-interactive shell): Ctrl-C stays ignored, as Python's convention
+    # has it, and SIGTERM still stops the march.
+    (signal.SIG_IGN, [signal.SIGINT, signal.SIGTERM], 143, "terminated (SIGTERM)")])
+def test_a_signal_stops_the_render_and_writes_nothing(tmp_path, blob_vdb, sigint, sent, code, said):
+    """Ctrl-C, or SIGTERM (what queue managers send), during the march: exit
+    128 + signal within seconds with one line, no output, no temporary file
+    (a march at 1/100 voxel would take minutes)."""
+    xml = _slow_render_xml(tmp_path, blob_vdb)
+    # The child's SIGINT disposition is set, not inherited: a shell starts a
+    # background job (`make test &`, a CI runner) with SIGINT ignored, and
+    # the child would then never see a Ctrl-C.
+    p = popen_cli("render", xml, preexec_fn=lambda: signal.signal(signal.SIGINT, sigint))
+    err, stopped_in = _signal_mid_march(p, sent)
     assert p.returncode == code, (p.returncode, err)
     # The march itself is cancelled (not merely interrupted after it ends).
     assert stopped_in < 5.0, stopped_in
@@ -205,25 +217,11 @@ def test_a_stopped_command_exits_without_waiting_on_the_interpreters_teardown(tm
     3.11's process pool (a shot's workers) can hang at the same point, and a
     queue manager would SIGKILL the command. A command that ends normally
     still runs its exit handlers."""
-    xml = write_settings(tmp_path, blob_vdb, settings={"step": "0.01"},
-                         camera={**CAMERA, "width": "1280", "height": "960"})
+    xml = _slow_render_xml(tmp_path, blob_vdb)
     env = dict(os.environ, PYTHONFAULTHANDLER="1")
     p = subprocess.Popen(_cumulo_with_exit_handler("time.sleep(120)", "render", xml), stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, env=env)
-    try:
-        seen = []
-        while not any("'fill'" in line for line in seen):
-            line = p.stderr.readline()
-            assert line, seen
-            seen.append(line)
-        time.sleep(0.5)
-        p.send_signal(signal.SIGTERM)
-        t0 = time.monotonic()
-        out, err = communicate_or_explain(p, timeout=60)
-        stopped_in = time.monotonic() - t0
-    finally:
-        if p.poll() is None:
-            p.kill()
+    err, stopped_in = _signal_mid_march(p, [signal.SIGTERM])
     assert p.returncode == 143, (p.returncode, err)
     assert stopped_in < 5.0, stopped_in
     assert "cumulo: terminated (SIGTERM); nothing written" in err
