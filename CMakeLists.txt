@@ -43,6 +43,7 @@ add_library(cumulo_core STATIC
   src/cumulo/io/exr_attributes.cpp
   src/cumulo/model/primitives.cpp
   src/cumulo/model/level_set.cpp
+  src/cumulo/model/fast_sweep.cpp
   src/cumulo/model/mesh.cpp
   src/cumulo/model/mesh_io.cpp
   src/cumulo/model/displace.cpp

@@ -15,6 +15,7 @@
 #include "cumulo/memory.h"
 #include "cumulo/model/mesh.h"
 #include "cumulo/model/primitives.h"
+#include "cumulo/noise/lanes.h"
 
 #include <gtest/gtest.h>
 
@@ -29,6 +30,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 #include <map>
 #include <memory>

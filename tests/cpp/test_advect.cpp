@@ -253,3 +253,39 @@ TEST_F(Model, LinearWindIsDivergenceFreeAndStretchesAlongTheWind)
     adv.linear(0, 0) = std::nan("");
     EXPECT_THROW(make_velocity(adv), cumulo::InputError);
 }
+
+TEST_F(Model, VelocityLanesAreBitIdenticalToEval)
+{
+    // Plain, masked, and with a linear wind: each lane is eval() bit for bit,
+    // so batching cannot change a model.
+    Advection plain = advection(0.7f), masked = plain, wind = plain;
+    masked.masked = true;
+    masked.mask_from = openvdb::Vec3d(0.0, 1.0, 0.0);
+    masked.mask_to = openvdb::Vec3d(0.0, -1.0, 0.2);
+    wind.linear = openvdb::Mat3d(0.0, 0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.1, 0.0);
+    wind.linear_origin = openvdb::Vec3d(0.5, -0.2, 0.0);
+    std::mt19937 rng(17);
+    std::uniform_real_distribution<float> u(-3.f, 3.f);
+    constexpr int W = cumulo::noise::kLanes;
+    for (const Advection* adv : {&plain, &masked, &wind}) {
+        const CurlNoiseVelocity v = make_velocity(*adv);
+        size_t bad = 0;
+        for (int batch = 0; batch < 1000; ++batch) {
+            float x[W], y[W], z[W], vx[W], vy[W], vz[W];
+            for (int l = 0; l < W; ++l) {
+                x[l] = u(rng);
+                y[l] = u(rng);
+                z[l] = u(rng);
+            }
+            velocity_lanes(v, x, y, z, vx, vy, vz);
+            for (int l = 0; l < W; ++l) {
+                const float p[3] = {x[l], y[l], z[l]};
+                float ref[3];
+                v.eval(p, ref);
+                bad += std::memcmp(&ref[0], &vx[l], 4) != 0 || std::memcmp(&ref[1], &vy[l], 4) != 0 ||
+                    std::memcmp(&ref[2], &vz[l], 4) != 0;
+            }
+        }
+        EXPECT_EQ(bad, 0u);
+    }
+}

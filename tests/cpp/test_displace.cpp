@@ -191,3 +191,33 @@ TEST_F(Model, ValidateRejectsNonsenseLayers)
     adv.time = nan;
     EXPECT_THROW(make_velocity(adv), cumulo::InputError);
 }
+
+TEST_F(Model, LayerDisplacementLanesAreBitIdentical)
+{
+    // With and without eq. 4.2's billow from a previous layer.
+    const NoiseLayer first = noise_layer(0.4f, 0.05f), second = noise_layer(0.15f, 0.f);
+    NoiseLayer billowed = second;
+    billowed.billow = 0.8f;
+    billowed.scale = 0.3f;
+    const LayerDisplacement cases[] = {LayerDisplacement(first, nullptr), LayerDisplacement(billowed, &first)};
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<float> u(-2.f, 2.f);
+    constexpr int W = cumulo::noise::kLanes;
+    for (const LayerDisplacement& D : cases) {
+        size_t bad = 0;
+        for (int batch = 0; batch < 2000; ++batch) {
+            float x[W], y[W], z[W], d[W];
+            for (int l = 0; l < W; ++l) {
+                x[l] = u(rng);
+                y[l] = u(rng);
+                z[l] = u(rng);
+            }
+            D.lanes(x, y, z, d);
+            for (int l = 0; l < W; ++l) {
+                const float p[3] = {x[l], y[l], z[l]}, ref = D(p);
+                bad += std::memcmp(&ref, &d[l], 4) != 0;
+            }
+        }
+        EXPECT_EQ(bad, 0u);
+    }
+}

@@ -2,6 +2,11 @@
 /// @brief mesh → level set (closed and open meshes), sphere clusters, rebuild, redistance and the widened band, fog, and bad voxel sizes.
 
 #include "model_fixtures.h"
+#include "../../src/cumulo/model/fast_sweep.h"
+
+#include <openvdb/tools/Composite.h>
+#include <openvdb/tools/LevelSetSphere.h>
+#include <openvdb/tools/Morphology.h>
 
 TEST_F(Model, ClosedKittenConvertsDirectlyWithCorrectSigns)
 {
@@ -568,4 +573,41 @@ TEST_F(Model, SmallPuffsAndLargeLobesMakeOneUnion)
     }
     EXPECT_GT(near, 20);
     for (size_t i = 1; i < c.spheres.size(); ++i) EXPECT_LT(sample(*g, c.spheres[i].center), 0.f) << i;
+}
+
+TEST_F(Model, SweepDistanceEqualsOpenVdbMaskSdfBitForBit)
+{
+    // fast_sweep.h re-reads OpenVDB's fast sweeping from leaf buffers: on a
+    // bumpy two-sphere surface (a seed band of 1.5 voxels, a solve region 7
+    // voxels out, so the sweeps cross leaves in every direction) every value,
+    // the topology and the background equal maskSdf's.
+    auto a = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(0.5f, openvdb::Vec3f(0.f), float(kVs), 1.5f);
+    auto b = openvdb::tools::createLevelSetSphere<openvdb::FloatGrid>(0.35f, openvdb::Vec3f(0.45f, 0.2f, -0.1f),
+                                                                      float(kVs), 1.5f);
+    openvdb::tools::csgUnion(*a, *b);
+    const cumulo::noise::FractalNoise n = cumulo::model::make_noise(noise_layer(1.f, 0.f));
+    for (auto it = a->tree().beginValueOn(); it; ++it) {
+        const openvdb::Vec3d w = a->indexToWorld(it.getCoord());
+        const float x[3] = {float(w.x()), float(w.y()), float(w.z())};
+        it.setValue(*it + 0.3f * float(kVs) * n.eval(x));
+    }
+    openvdb::BoolGrid::Ptr solve = openvdb::BoolGrid::create(false);
+    solve->setTransform(a->transform().copy());
+    solve->tree().topologyUnion(a->tree());
+    openvdb::tools::dilateActiveValues(solve->tree(), 7, openvdb::tools::NN_FACE_EDGE_VERTEX,
+                                       openvdb::tools::IGNORE_TILES);
+    const auto ours = cumulo::model::sweep_distance(*a, *solve);
+    const auto theirs = openvdb::tools::maskSdf(*a, *solve);
+    ASSERT_EQ(ours->activeVoxelCount(), theirs->activeVoxelCount());
+    EXPECT_GT(ours->activeVoxelCount(), 4 * a->activeVoxelCount());
+    EXPECT_EQ(ours->background(), theirs->background());
+    size_t differ = 0, solved = 0;
+    auto acc = theirs->getConstAccessor();
+    for (auto it = ours->cbeginValueOn(); it; ++it) {
+        float v;
+        if (!acc.probeValue(it.getCoord(), v) || std::memcmp(&v, &*it, sizeof v) != 0) ++differ;
+        solved += std::fabs(*it) > 2.f * float(kVs);
+    }
+    EXPECT_EQ(differ, 0u);
+    EXPECT_GT(solved, size_t(a->activeVoxelCount())); // the sweep did reach far
 }

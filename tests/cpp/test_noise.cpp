@@ -1,9 +1,11 @@
 /// @file test_noise.cpp
 /// @brief PerlinNoise and FractalNoise (noise/perlin.h, noise/fractal.h): value
 ///        range, lattice zeros, continuity, analytic gradients, seeds, period,
-///        fractional octaves, the fractal sum and its translate.
+///        fractional octaves, the fractal sum and its translate; the
+///        eight-lane evaluators (noise/lanes.h) bit-identical to them.
 
 #include "cumulo/noise/fractal.h"
+#include "cumulo/noise/lanes.h"
 #include "cumulo/noise/perlin.h"
 
 #include <gtest/gtest.h>
@@ -384,4 +386,77 @@ TEST(FractalNoise, ZeroOctavesIsZero)
     EXPECT_EQ(g[0], 0.f);
     EXPECT_EQ(g[1], 0.f);
     EXPECT_EQ(g[2], 0.f);
+}
+
+namespace {
+
+/// Bit patterns equal (0.f and -0.f differ; NaN equals itself).
+bool same_bits(float a, float b) { return std::memcmp(&a, &b, sizeof a) == 0; }
+
+/// Points whose lanes evaluation (values with and without the gradient, and
+/// the gradient) differs from the scalar one in any bit. @a lanes(x, y, z,
+/// value, gx, gy, gz) with gx null for values only; @a scalar(p, g).
+template <typename Lanes, typename Scalar>
+size_t lanes_mismatches(const std::vector<P3>& pts, Lanes lanes, Scalar scalar)
+{
+    constexpr int W = cumulo::noise::kLanes;
+    size_t bad = 0;
+    for (size_t i = 0; i + W <= pts.size(); i += W) {
+        float x[W], y[W], z[W], v[W], gx[W], gy[W], gz[W], v2[W];
+        for (int l = 0; l < W; ++l) {
+            x[l] = pts[i + l].v[0];
+            y[l] = pts[i + l].v[1];
+            z[l] = pts[i + l].v[2];
+        }
+        lanes(x, y, z, v, gx, gy, gz);
+        lanes(x, y, z, v2, nullptr, nullptr, nullptr);
+        for (int l = 0; l < W; ++l) {
+            float g[3];
+            const float ref = scalar(pts[i + l].v, g);
+            bad += !same_bits(ref, v[l]) || !same_bits(ref, v2[l]) || !same_bits(g[0], gx[l]) ||
+                !same_bits(g[1], gy[l]) || !same_bits(g[2], gz[l]);
+        }
+    }
+    return bad;
+}
+
+} // namespace
+
+TEST(NoiseLanes, PerlinLanesAreBitIdenticalToEval)
+{
+    // Negative, large and lattice-adjacent coordinates; with and without the gradient.
+    const PerlinNoise n = PerlinNoise::make(9);
+    std::vector<P3> pts = random_points(40000, -300.f, 300.f, 4);
+    for (const P3& p : random_points(8000, -1.f, 1.f, 5))
+        pts.push_back(P3{{std::round(p.v[0] * 50.f), p.v[1], -p.v[2]}});
+    const size_t bad = lanes_mismatches(
+        pts,
+        [&](const float* x, const float* y, const float* z, float* v, float* gx, float* gy, float* gz) {
+            cumulo::noise::perlin_lanes(n, x, y, z, v, gx, gy, gz);
+        },
+        [&](const float* p, float* g) { return n.eval(p, g); });
+    EXPECT_EQ(bad, 0u);
+}
+
+TEST(NoiseLanes, FractalLanesAreBitIdenticalToEval)
+{
+    // Whole and fractional octaves, fjump 1 (Table 4.1's layer 1), a translate,
+    // a high roughness (sums that clamp), zero octaves.
+    const FractalParams cases[] = {{2.f, 1.f, 0.3f, 2.5f, {0.f, 0.f, 0.f}},  {3.5f, 3.5f, 0.5f, 5.f, {0.3f, -1.f, 2.f}},
+                                   {2.f, 2.2f, 0.5f, 1.2f, {0.f, 0.f, 0.f}}, {6.f, 2.f, 1.5f, 0.7f, {-4.f, 0.f, 1.f}},
+                                   {0.25f, 2.f, 0.5f, 3.f, {0.f, 0.f, 0.f}}, {0.f, 2.f, 0.5f, 1.f, {0.f, 0.f, 0.f}},
+                                   {16.f, 1.9f, 0.6f, 0.1f, {0.f, 0.f, 0.f}}};
+    const std::vector<P3> pts = random_points(16000, -20.f, 20.f, 6);
+    for (const FractalParams& P : cases) {
+        FractalNoise f;
+        f.perlin = PerlinNoise::make(13);
+        f.params = P;
+        const size_t bad = lanes_mismatches(
+            pts,
+            [&](const float* x, const float* y, const float* z, float* v, float* gx, float* gy, float* gz) {
+                cumulo::noise::fractal_lanes(f, x, y, z, v, gx, gy, gz);
+            },
+            [&](const float* p, float* g) { return f.eval(p, g); });
+        EXPECT_EQ(bad, 0u) << "octaves " << P.octaves << " roughness " << P.roughness;
+    }
 }

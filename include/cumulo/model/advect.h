@@ -60,6 +60,11 @@ struct CurlNoiseVelocity {
     }
 };
 
+/// CurlNoiseVelocity::eval at noise::kLanes points (x[l], y[l], z[l]) on the
+/// CPU, the noise eight at a time (noise/lanes.h): bit-identical per lane.
+void velocity_lanes(const CurlNoiseVelocity& v, const float* x, const float* y, const float* z, float* vx, float* vy,
+                    float* vz);
+
 /// What `advect` does. The two fields use NoiseLayer's fractal attributes and
 /// seed (amplitude, gamma, billow, scale and offset are unused here).
 struct Advection {

@@ -47,6 +47,8 @@ struct LayerDisplacement {
 
     LayerDisplacement(const NoiseLayer& layer, const NoiseLayer* previous);
     float operator()(const float x[3]) const;
+    /// operator() at noise::kLanes points (noise/lanes.h; bit-identical).
+    void lanes(const float* x, const float* y, const float* z, float* out) const;
     /// The largest D can be anywhere (offset + amplitude, less where eq. 4.2
     /// caps the previous layer's pull): how far out the surface can move.
     float max_push() const;

@@ -3,6 +3,7 @@
 #include "cumulo/model/displace.h"
 #include "cumulo/error.h"
 #include "cumulo/model/level_set.h"
+#include "cumulo/noise/lanes.h"
 #include "stencil.h"
 
 #include <openvdb/tree/LeafManager.h>
@@ -68,6 +69,25 @@ float LayerDisplacement::operator()(const float x[3]) const
         n *= std::pow(m, layer.billow);
     }
     return layer.offset + n;
+}
+
+void LayerDisplacement::lanes(const float* x, const float* y, const float* z, float* out) const
+{
+    // operator()'s operations lane by lane; the noise eight at a time.
+    constexpr int W = noise::kLanes;
+    alignas(32) float f[W], fp[W];
+    noise::fractal_lanes(noise, x, y, z, f);
+    const bool billow = has_previous && layer.billow > 0.f;
+    if (billow) noise::fractal_lanes(previous_noise, x, y, z, fp);
+    for (int l = 0; l < W; ++l) {
+        float n = layer.amplitude * std::pow(std::fabs(f[l]), layer.gamma);
+        if (billow) {
+            const float np = previous.amplitude * std::pow(std::fabs(fp[l]), previous.gamma);
+            const float m = std::min(1.f, np / layer.scale);
+            n *= std::pow(m, layer.billow);
+        }
+        out[l] = layer.offset + n;
+    }
 }
 
 float LayerDisplacement::max_push() const
@@ -187,17 +207,33 @@ openvdb::FloatGrid::Ptr displace(const openvdb::FloatGrid& surface, const NoiseL
         const openvdb::Vec3d dx_ = xf.indexToWorld(leaf.origin().offsetBy(1, 0, 0)) - w0;
         const openvdb::Vec3d dy_ = xf.indexToWorld(leaf.origin().offsetBy(0, 1, 0)) - w0;
         const openvdb::Vec3d dz_ = xf.indexToWorld(leaf.origin().offsetBy(0, 0, 1)) - w0;
+        // The closest points of the leaf's active voxels, then D at them
+        // eight at a time (the padding lanes repeat the last point).
+        constexpr int W = noise::kLanes;
+        alignas(32) float cx[Leaf::SIZE + W], cy[Leaf::SIZE + W], cz[Leaf::SIZE + W], dv[Leaf::SIZE + W];
+        openvdb::Index idx[Leaf::SIZE];
+        int count = 0;
         for (auto it = leaf.beginValueOn(); it; ++it) {
             const openvdb::Index n = it.pos();
             const openvdb::Coord l = Leaf::offsetToLocalCoord(n), ijk = it.getCoord();
-            const float phi = data[n];
             float nb[6];
             face_neighbours(data, n, ijk, acc, nb);
             const openvdb::Vec3d w = affine ? w0 + dx_ * l.x() + dy_ * l.y() + dz_ * l.z() : xf.indexToWorld(ijk);
-            const openvdb::Vec3f c = closest_point(w, phi, nb, inv_vs);
-            const float cpt[3] = {c.x(), c.y(), c.z()};
-            it.setValue(phi - D(cpt));
+            const openvdb::Vec3f c = closest_point(w, data[n], nb, inv_vs);
+            cx[count] = c.x();
+            cy[count] = c.y();
+            cz[count] = c.z();
+            idx[count++] = n;
         }
+        if (count == 0) return;
+        for (int k = count; k % W != 0; ++k) {
+            cx[k] = cx[count - 1];
+            cy[k] = cy[count - 1];
+            cz[k] = cz[count - 1];
+        }
+        for (int k = 0; k < count; k += W) D.lanes(cx + k, cy + k, cz + k, dv + k);
+        float* outv = leaf.buffer().data();
+        for (int k = 0; k < count; ++k) outv[idx[k]] = data[idx[k]] - dv[k];
     });
     // φ − D is no distance any more, but its sign is right: re-distance its
     // zero crossing by fast sweeping (no mesh; the mesh-based

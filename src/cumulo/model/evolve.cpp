@@ -2,6 +2,7 @@
 /// @brief The characteristic map of an evolving cloud (evolve.h).
 #include "cumulo/model/evolve.h"
 #include "cumulo/error.h"
+#include "cumulo/noise/lanes.h"
 
 #include <openvdb/tools/Interpolation.h>
 #include <openvdb/tools/Morphology.h>
@@ -79,20 +80,39 @@ void CharacteristicMap::step(double dt)
         leaves.foreach([&](openvdb::Vec3STree::LeafNodeType& leaf, size_t) {
             const auto acc = map_->getConstAccessor();
             openvdb::tools::GridSampler<openvdb::Vec3SGrid::ConstAccessor, openvdb::tools::BoxSampler> old(acc, xf);
+            // The active voxels' positions, the flow at them eight at a time
+            // (velocity_lanes, bit-identical to eval).
+            using Leaf = openvdb::Vec3STree::LeafNodeType;
+            constexpr int W = noise::kLanes;
+            alignas(32) float x[3][Leaf::SIZE + W], mid[3][Leaf::SIZE + W], v1[3][Leaf::SIZE + W];
+            alignas(32) float v2[3][Leaf::SIZE + W];
+            openvdb::Index idx[Leaf::SIZE];
+            int count = 0;
             for (auto it = leaf.beginValueOn(); it; ++it) {
                 const openvdb::Vec3d X = xf.indexToWorld(it.getCoord());
-                const float x[3] = {float(X.x()), float(X.y()), float(X.z())};
-                float v1[3], mid[3], v2[3];
-                v.eval(x, v1);
+                for (int a = 0; a < 3; ++a) x[a][count] = float(X[a]);
+                idx[count++] = it.pos();
+            }
+            if (count == 0) return;
+            const int padded = (count + W - 1) / W * W;
+            for (int k = count; k < padded; ++k)
+                for (int a = 0; a < 3; ++a) x[a][k] = x[a][count - 1];
+            for (int k = 0; k < padded; k += W) {
+                velocity_lanes(v, x[0] + k, x[1] + k, x[2] + k, v1[0] + k, v1[1] + k, v1[2] + k);
                 if (rk2) {
-                    for (int a = 0; a < 3; ++a) mid[a] = x[a] - 0.5f * fh * v1[a];
-                    v.eval(mid, v2);
+                    for (int a = 0; a < 3; ++a)
+                        for (int l = k; l < k + W; ++l) mid[a][l] = x[a][l] - 0.5f * fh * v1[a][l];
+                    velocity_lanes(v, mid[0] + k, mid[1] + k, mid[2] + k, v2[0] + k, v2[1] + k, v2[2] + k);
                 } else {
-                    for (int a = 0; a < 3; ++a) v2[a] = v1[a];
+                    for (int a = 0; a < 3; ++a)
+                        for (int l = k; l < k + W; ++l) v2[a][l] = v1[a][l];
                 }
-                const openvdb::Vec3d y(x[0] - fh * v2[0], x[1] - fh * v2[1], x[2] - fh * v2[2]);
+            }
+            for (int k = 0; k < count; ++k) {
+                const openvdb::Vec3d X = xf.indexToWorld(leaf.offsetToGlobalCoord(idx[k]));
+                const openvdb::Vec3d y(x[0][k] - fh * v2[0][k], x[1][k] - fh * v2[1][k], x[2][k] - fh * v2[2][k]);
                 // X_new(x) = X_old(y) = y + D_old(y)
-                it.setValue(openvdb::Vec3s(y - X) + old.wsSample(y));
+                leaf.setValueOnly(idx[k], openvdb::Vec3s(y - X) + old.wsSample(y));
             }
         });
         map_ = next;

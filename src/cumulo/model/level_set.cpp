@@ -3,6 +3,7 @@
 #include "cumulo/model/level_set.h"
 #include "cumulo/error.h"
 #include "cumulo/memory.h"
+#include "fast_sweep.h"
 #include "stencil.h"
 
 #include <openvdb/tools/Composite.h>
@@ -317,6 +318,27 @@ openvdb::FloatGrid::Ptr rebuild(const openvdb::FloatGrid& surface, double exteri
                            surface);
 }
 
+namespace {
+
+/// Dilates @a tree's active voxels to hold every voxel within Euclidean
+/// distance @a r (voxels) of them, with fewer voxels than r box (26-
+/// neighbour) steps: ⌈r/2⌉ box steps and ⌊r/2⌋ face (6-neighbour) steps. The
+/// sum of a cube of radius a and an octahedron of radius b reaches a + b
+/// along the axes, where it is narrowest (for b <= a), and a√3 + b/√3
+/// along the diagonals, not r√3: a thin shell grows ~1.15 r thick, not
+/// ~1.5 r, so the fast sweep that follows solves ~25 % fewer voxels.
+template <typename TreeT>
+void dilate_ball(TreeT& tree, int r)
+{
+    if (r <= 0) return;
+    openvdb::tools::dilateActiveValues(tree, (r + 1) / 2, openvdb::tools::NN_FACE_EDGE_VERTEX,
+                                       openvdb::tools::IGNORE_TILES);
+    if (r / 2 > 0)
+        openvdb::tools::dilateActiveValues(tree, r / 2, openvdb::tools::NN_FACE, openvdb::tools::IGNORE_TILES);
+}
+
+} // namespace
+
 openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& field, double exterior_voxels, double interior_voxels)
 {
     using openvdb::Coord;
@@ -375,15 +397,14 @@ openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& field, double exter
         return rebuild(field, exterior_voxels, interior_voxels);
 
     // 2. The voxels to solve: within the band of the interface on each side
-    //    (box dilations, which hold the Euclidean balls; one voxel more for
+    //    (dilate_ball, which holds the Euclidean balls; one voxel more for
     //    surfaces on the far side of their interface voxel). The wider side
     //    is dilated on, then cut to that side's voxels.
     const int r_ex = int(std::ceil(exterior_voxels)) + 1, r_in = int(std::ceil(interior_voxels)) + 1;
     openvdb::BoolGrid::Ptr solve = openvdb::BoolGrid::create(false);
     solve->setTransform(field.transform().copy());
     solve->tree().topologyUnion(seed->tree());
-    openvdb::tools::dilateActiveValues(solve->tree(), std::min(r_ex, r_in), openvdb::tools::NN_FACE_EDGE_VERTEX,
-                                       openvdb::tools::IGNORE_TILES);
+    dilate_ball(solve->tree(), std::min(r_ex, r_in));
     if (r_ex != r_in) {
         // Dilated in steps of a few voxels, each cut back to the wider side,
         // so the dilation does not also fill the other side's (often solid)
@@ -408,8 +429,7 @@ openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& field, double exter
         cut(wider);
         for (int left = std::abs(r_ex - r_in); left > 0;) {
             const int step = std::min(left, 6);
-            openvdb::tools::dilateActiveValues(wider, step, openvdb::tools::NN_FACE_EDGE_VERTEX,
-                                               openvdb::tools::IGNORE_TILES);
+            dilate_ball(wider, step);
             cut(wider);
             left -= step;
         }
@@ -432,8 +452,9 @@ openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& field, double exter
     }
 
     // 3. Eikonal solve over those voxels from the fixed interface (fast
-    //    sweeping, Zhao 2004: openvdb::tools::maskSdf).
-    openvdb::FloatGrid::Ptr out = openvdb::tools::maskSdf(*seed, *solve);
+    //    sweeping, Zhao 2005: openvdb::tools::maskSdf's result, read from
+    //    leaf buffers; fast_sweep.h).
+    openvdb::FloatGrid::Ptr out = sweep_distance(*seed, *solve);
     // 4. Clip to the requested band: values beyond it inactive, ±background;
     //    tiles (never swept) take the field's sign.
     const float ex = float(exterior_voxels * vs), in = float(interior_voxels * vs);
