@@ -289,3 +289,49 @@ TEST_F(Model, VelocityLanesAreBitIdenticalToEval)
         EXPECT_EQ(bad, 0u);
     }
 }
+
+TEST_F(Model, AdvectedSurfaceHoldsTheFrontMovedForwardAndItsVolume)
+{
+    // A bumpy surface (a noise layer on the sphere) in a strong flow (it moves
+    // up to ~8 voxels). advect() reads the old level set at each voxel's
+    // point traced back along the flow; an independent front tracker moves
+    // the old zero surface's points forward: they must land on the new
+    // surface. And the flow is divergence-free: the volume is kept. (Here
+    // 0.05 voxel off at the median, 0.59 at the 99th percentile, volume
+    // −0.06 %; meshToLevelSet of the moved mesh, which advect() used before:
+    // 0.09, 1.0 and +1.5 %, filling the moved mesh's small self-overlaps.)
+    auto bumpy = displace(*sphere(), noise_layer(0.12f, 0.f), nullptr, 3.0);
+    Advection adv = advection(0.3f);
+    adv.substeps = 8;
+    auto moved = advect(*bumpy, adv, 3.0);
+    EXPECT_NEAR(interior_voxels(*moved) / interior_voxels(*bumpy), 1.0, 0.005);
+
+    std::vector<openvdb::Vec3s> points;
+    std::vector<openvdb::Vec3I> triangles;
+    std::vector<openvdb::Vec4I> quads;
+    openvdb::tools::volumeToMesh(*bumpy, points, triangles, quads, 0.0, 0.0);
+    ASSERT_GT(points.size(), 1000u);
+    const CurlNoiseVelocity v = make_velocity(adv);
+    const float dt = adv.time / float(adv.substeps);
+    std::vector<double> off;  // |φ_new| at the moved points, voxels
+    double travel = 0.0;
+    for (size_t i = 0; i < points.size(); i += 5) {
+        float x[3] = {points[i].x(), points[i].y(), points[i].z()};
+        for (int s = 0; s < adv.substeps; ++s) {
+            float v1[3], mid[3], v2[3];
+            v.eval(x, v1);
+            for (int a = 0; a < 3; ++a) mid[a] = x[a] + 0.5f * dt * v1[a];
+            v.eval(mid, v2);
+            for (int a = 0; a < 3; ++a) x[a] += dt * v2[a];
+        }
+        const Vec3d q(x[0], x[1], x[2]);
+        travel = std::max(travel, (q - Vec3d(points[i])).length() / kVs);
+        off.push_back(std::fabs(sample(*moved, q)) / kVs);
+    }
+    std::sort(off.begin(), off.end());
+    EXPECT_GT(travel, 4.0);  // the flow did move the surface far
+    EXPECT_LT(off[off.size() / 2], 0.1);
+    EXPECT_LT(off[off.size() * 99 / 100], 0.75);
+    // Still a clean signed distance field.
+    EXPECT_NEAR(mean(gradient_norms(*moved, 1.5)), 1.0, 0.05);
+}

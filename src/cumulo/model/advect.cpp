@@ -7,11 +7,14 @@
 #include "cumulo/model/mesh.h"
 #include "cumulo/noise/lanes.h"
 
-#include <openvdb/tools/MeshToVolume.h>
+#include <openvdb/tools/Interpolation.h>
+#include <openvdb/tools/Morphology.h>
+#include <openvdb/tools/SignedFloodFill.h>
 #include <openvdb/tools/VolumeToMesh.h>
 
 #include <openvdb/tree/LeafManager.h>
 #include <tbb/parallel_for.h>
+#include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_reduce.h>
 
 #include <cmath>
@@ -119,14 +122,18 @@ openvdb::FloatGrid::Ptr advect(const openvdb::FloatGrid& surface, const Advectio
 {
     const CurlNoiseVelocity vel = make_velocity(adv);
     if ((adv.strength == 0.f && !vel.linear) || adv.time == 0.f) return surface.deepCopy();
-    // Front tracking: the zero surface is extracted (volumeToMesh), each of
-    // its points follows the flow for `time` (RK2 substeps), and the level set
-    // is rebuilt from the moved mesh (meshToLevelSet). A steady
-    // divergence-free flow is a volume-preserving diffeomorphism, so the
-    // moved mesh stays closed; meshToVolume tolerates the self-intersections
-    // a coarse step might still make. Unlike a semi-Lagrangian backtrace, no
-    // band as wide as the largest displacement is needed, and nothing is
-    // resampled (no blur).
+    // The advected level set is φ(Φ⁻¹(y)), Φ the flow's map over `time`
+    // (a steady divergence-free flow: a volume-preserving diffeomorphism, so
+    // the surface stays closed and nothing folds). Where to evaluate it
+    // comes from the front: the zero surface (volumeToMesh) moved forward
+    // along the flow (RK2 substeps) marks the voxels the new surface
+    // crosses; at those and their neighbours each voxel's point is traced
+    // back along the flow with the same substeps (backward characteristics,
+    // Tessendorf & Pelfrey 2011) and the old level set read there
+    // (trilinear, at the old surface: no band as wide as the displacement,
+    // and a blur far below a voxel). The new zero crossing is then
+    // redistanced (fast sweeping). Replaces meshToLevelSet of the moved
+    // mesh, which cost ~75 % of the step (BENCHMARKS.md, modelling).
     Mesh mesh;
     openvdb::tools::volumeToMesh(surface, mesh.points, mesh.triangles, mesh.quads, 0.0, 0.0);
     if (mesh.points.empty()) return surface.deepCopy();
@@ -141,31 +148,103 @@ openvdb::FloatGrid::Ptr advect(const openvdb::FloatGrid& surface, const Advectio
         steps = std::max(1, std::min(steps, 64));
     }
     const float dt = adv.time / float(steps);
-    // RK2, eight points at a time (the last batch's spare lanes repeat its
-    // last point and are not written back).
     constexpr size_t W = noise::kLanes;
+    // RK2 of kLanes points (x[0..2][lane]) over `steps` substeps of h
+    // (h < 0: backward).
+    auto trace = [&](float(*x)[W], float h) {
+        alignas(32) float mid[3][W], v1[3][W], v2[3][W];
+        for (int s = 0; s < steps; ++s) {
+            velocity_lanes(vel, x[0], x[1], x[2], v1[0], v1[1], v1[2]);
+            for (int a = 0; a < 3; ++a)
+                for (size_t l = 0; l < W; ++l) mid[a][l] = x[a][l] + 0.5f * h * v1[a][l];
+            velocity_lanes(vel, mid[0], mid[1], mid[2], v2[0], v2[1], v2[2]);
+            for (int a = 0; a < 3; ++a)
+                for (size_t l = 0; l < W; ++l) x[a][l] += h * v2[a][l];
+        }
+    };
+    // 1. The front moved forward, eight points at a time (the last batch's
+    //    spare lanes repeat its last point and are not written back).
     tbb::parallel_for(tbb::blocked_range<size_t>(0, (mesh.points.size() + W - 1) / W, 128),
                       [&](const tbb::blocked_range<size_t>& r) {
-                          alignas(32) float x[3][W], mid[3][W], v1[3][W], v2[3][W];
+                          alignas(32) float x[3][W];
                           for (size_t c = r.begin(); c != r.end(); ++c) {
                               const size_t first = c * W, n = std::min(W, mesh.points.size() - first);
                               for (size_t l = 0; l < W; ++l)
                                   for (int a = 0; a < 3; ++a) x[a][l] = mesh.points[first + std::min(l, n - 1)][a];
-                              for (int s = 0; s < steps; ++s) {
-                                  velocity_lanes(vel, x[0], x[1], x[2], v1[0], v1[1], v1[2]);
-                                  for (int a = 0; a < 3; ++a)
-                                      for (size_t l = 0; l < W; ++l) mid[a][l] = x[a][l] + 0.5f * dt * v1[a][l];
-                                  velocity_lanes(vel, mid[0], mid[1], mid[2], v2[0], v2[1], v2[2]);
-                                  for (int a = 0; a < 3; ++a)
-                                      for (size_t l = 0; l < W; ++l) x[a][l] += dt * v2[a][l];
-                              }
+                              trace(x, dt);
                               for (size_t l = 0; l < n; ++l)
                                   mesh.points[first + l] = openvdb::Vec3s(x[0][l], x[1][l], x[2][l]);
                           }
                       });
-    return as_level_set_of(openvdb::tools::meshToLevelSet<openvdb::FloatGrid>(
-                               surface.transform(), mesh.points, mesh.triangles, mesh.quads, float(half_width)),
-                           surface);
+    // 2. The voxels the moved front crosses: each polygon sampled at under
+    //    half a voxel (however the flow stretched it), then grown by two
+    //    voxels (the crossing's neighbours, and room for the sampled point's
+    //    rounding).
+    const openvdb::math::Transform& xf = surface.transform();
+    const size_t polygons = mesh.quads.size() + mesh.triangles.size();
+    tbb::enumerable_thread_specific<openvdb::BoolTree> marks(openvdb::BoolTree(false));
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, polygons, 1024), [&](const tbb::blocked_range<size_t>& r) {
+        openvdb::BoolTree& tree = marks.local();
+        openvdb::tree::ValueAccessor<openvdb::BoolTree> acc(tree);
+        for (size_t p = r.begin(); p != r.end(); ++p) {
+            openvdb::Vec3d c[4];
+            if (p < mesh.quads.size()) {
+                for (int k = 0; k < 4; ++k) c[k] = xf.worldToIndex(mesh.points[mesh.quads[p][k]]);
+            } else {
+                const auto& t = mesh.triangles[p - mesh.quads.size()];
+                for (int k = 0; k < 3; ++k) c[k] = xf.worldToIndex(mesh.points[t[k]]);
+                c[3] = c[2];  // a quad with one edge collapsed
+            }
+            double edge = 0.0;
+            for (int k = 0; k < 4; ++k) edge = std::max(edge, (c[(k + 1) % 4] - c[k]).length());
+            edge = std::max(edge, std::max((c[2] - c[0]).length(), (c[3] - c[1]).length()));
+            const int n = std::max(1, std::min(4096, int(std::ceil(2.0 * edge))));
+            for (int i = 0; i <= n; ++i)
+                for (int j = 0; j <= n; ++j) {
+                    const double u = double(i) / n, v = double(j) / n;
+                    const openvdb::Vec3d q = (1 - u) * ((1 - v) * c[0] + v * c[3]) + u * ((1 - v) * c[1] + v * c[2]);
+                    acc.setValueOn(openvdb::Coord::round(q));
+                }
+        }
+    });
+    openvdb::BoolTree band(false);
+    for (auto& t : marks) band.topologyUnion(t);
+    openvdb::tools::dilateActiveValues(band, 1, openvdb::tools::NN_FACE_EDGE_VERTEX, openvdb::tools::IGNORE_TILES);
+    openvdb::tools::dilateActiveValues(band, 1, openvdb::tools::NN_FACE, openvdb::tools::IGNORE_TILES);
+
+    // 3. φ(Φ⁻¹(y)) at those voxels: each leaf's voxels traced back eight at
+    //    a time, the old level set read where they started.
+    openvdb::FloatGrid::Ptr moved = openvdb::FloatGrid::create(surface.background());
+    moved->setTransform(xf.copy());
+    moved->tree().topologyUnion(band);
+    openvdb::tree::LeafManager<openvdb::FloatTree> leaves(moved->tree());
+    leaves.foreach([&](openvdb::FloatTree::LeafNodeType& leaf, size_t) {
+        auto acc = surface.getConstAccessor();
+        alignas(32) float x[3][W];
+        openvdb::Index idx[W];
+        size_t count = 0;
+        auto flush = [&]() {
+            for (size_t l = count; l < W; ++l)
+                for (int a = 0; a < 3; ++a) x[a][l] = x[a][count - 1];
+            trace(x, -dt);
+            for (size_t l = 0; l < count; ++l) {
+                const openvdb::Vec3d from = xf.worldToIndex(openvdb::Vec3d(x[0][l], x[1][l], x[2][l]));
+                leaf.setValueOnly(idx[l], openvdb::tools::BoxSampler::sample(acc, from));
+            }
+            count = 0;
+        };
+        for (auto it = leaf.beginValueOn(); it; ++it) {
+            const openvdb::Vec3d X = xf.indexToWorld(it.getCoord());
+            for (int a = 0; a < 3; ++a) x[a][count] = float(X[a]);
+            idx[count++] = it.pos();
+            if (count == W) flush();
+        }
+        if (count > 0) flush();
+    });
+    // Inside and outside of the new band: its values' signs, flood-filled.
+    openvdb::tools::signedFloodFill(moved->tree());
+    moved->setGridClass(openvdb::GRID_LEVEL_SET);
+    return as_level_set_of(redistance(*moved, half_width, half_width), surface);
 }
 
 openvdb::Vec3SGrid::Ptr velocity_grid(const openvdb::FloatGrid& density, const Advection& adv, const std::string& name)
