@@ -83,11 +83,13 @@ struct Advection {
 /// @throw InputError for bad attributes (names the field).
 CurlNoiseVelocity make_velocity(const Advection& adv);
 
-/// Advects the surface for `time`: its zero surface's points are moved along
-/// the steady flow with RK2 substeps (forward characteristics, Tessendorf &
-/// Pelfrey 2011) and the level set is rebuilt from them (meshToLevelSet).
-/// No band as wide as the displacement and no resampling blur, unlike a
-/// backtrace on a widened band. Multi-threaded, deterministic.
+/// Advects the surface for `time`: the new level set is φ(Φ⁻¹(y)), the old
+/// one read (trilinear) where each voxel's point came from along the steady
+/// flow (RK2 substeps backward: backward characteristics, Tessendorf &
+/// Pelfrey 2011), at the voxels the zero surface moved forward crosses and
+/// their neighbours only — no band as wide as the displacement — then
+/// redistanced to @a half_width. Keeps the volume (the flow's). Multi-
+/// threaded, deterministic.
 openvdb::FloatGrid::Ptr advect(const openvdb::FloatGrid& surface, const Advection& adv, double half_width = 3.0);
 
 /// The advection's flow as a velocity grid for motion blur: v at every

@@ -1,5 +1,6 @@
 /// @file advect.cpp
-/// @brief Advection of a level set by divergence-free noise (front tracking).
+/// @brief Advection of a level set by divergence-free noise (backward
+///        characteristics at the moved front).
 #include "cumulo/model/advect.h"
 #include "cumulo/error.h"
 #include "cumulo/model/level_set.h"
