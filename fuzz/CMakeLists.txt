@@ -107,6 +107,7 @@ add_executable(cumulo_asan_tests
   ${ROOT}/src/cumulo/grid_hash.cpp
   ${ROOT}/src/cumulo/model/mesh.cpp
   ${ROOT}/src/cumulo/model/level_set.cpp
+  ${ROOT}/src/cumulo/model/fast_sweep.cpp
   ${ROOT}/src/cumulo/model/primitives.cpp
   ${ROOT}/src/cumulo/noise/perlin.cpp
   ${ROOT}/src/cumulo/render/phase_function.cpp
