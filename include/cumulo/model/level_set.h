@@ -63,11 +63,21 @@ openvdb::FloatGrid::Ptr rebuild(const openvdb::FloatGrid& surface, double exteri
 /// Makes a narrow-band signed distance field of the zero crossing of any
 /// field whose sign is right (a displaced level set, say): the voxels next
 /// to the crossing and those within the band of them are solved by fast
-/// sweeping (openvdb::tools::sdfToSdf), the rest dropped. Much cheaper than
-/// rebuild() — no mesh — and the zero crossing stays where it was (the
-/// linear crossings along the axes), so it is what displace() ends with.
+/// sweeping (model/fast_sweep.cpp: tools::maskSdf bit for bit), the rest
+/// dropped. Much cheaper than rebuild() — no mesh — and the zero crossing
+/// stays where it was (the linear crossings along the axes), so it is what
+/// displace() ends with.
 /// Bands in voxels; keeps name and metadata; class level set.
 openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& field, double exterior_voxels, double interior_voxels);
+
+/// Dilates @a tree's active voxels to hold every voxel within Euclidean
+/// distance @a r (voxels) of them, with fewer voxels than r box (26-
+/// neighbour) steps: ⌈r/2⌉ box steps and ⌊r/2⌋ face (6-neighbour) steps. The
+/// sum of a cube of radius a and an octahedron of radius b reaches a + b
+/// along the axes, where it is narrowest (for b <= a), and a√3 + b/√3 along
+/// the diagonals, not r√3: on the model's bands 12–15 % fewer voxels than
+/// box steps (BENCHMARKS.md, modelling).
+void dilate_ball(openvdb::BoolTree& tree, int r);
 
 /// Widens a narrow-band level set to a band of @a exterior_voxels outside
 /// and @a interior_voxels inside: solved by fast sweeping on a grid twice as

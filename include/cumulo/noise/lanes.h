@@ -20,6 +20,7 @@
 
 #include <cstdint>
 #include <cstring>
+#include <initializer_list>
 
 namespace cumulo::noise {
 
@@ -37,6 +38,17 @@ inline LaneF load_lanes(const float* p)
 }
 inline void store_lanes(float* p, LaneF v) { std::memcpy(p, &v, sizeof v); }
 inline LaneF splat(float x) { return LaneF{} + x; }
+
+/// The spare lanes of a last, partial batch: each array's element
+/// count − 1 (count > 0) repeated up to the next multiple of kLanes, which is
+/// returned. The arrays need room for it.
+inline int pad_lanes(int count, std::initializer_list<float*> arrays)
+{
+    const int padded = (count + kLanes - 1) / kLanes * kLanes;
+    for (float* a : arrays)
+        for (int k = count; k < padded; ++k) a[k] = a[count - 1];
+    return padded;
+}
 
 /// PerlinNoise::eval of the points (px[l], py[l], pz[l]), l < kLanes: the
 /// values, and d(noise)/dp when @a gx is not null.

@@ -210,8 +210,7 @@ openvdb::FloatGrid::Ptr advect(const openvdb::FloatGrid& surface, const Advectio
     });
     openvdb::BoolTree band(false);
     for (auto& t : marks) band.topologyUnion(t);
-    openvdb::tools::dilateActiveValues(band, 1, openvdb::tools::NN_FACE_EDGE_VERTEX, openvdb::tools::IGNORE_TILES);
-    openvdb::tools::dilateActiveValues(band, 1, openvdb::tools::NN_FACE, openvdb::tools::IGNORE_TILES);
+    dilate_ball(band, 2);
 
     // 3. φ(Φ⁻¹(y)) at those voxels: each leaf's voxels traced back eight at
     //    a time, the old level set read where they started.
@@ -270,9 +269,8 @@ openvdb::Vec3SGrid::Ptr velocity_grid(const openvdb::FloatGrid& density, const A
             idx[count++] = it.pos();
         }
         if (count == 0) return;
-        for (int k = count; k % W != 0; ++k)
-            for (int a = 0; a < 3; ++a) x[a][k] = x[a][count - 1];
-        for (int k = 0; k < count; k += W)
+        const int padded = noise::pad_lanes(count, {x[0], x[1], x[2]});
+        for (int k = 0; k < padded; k += W)
             velocity_lanes(v, x[0] + k, x[1] + k, x[2] + k, u[0] + k, u[1] + k, u[2] + k);
         for (int k = 0; k < count; ++k) leaf.setValueOnly(idx[k], openvdb::Vec3s(u[0][k], u[1][k], u[2][k]));
     });

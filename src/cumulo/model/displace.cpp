@@ -226,12 +226,8 @@ openvdb::FloatGrid::Ptr displace(const openvdb::FloatGrid& surface, const NoiseL
             idx[count++] = n;
         }
         if (count == 0) return;
-        for (int k = count; k % W != 0; ++k) {
-            cx[k] = cx[count - 1];
-            cy[k] = cy[count - 1];
-            cz[k] = cz[count - 1];
-        }
-        for (int k = 0; k < count; k += W) D.lanes(cx + k, cy + k, cz + k, dv + k);
+        const int padded = noise::pad_lanes(count, {cx, cy, cz});
+        for (int k = 0; k < padded; k += W) D.lanes(cx + k, cy + k, cz + k, dv + k);
         float* outv = leaf.buffer().data();
         for (int k = 0; k < count; ++k) outv[idx[k]] = data[idx[k]] - dv[k];
     });

@@ -94,23 +94,18 @@ void CharacteristicMap::step(double dt)
                 idx[count++] = it.pos();
             }
             if (count == 0) return;
-            const int padded = (count + W - 1) / W * W;
-            for (int k = count; k < padded; ++k)
-                for (int a = 0; a < 3; ++a) x[a][k] = x[a][count - 1];
+            const int padded = noise::pad_lanes(count, {x[0], x[1], x[2]});
             for (int k = 0; k < padded; k += W) {
                 velocity_lanes(v, x[0] + k, x[1] + k, x[2] + k, v1[0] + k, v1[1] + k, v1[2] + k);
-                if (rk2) {
-                    for (int a = 0; a < 3; ++a)
-                        for (int l = k; l < k + W; ++l) mid[a][l] = x[a][l] - 0.5f * fh * v1[a][l];
-                    velocity_lanes(v, mid[0] + k, mid[1] + k, mid[2] + k, v2[0] + k, v2[1] + k, v2[2] + k);
-                } else {
-                    for (int a = 0; a < 3; ++a)
-                        for (int l = k; l < k + W; ++l) v2[a][l] = v1[a][l];
-                }
+                if (!rk2) continue;
+                for (int a = 0; a < 3; ++a)
+                    for (int l = k; l < k + W; ++l) mid[a][l] = x[a][l] - 0.5f * fh * v1[a][l];
+                velocity_lanes(v, mid[0] + k, mid[1] + k, mid[2] + k, v2[0] + k, v2[1] + k, v2[2] + k);
             }
+            const auto& vb = rk2 ? v2 : v1;  // the backtrace's velocity: RK2's midpoint, or Euler's
             for (int k = 0; k < count; ++k) {
                 const openvdb::Vec3d X = xf.indexToWorld(leaf.offsetToGlobalCoord(idx[k]));
-                const openvdb::Vec3d y(x[0][k] - fh * v2[0][k], x[1][k] - fh * v2[1][k], x[2][k] - fh * v2[2][k]);
+                const openvdb::Vec3d y(x[0][k] - fh * vb[0][k], x[1][k] - fh * vb[1][k], x[2][k] - fh * vb[2][k]);
                 // X_new(x) = X_old(y) = y + D_old(y)
                 leaf.setValueOnly(idx[k], openvdb::Vec3s(y - X) + old.wsSample(y));
             }

@@ -12,7 +12,6 @@
 #include <array>
 #include <cmath>
 #include <limits>
-#include <unordered_map>
 #include <vector>
 
 namespace cumulo::model {
@@ -23,13 +22,6 @@ using FloatLeaf = openvdb::FloatTree::LeafNodeType;
 using NodeMask = FloatLeaf::NodeMaskType;
 constexpr float kUnknown = std::numeric_limits<float>::max();
 constexpr int kDim = int(FloatLeaf::DIM);  // 8
-
-struct CoordHash {
-    size_t operator()(const openvdb::Coord& c) const
-    {
-        return size_t(c.x()) * 73856093u ^ size_t(c.y()) * 19349663u ^ size_t(c.z()) * 83492791u;
-    }
-};
 
 /// A leaf of the solve: its values, the voxels to update, and the buffers of
 /// its six face neighbours (-x, +x, -y, +y, -z, +z; null: none, read as
@@ -106,10 +98,10 @@ openvdb::FloatGrid::Ptr sweep_distance(const openvdb::FloatGrid& seed, const ope
     std::vector<FloatLeaf*> leafs;
     leafs.reserve(out->tree().leafCount());
     for (auto it = out->tree().beginLeaf(); it; ++it) leafs.push_back(it.getLeaf());
-    std::unordered_map<openvdb::Coord, size_t, CoordHash> index(leafs.size() * 2);
-    for (size_t n = 0; n < leafs.size(); ++n) index.emplace(leafs[n]->origin(), n);
     std::vector<SweepLeaf> L(leafs.size());
+    const openvdb::FloatTree& tree = out->tree();
     tbb::parallel_for(tbb::blocked_range<size_t>(0, leafs.size(), 64), [&](const tbb::blocked_range<size_t>& r) {
+        openvdb::tree::ValueAccessor<const openvdb::FloatTree> acc(tree);
         for (size_t n = r.begin(); n != r.end(); ++n) {
             FloatLeaf& leaf = *leafs[n];
             SweepLeaf& s = L[n];
@@ -121,28 +113,30 @@ openvdb::FloatGrid::Ptr sweep_distance(const openvdb::FloatGrid& seed, const ope
                 for (int side = 0; side < 2; ++side) {
                     openvdb::Coord o = s.origin;
                     o[a] += side ? kDim : -kDim;
-                    const auto f = index.find(o);
-                    s.nb[2 * a + side] = f == index.end() ? nullptr : leafs[f->second]->buffer().data();
+                    const FloatLeaf* nb = acc.probeConstLeaf(o);
+                    s.nb[2 * a + side] = nb ? nb->buffer().data() : nullptr;
                 }
         }
     });
 
     const float h = float(out->voxelSize()[0]);
     const float sqrt2h = std::sqrt(2.f) * h;
+    // The leaves with voxels to update, ordered per family below.
+    std::vector<size_t> todo;
+    todo.reserve(L.size());
+    for (size_t n = 0; n < L.size(); ++n)
+        if (!L[n].todo.isOff()) todo.push_back(n);
     // The four hyperplane families: key = i + sy·j + sz·k.
     const int families[4][2] = {{1, 1}, {1, -1}, {-1, 1}, {-1, -1}};
     for (const auto& fam : families) {
+        if (todo.empty()) break;
         const int sy = fam[0], sz = fam[1];
         auto key = [&](const openvdb::Coord& c) { return c.x() + sy * c.y() + sz * c.z(); };
         // Leaves sorted by their origin's key (a multiple of 8); a leaf's
         // voxels have keys origin key + [lo, hi].
         const int lo = std::min(0, sy * (kDim - 1)) + std::min(0, sz * (kDim - 1));
         const int hi = (kDim - 1) + std::max(0, sy * (kDim - 1)) + std::max(0, sz * (kDim - 1));
-        std::vector<size_t> order;
-        order.reserve(L.size());
-        for (size_t n = 0; n < L.size(); ++n)
-            if (!L[n].todo.isOff()) order.push_back(n);
-        if (order.empty()) continue;
+        std::vector<size_t> order = todo;
         std::sort(order.begin(), order.end(), [&](size_t a, size_t b) {
             const int ka = key(L[a].origin), kb = key(L[b].origin);
             return ka != kb ? ka < kb : a < b;

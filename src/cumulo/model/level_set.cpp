@@ -318,17 +318,7 @@ openvdb::FloatGrid::Ptr rebuild(const openvdb::FloatGrid& surface, double exteri
                            surface);
 }
 
-namespace {
-
-/// Dilates @a tree's active voxels to hold every voxel within Euclidean
-/// distance @a r (voxels) of them, with fewer voxels than r box (26-
-/// neighbour) steps: ⌈r/2⌉ box steps and ⌊r/2⌋ face (6-neighbour) steps. The
-/// sum of a cube of radius a and an octahedron of radius b reaches a + b
-/// along the axes, where it is narrowest (for b <= a), and a√3 + b/√3
-/// along the diagonals, not r√3: a thin shell grows ~1.15 r thick, not
-/// ~1.5 r, so the fast sweep that follows solves ~25 % fewer voxels.
-template <typename TreeT>
-void dilate_ball(TreeT& tree, int r)
+void dilate_ball(openvdb::BoolTree& tree, int r)
 {
     if (r <= 0) return;
     openvdb::tools::dilateActiveValues(tree, (r + 1) / 2, openvdb::tools::NN_FACE_EDGE_VERTEX,
@@ -336,8 +326,6 @@ void dilate_ball(TreeT& tree, int r)
     if (r / 2 > 0)
         openvdb::tools::dilateActiveValues(tree, r / 2, openvdb::tools::NN_FACE, openvdb::tools::IGNORE_TILES);
 }
-
-} // namespace
 
 openvdb::FloatGrid::Ptr redistance(const openvdb::FloatGrid& field, double exterior_voxels, double interior_voxels)
 {
