@@ -170,8 +170,8 @@ class RenderSettings:
     # the strides are measured against).
     octave_strides: bool = True
     ms_photons: int = 1 << 20         # full: photons per light
-    # Full: the source grid's cell, density voxels; 0: about one mean free
-    # path at the densest value, 3..8 (render/multiple_scattering.h ms_cell).
+    # Full: the source grid's cell, density voxels; 0: about 3/4 of a mean
+    # free path at the densest value, 2..8 (render/multiple_scattering.h ms_cell).
     ms_voxel: int = 0
     ms_max_bounces: int = 4096        # full: the most scatterings a photon's walk takes
     # Full: light a phase scatters by less than this many degrees counts as

@@ -285,22 +285,43 @@ TEST(MultipleScattering, RefusesBadSettingsAndSingleScatteredLights)
     EXPECT_THROW(build_ms_source(vol, sun(), S), InputError);
 }
 
-TEST(MultipleScattering, AutomaticCellIsAboutOneOpticalDepth)
+TEST(MultipleScattering, AutomaticCellIsAboutThreeQuartersOfAnOpticalDepth)
 {
-    // ms_voxel 0: round(1 / (K · scale · max · voxel)) within [3, 8]; a
+    // ms_voxel 0: round(0.75 / (K · scale · max · voxel)) within [2, 8]; a
     // cell given is kept.
     const Volume vol = cube();
     RenderSettings S = settings(1);
     S.ms_voxel = 0;
     const double per_voxel = double(vol.max_value) * vol.voxel_size;
-    for (const double tau : {0.2, 0.25, 0.4, 0.01, 5.0}) {
+    for (const double tau : {0.15, 0.2, 0.25, 0.4, 0.01, 5.0}) {
         S.K = tau / per_voxel;
-        const int want = int(std::lround(std::clamp(1.0 / tau, 3.0, 8.0)));
+        const int want = int(std::lround(std::clamp(kMsCellDepth / tau, 2.0, 8.0)));
         EXPECT_EQ(ms_cell(vol, S), want) << tau;
     }
-    S.K = 0.2 / per_voxel;
-    S.density_scale = 2.0;  // twice as dense: half the cell
+    S.K = 0.15 / per_voxel;  // cells of 5
+    S.density_scale = 2.0;   // twice as dense: half the cell, rounded
     EXPECT_EQ(ms_cell(vol, S), 3);
+    S.ms_voxel = 2;
+    EXPECT_EQ(ms_cell(vol, S), 2);
+}
+
+TEST(MultipleScattering, AutomaticCellIsCoarserWhereTheGridWouldHaveTooManyCells)
+{
+    // Two dense voxels 640 voxels apart: cells of 2 would make a grid of
+    // ~322³ = 33 M cells, cells of 3 ~215³ = 10 M, of 4 ~162³ = 4.3 M
+    // (kMsAutoCells is 8.4 M): the automatic cell is 4, and an explicit
+    // one is kept.
+    openvdb::initialize();
+    auto g = openvdb::FloatGrid::create(0.f);
+    g->tree().setValue(openvdb::Coord(0), 1.f);
+    g->tree().setValue(openvdb::Coord(640), 1.f);
+    g->setTransform(openvdb::math::Transform::createLinearTransform(kVoxel));
+    g->setName("density");
+    const Volume vol = make_volume(g);
+    RenderSettings S = settings(1);
+    S.ms_voxel = 0;
+    S.K = 1.0 / (double(vol.max_value) * vol.voxel_size);  // by the optical depth alone: round(0.75) → 2
+    EXPECT_EQ(ms_cell(vol, S), 4);
     S.ms_voxel = 2;
     EXPECT_EQ(ms_cell(vol, S), 2);
 }

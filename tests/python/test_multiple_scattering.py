@@ -122,6 +122,34 @@ def test_source_is_cached_read_back_and_a_damaged_entry_rebuilt(blob, tmp_path):
     assert any("not used" in line and "rebuilt" in line for line in c.log), c.log
     np.testing.assert_array_equal(a.array, c.array)
 
+def test_direction_bins_are_cached_beside_the_entry_and_a_damaged_bins_file_rebuilt(blob, tmp_path):
+    # A phase that reads the bins (isotropic reads M alone): the frame is
+    # the same without a cache, traced into one, and read back from it.
+    cache = tmp_path / "cache"
+    dual = dict(FULL, phase="dual")
+    none = render(blob, [sun()], K=6.0, **dual)
+    a = render(blob, [sun()], K=6.0, dsm_cache=str(cache), **dual)
+    bins = sorted(cache.glob("ms_*.bins"))
+    assert len(bins) == 1 and bins[0].with_suffix(".vdb").exists()
+    b = render(blob, [sun()], K=6.0, dsm_cache=str(cache), **dual)
+    assert any("multiple-scattering source read from cache" in line for line in b.log), b.log
+    np.testing.assert_array_equal(none.array, a.array)
+    np.testing.assert_array_equal(a.array, b.array)
+    good = bins[0].read_bytes()
+    # A flipped byte among the bins, a truncated file, a missing one: each
+    # time rebuilt (a log line saying why), never rendered from.
+    flipped = bytearray(good)
+    flipped[len(flipped) - len(flipped) // 3] ^= 0x5A
+    for damage, why in ((bytes(flipped), "not what was written"), (good[: len(good) // 2], "bytes"), (None, "no bins")):
+        if damage is None:
+            bins[0].unlink()
+        else:
+            bins[0].write_bytes(damage)
+        c = render(blob, [sun()], K=6.0, dsm_cache=str(cache), **dual)
+        assert any("not used" in line and "rebuilt" in line and why in line for line in c.log), c.log
+        np.testing.assert_array_equal(a.array, c.array)
+        assert bins[0].read_bytes() == good
+
 
 def test_deep_output_flattens_to_the_flat_image(blob):
     r = render(blob, [sun()], want_deep=True, K=6.0, half=False, **FULL)
@@ -156,12 +184,13 @@ def test_the_defaults_are_the_cloud_look_and_the_thesis_one_setting_away():
     assert (t.multiple_scattering, t.phase) == ("none", "isotropic")
 
 
-@pytest.mark.parametrize("K, cell", [(2.0, 5), (4.0, 3)])
-def test_the_default_cell_is_about_one_mean_free_path(blob, K, cell):
-    """ms_voxel 0 (the default) picks round(1 / (K · max density · voxel))
-    voxels within [3, 8]: here peak density 1 and voxel 0.1, so K 2 gives 5
-    and K 4 gives 2.5, raised to 3. The source, its log line and the image
-    are those of the cell given by hand."""
+@pytest.mark.parametrize("K, cell", [(2.0, 4), (4.0, 2), (10.0, 2)])
+def test_the_default_cell_is_about_three_quarters_of_a_mean_free_path(blob, K, cell):
+    """ms_voxel 0 (the default) picks round(0.75 / (K · max density ·
+    voxel)) voxels within [2, 8]: here peak density 1 and voxel 0.1, so K 2
+    gives 3.75 → 4, K 4 gives 1.9 → 2 and K 10 0.75, raised to 2. The
+    source, its log line and the image are those of the cell given by
+    hand."""
     assert rn.RenderSettings().ms_voxel == 0
     base = dict(K=K, multiple_scattering="full", ms_photons=20000)
     auto = render(blob, [sun()], **base)

@@ -73,7 +73,9 @@ struct MsSource {
     /// over the bins = the mean of data's channels over those cells). Twice
     /// coarser: 8× less memory to tally into (the walk's tallies stay in
     /// cache) and to read back, for a direction distribution that changes
-    /// more slowly than the fluence.
+    /// more slowly than the fluence. Each cell's bins are kept to 16 bits
+    /// of its largest (a traced source's as its cache entry's, so that a
+    /// frame is the same from the cache or not).
     std::vector<float> dirs;
     int nd[3] = {0, 0, 0};
     int n[3] = {0, 0, 0};
@@ -107,9 +109,10 @@ struct MsSource {
         return v;
     }
 
-    /// The source as float grids (ms.R, ms.G, ms.B, then ms.d00 ... one
-    /// per direction bin on the direction grid; cell centres as voxels), for
-    /// the cache and for a look in Houdini.
+    /// The source as float grids (ms.R, ms.G, ms.B; cell centres as
+    /// voxels), for the cache and for a look in Houdini. The cache keeps the
+    /// direction bins in a file of their own beside it (`ms_<key>.bins`,
+    /// 16 bits per bin: multiple_scattering.cpp).
     openvdb::GridPtrVec grids() const;
 };
 
@@ -153,15 +156,25 @@ std::vector<float> phase_cdf(const PhaseDesc& phase, double cap_degrees);
 /// full, its phase isotropic or ms_delta_m 0.
 double ms_delta_m_scale(const light::LightDesc& light, const RenderSettings& settings);
 
+/// The automatic cell's optical depth at the grid's densest value (mean
+/// free paths across; ms_cell).
+constexpr double kMsCellDepth = 0.75;
+/// The most cells an automatic cell gives (a coarser one beyond: ~1.9 GB
+/// of tallies and source at 2²³ cells, estimate_ms_bytes).
+constexpr double kMsAutoCells = 8388608.0;
+
 /// The source grid's cell, in density voxels: settings.ms_voxel, or where
 /// it is 0 the cell whose optical depth at the grid's densest value is
-/// about 1, K · density_scale · max · cell · voxel ≈ 1, rounded, within
-/// [3, 8]. A cell's fluence falls across it toward the lit side's inside,
-/// and the camera sees its outer part, so a cell of several optical depths
-/// renders dark (BENCHMARKS.md: the demo cloud, albedo 0.95, 0.969 at 4
-/// voxels = 1.52 optical depths, 0.981 at 3); thin media are smooth and
-/// need no fine cells. Never below 3 unless asked: a finer grid's memory (2.4× per step
-/// below 4) is for a user to ask for.
+/// about kMsCellDepth, K · density_scale · max · cell · voxel ≈ 0.75,
+/// rounded, within [2, 8], and coarser while the grid would have more than
+/// kMsAutoCells cells. A cell's fluence falls across it toward the lit
+/// side's inside, and the camera sees its outer part, so a cell of several
+/// optical depths renders dark, and a forward phase's back-lit rim, whose
+/// light is a few orders of scattering near the surface, too dim
+/// (BENCHMARKS.md: the demo cloud, Mie back-lit, 0.979 / L1 9.8 % at 3
+/// voxels = 1.14 optical depths, 0.992 / 7.4 % at 2; the kitten's Mie
+/// 1.041 at 4 = 0.90, 1.024 at 3). Thin media are smooth and need no fine
+/// cells.
 int ms_cell(const Volume& volume, const RenderSettings& settings);
 
 /// Rough bytes the build holds (tallies, majorants, the source).

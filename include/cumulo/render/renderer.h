@@ -58,8 +58,8 @@ struct RenderSettings {
     /// brighter front-lit, ~2× the cost). MarchParams::octave_camera.
     bool octave_camera = false;
     /// Full multiple scattering (multiple_scattering.h): photons traced per
-    /// light, the coarse grid's cell in density voxels (0: about one mean
-    /// free path at the densest value, 3..8; ms_cell), and the most real
+    /// light, the coarse grid's cell in density voxels (0: about ¾ of a
+    /// mean free path at the densest value, 2..8; ms_cell), and the most real
     /// collisions a photon's walk takes.
     double ms_photons = 1 << 20;
     int ms_voxel = 0;

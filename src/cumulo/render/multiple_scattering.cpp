@@ -5,6 +5,7 @@
 #include "cumulo/render/multiple_scattering.h"
 #include "cumulo/error.h"
 #include "cumulo/grid_hash.h"
+#include "cumulo/io/atomic_file.h"
 #include "cumulo/io/vdb_file.h"
 #include "cumulo/memory.h"
 #include "cumulo/render/kernels/photon_walk.h"
@@ -15,15 +16,18 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include <cerrno>
 #include <chrono>
 #include <cstdio>
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <memory>
 #include <mutex>
 #include <sstream>
+#include <cstring>
 
 namespace fs = std::filesystem;
 
@@ -110,25 +114,168 @@ std::uint64_t values_hash(const MsSource& ms)
 
 using DenseXYZ = openvdb::tools::Dense<float, openvdb::tools::LayoutXYZ>;
 
-/// The grid names of a source: ms.R, ms.G, ms.B, ms.d00 ...
-std::vector<std::string> grid_names()
+/// The direction bins are kept to 16 bits per bin: per direction-grid cell
+/// its largest bin (a float) and each bin as a fraction of it (q/65535).
+/// The resolve only reads a cell's bins relative to their sum, which this
+/// keeps to ~1e-5 of the cell's largest. The cache entry keeps them in a
+/// file of their own, read as one block (kMsBins VDB grids were most of a
+/// warm frame's read: 0.63-0.90 s at cells of 3 on the bench cloud, now
+/// 0.20-0.33 s, BENCHMARKS.md). A traced source is quantised the same way
+/// before it is used, so a frame renders the same from the cache or not.
+struct QuantisedBins {
+    std::vector<float> scale;       ///< per direction-grid cell
+    std::vector<std::uint16_t> q;   ///< per cell × kMsBins
+};
+
+float dequantised(float scale, std::uint16_t q) { return scale * (float(q) * (1.f / 65535.f)); }
+
+/// @a dirs quantised; @a dirs then holds what the quantised bins read back as.
+QuantisedBins quantise_bins(std::vector<float>& dirs)
 {
-    std::vector<std::string> names = {"ms.R", "ms.G", "ms.B"};
-    for (int b = 0; b < kMsBins; ++b) {
-        char name[16];
-        std::snprintf(name, sizeof(name), "ms.d%02d", b);
-        names.push_back(name);
-    }
-    return names;
+    const size_t dcells = dirs.size() / kMsBins;
+    QuantisedBins qb;
+    qb.scale.assign(dcells, 0.f);
+    qb.q.assign(dirs.size(), 0);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, dcells, 256), [&](const tbb::blocked_range<size_t>& r) {
+        for (size_t c = r.begin(); c != r.end(); ++c) {
+            float* s = &dirs[c * kMsBins];
+            float m = 0.f;
+            for (int b = 0; b < kMsBins; ++b) m = std::max(m, s[b]);
+            qb.scale[c] = m;
+            std::uint16_t* q = &qb.q[c * kMsBins];
+            for (int b = 0; b < kMsBins; ++b) {
+                q[b] = m > 0.f ? std::uint16_t(std::lround(double(s[b]) / double(m) * 65535.0)) : 0;
+                s[b] = dequantised(m, q[b]);
+            }
+        }
+    });
+    return qb;
 }
+
+/// The bins' file beside an entry (`ms_<key>.bins`): an 8-byte magic, the
+/// bin count, the direction grid's size and the key (BinsHeader), then per
+/// direction-grid cell its scale and a 128-bit mask of its bins that are
+/// not 0, then the 16-bit values of those bins, cell by cell (most bins of
+/// a cell hold no light: ~70 % on the bench cloud, so the file is ~2.5×
+/// smaller than every bin's 16 bits), little-endian as written. The
+/// entry's content hash (in its VDB) covers what they read back as.
+constexpr char kBinsMagic[8] = {'C', 'U', 'M', 'S', 'B', 'I', 'N', '2'};
+static_assert(kMsBins <= 128, "a cell's bins are a 128-bit mask in the bins file");
+
+struct BinsHeader {
+    char magic[8];
+    std::uint32_t nbins;
+    std::int32_t nd[3];
+    std::uint64_t key;
+};
+static_assert(sizeof(BinsHeader) == 32, "the bins file's header is 32 bytes");
+
+std::string bins_path(const std::string& vdb_path) { return (fs::path(vdb_path).replace_extension(".bins")).string(); }
+
+void write_bins(const std::string& path, const MsSource& ms, const QuantisedBins& qb)
+{
+    BinsHeader h{};
+    std::memcpy(h.magic, kBinsMagic, sizeof(kBinsMagic));
+    h.nbins = kMsBins;
+    for (int a = 0; a < 3; ++a) h.nd[a] = ms.nd[a];
+    h.key = ms.key;
+    const size_t dcells = qb.scale.size();
+    std::vector<std::uint64_t> masks(2 * dcells, 0);
+    std::vector<std::uint16_t> values;
+    values.reserve(qb.q.size() / 2);
+    for (size_t c = 0; c < dcells; ++c)
+        for (int b = 0; b < kMsBins; ++b)
+            if (const std::uint16_t v = qb.q[c * kMsBins + size_t(b)]) {
+                masks[2 * c + size_t(b >> 6)] |= std::uint64_t(1) << (b & 63);
+                values.push_back(v);
+            }
+    const fs::path tmp = io::temporary_for(path);
+    std::FILE* f = std::fopen(tmp.c_str(), "wb");
+    if (!f) throw IoError(file_message(path, "could not write: " + std::string(std::strerror(errno))));
+    bool ok = std::fwrite(&h, sizeof(h), 1, f) == 1 &&
+        std::fwrite(qb.scale.data(), sizeof(float), dcells, f) == dcells &&
+        std::fwrite(masks.data(), sizeof(std::uint64_t), masks.size(), f) == masks.size() &&
+        std::fwrite(values.data(), sizeof(std::uint16_t), values.size(), f) == values.size();
+    const int err = errno;
+    ok = (std::fclose(f) == 0) && ok;
+    if (!ok) {
+        io::discard_temporary(tmp);
+        throw IoError(file_message(path, "could not write: " + std::string(std::strerror(err ? err : errno))));
+    }
+    io::commit_temporary(tmp, path);
+}
+
+/// The bins file at @a path into ms.dirs (ms.nd set); false with why in
+/// @a problem when it is missing, short, long or not for this entry.
+bool read_bins(const std::string& path, MsSource& ms, std::string& problem)
+{
+    const size_t dcells = size_t(ms.nd[0]) * ms.nd[1] * ms.nd[2];
+    const std::uint64_t fixed = sizeof(BinsHeader) + dcells * (sizeof(float) + 2 * sizeof(std::uint64_t));
+    std::error_code ec;
+    const std::uintmax_t size = fs::file_size(path, ec);
+    if (ec) {
+        problem = "no bins file " + fs::path(path).filename().string();
+        return false;
+    }
+    if (size < fixed) {
+        problem =
+            "its bins file has " + std::to_string(size) + " bytes, at least " + std::to_string(fixed) + " expected";
+        return false;
+    }
+    std::ifstream in(path, std::ios::binary);
+    BinsHeader h{};
+    std::vector<float> scale(dcells);
+    std::vector<std::uint64_t> masks(2 * dcells);
+    in.read(reinterpret_cast<char*>(&h), sizeof(h));
+    in.read(reinterpret_cast<char*>(scale.data()), std::streamsize(dcells * sizeof(float)));
+    in.read(reinterpret_cast<char*>(masks.data()), std::streamsize(masks.size() * sizeof(std::uint64_t)));
+    if (!in) {
+        problem = "its bins file could not be read";
+        return false;
+    }
+    if (std::memcmp(h.magic, kBinsMagic, sizeof(kBinsMagic)) != 0 || h.nbins != std::uint32_t(kMsBins) ||
+        h.nd[0] != ms.nd[0] || h.nd[1] != ms.nd[1] || h.nd[2] != ms.nd[2] || h.key != ms.key) {
+        problem = "its bins file is not this entry's";
+        return false;
+    }
+    // Each cell's first value: the masks' bits before it.
+    std::vector<size_t> first(dcells + 1, 0);
+    for (size_t c = 0; c < dcells; ++c)
+        first[c + 1] = first[c] + size_t(__builtin_popcountll(masks[2 * c]) + __builtin_popcountll(masks[2 * c + 1]));
+    if (size != fixed + first[dcells] * sizeof(std::uint16_t)) {
+        problem = "its bins file has " + std::to_string(size) + " bytes, " +
+            std::to_string(fixed + first[dcells] * sizeof(std::uint16_t)) + " expected";
+        return false;
+    }
+    std::vector<std::uint16_t> values(first[dcells]);
+    in.read(reinterpret_cast<char*>(values.data()), std::streamsize(values.size() * sizeof(std::uint16_t)));
+    if (!in) {
+        problem = "its bins file could not be read";
+        return false;
+    }
+    ms.dirs.assign(dcells * kMsBins, 0.f);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, dcells, 256), [&](const tbb::blocked_range<size_t>& r) {
+        for (size_t c = r.begin(); c != r.end(); ++c) {
+            size_t k = first[c];
+            for (int b = 0; b < kMsBins; ++b)
+                if ((masks[2 * c + size_t(b >> 6)] >> (b & 63)) & 1u)
+                    ms.dirs[c * kMsBins + size_t(b)] = dequantised(scale[c], values[k++]);
+        }
+    });
+    return true;
+}
+
+/// The grid names of a source's VDB: ms.R, ms.G, ms.B (the bins are in
+/// the entry's bins file).
+std::vector<std::string> grid_names() { return {"ms.R", "ms.G", "ms.B"}; }
 
 /// The cache entry at @a path as a source, or "" in @a problem when it is
 /// one; why not otherwise (it is then rebuilt and rewritten).
 bool read_entry(const std::string& path, std::uint64_t key, MsSource& ms, std::string& problem)
 {
-    openvdb::GridPtrVec grids;
+    openvdb::GridPtrVec grids, all;
     try {
-        openvdb::GridPtrVec all = io::read_vdb(path);
+        all = io::read_vdb(path);
         for (const std::string& name : grid_names()) {
             openvdb::GridBase::Ptr found;
             for (const auto& g : all)
@@ -153,29 +300,34 @@ bool read_entry(const std::string& path, std::uint64_t key, MsSource& ms, std::s
         problem = "written for another key (" + k + ")";
         return false;
     }
-    const size_t cells = size_t(ms.n[0]) * ms.n[1] * ms.n[2], dcells = size_t(ms.nd[0]) * ms.nd[1] * ms.nd[2];
-    ms.data.assign(cells * 3, 0.f);
-    ms.dirs.assign(dcells * kMsBins, 0.f);
-    std::vector<float> tmp(cells);
-    for (int ch = 0; ch < 3 + kMsBins; ++ch) {
-        const int* dims = ch < 3 ? ms.n : ms.nd;
-        const size_t count = ch < 3 ? cells : dcells;
-        const openvdb::CoordBBox box(openvdb::Coord(0), openvdb::Coord(dims[0] - 1, dims[1] - 1, dims[2] - 1));
-        const auto g = openvdb::gridPtrCast<openvdb::FloatGrid>(grids[ch]);
-        std::fill(tmp.begin(), tmp.begin() + std::ptrdiff_t(count), 0.f);
-        DenseXYZ dense(box, tmp.data());
-        openvdb::tools::copyToDense(*g, dense);
-        float* dst = ch < 3 ? ms.data.data() + ch : ms.dirs.data() + (ch - 3);
-        const size_t stride = ch < 3 ? 3 : kMsBins;
-        for (size_t c = 0; c < count; ++c) dst[c * stride] = tmp[c];
-    }
+    std::uint64_t photons = 0;
+    double mean_bounces = 0.0;
+    if (const auto m = g0.getMetadata<openvdb::Int64Metadata>("cumulo_ms_photons")) photons = std::uint64_t(m->value());
+    if (const auto m = g0.getMetadata<openvdb::DoubleMetadata>("cumulo_ms_mean_bounces")) mean_bounces = m->value();
+    const size_t cells = size_t(ms.n[0]) * ms.n[1] * ms.n[2];
+    // The three grids to dense arrays, one task each, then interleaved.
+    std::vector<std::vector<float>> dense;
+    dense.resize(3);
+    all.clear();
+    tbb::parallel_for(0, 3, [&](int ch) {
+        const openvdb::CoordBBox box(openvdb::Coord(0), openvdb::Coord(ms.n[0] - 1, ms.n[1] - 1, ms.n[2] - 1));
+        dense[size_t(ch)].assign(cells, 0.f);
+        DenseXYZ d(box, dense[size_t(ch)].data());
+        openvdb::tools::copyToDense(*openvdb::gridPtrCast<openvdb::FloatGrid>(grids[size_t(ch)]), d);
+    });
+    ms.data.resize(cells * 3);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, cells, 4096), [&](const tbb::blocked_range<size_t>& r) {
+        for (size_t c = r.begin(); c != r.end(); ++c)
+            for (int ch = 0; ch < 3; ++ch) ms.data[c * 3 + ch] = dense[size_t(ch)][c];
+    });
+    dense.clear();
+    if (!read_bins(bins_path(path), ms, problem)) return false;
     if (h != to_hex(values_hash(ms))) {
         problem = "its content is not what was written (a damaged file)";
         return false;
     }
-    if (const auto m = g0.getMetadata<openvdb::Int64Metadata>("cumulo_ms_photons"))
-        ms.photons = std::uint64_t(m->value());
-    if (const auto m = g0.getMetadata<openvdb::DoubleMetadata>("cumulo_ms_mean_bounces")) ms.mean_bounces = m->value();
+    ms.photons = photons;
+    ms.mean_bounces = mean_bounces;
     return true;
 }
 
@@ -457,7 +609,7 @@ std::uint64_t ms_key(const Volume& volume, const RenderLight& light, const Rende
 {
     const light::LightDesc& D = light.desc;
     Fnv1a h;
-    const char tag[] = "cumulo-ms-4";  // 4: 128 direction bins (was 48)
+    const char tag[] = "cumulo-ms-5";  // 5: the bins to 16 bits in a file of their own; 4: 128 bins (was 48)
     h.bytes(tag, sizeof(tag));
     h.add(volume.hash);
     h.add(int(D.type));
@@ -541,7 +693,15 @@ int ms_cell(const Volume& volume, const RenderSettings& S)
     if (S.ms_voxel > 0) return S.ms_voxel;
     const double tau = S.K * S.density_scale * double(volume.max_value) * volume.voxel_size;  // per voxel
     if (!(tau > 0.0) || !std::isfinite(tau)) return 8;
-    return int(std::lround(std::clamp(1.0 / tau, 3.0, 8.0)));
+    int cell = int(std::lround(std::clamp(kMsCellDepth / tau, 2.0, 8.0)));
+    // No finer than kMsAutoCells cells (a big, dense cloud): a count, not
+    // the machine's memory, so every machine of a farm picks the same cell.
+    for (; cell < 8; ++cell) {
+        int o[3], n[3];
+        grid_geometry(volume, cell, o, n);
+        if (double(n[0]) * n[1] * n[2] <= double(kMsAutoCells)) break;
+    }
+    return cell;
 }
 
 double estimate_ms_bytes(const Volume& volume, const RenderSettings& S)
@@ -557,28 +717,21 @@ double estimate_ms_bytes(const Volume& volume, const RenderSettings& S)
 openvdb::GridPtrVec MsSource::grids() const
 {
     openvdb::GridPtrVec out;
-    const size_t cells = size_t(n[0]) * n[1] * n[2], dcells = size_t(nd[0]) * nd[1] * nd[2];
-    std::vector<float> tmp(cells);
+    const size_t cells = size_t(n[0]) * n[1] * n[2];
     const std::vector<std::string> names = grid_names();
-    // The direction grid's cells are twice the size, centred between two.
-    openvdb::math::Transform::Ptr dxf = grid_transform->copy();
-    dxf->preScale(2.0);
-    dxf->preTranslate(openvdb::Vec3d(0.25));
-    for (int ch = 0; ch < 3 + kMsBins; ++ch) {
-        const int* dims = ch < 3 ? n : nd;
-        const size_t count = ch < 3 ? cells : dcells;
-        const openvdb::CoordBBox box(openvdb::Coord(0), openvdb::Coord(dims[0] - 1, dims[1] - 1, dims[2] - 1));
-        const float* src = ch < 3 ? data.data() + ch : dirs.data() + (ch - 3);
-        const size_t stride = ch < 3 ? 3 : kMsBins;
-        for (size_t c = 0; c < count; ++c) tmp[c] = src[c * stride];
+    out.resize(3);
+    tbb::parallel_for(0, 3, [&](int ch) {
+        std::vector<float> tmp(cells);
+        for (size_t c = 0; c < cells; ++c) tmp[c] = data[c * 3 + size_t(ch)];
         auto g = openvdb::FloatGrid::create(0.f);
-        g->setName(names[ch]);
+        g->setName(names[size_t(ch)]);
         g->setGridClass(openvdb::GRID_FOG_VOLUME);
-        g->setTransform(ch < 3 ? grid_transform->copy() : dxf->copy());
+        g->setTransform(grid_transform->copy());
+        const openvdb::CoordBBox box(openvdb::Coord(0), openvdb::Coord(n[0] - 1, n[1] - 1, n[2] - 1));
         const DenseXYZ dense(box, tmp.data());
         openvdb::tools::copyFromDense(dense, *g, 0.f);
-        out.push_back(g);
-    }
+        out[size_t(ch)] = g;
+    });
     return out;
 }
 
@@ -996,6 +1149,7 @@ MsSource trace_source(const Volume& volume, const std::vector<RenderLight>& ligh
     for (size_t i = 0; i < cells * 3; ++i) ms.data[i] = float(double(acc[i]) * norm);
     ms.dirs.resize(dcells * kMsBins);
     for (size_t i = 0; i < dcells * kMsBins; ++i) ms.dirs[i] = float(double(acc_dir[i]) * norm / 3.0);
+    const QuantisedBins qb = quantise_bins(ms.dirs);
     ms.photons = N;
     ms.mean_bounces = reached.load() ? double(collisions.load()) / double(reached.load()) : 0.0;
     if (!path.empty()) {
@@ -1009,6 +1163,9 @@ MsSource trace_source(const Volume& volume, const std::vector<RenderLight>& ligh
         grids[0]->insertMeta("cumulo_ms_mean_bounces", openvdb::DoubleMetadata(ms.mean_bounces));
         if (group) grids[0]->insertMeta("cumulo_ms_lights", openvdb::Int64Metadata(std::int64_t(lights.size())));
         openvdb::GridCPtrVec out(grids.begin(), grids.end());
+        // The bins first: an entry whose VDB is there has its bins too
+        // (each file renamed into place when complete).
+        write_bins(bins_path(path), ms, qb);
         io::write_vdb(path, out);
         ms.cache_path = path;
     }
