@@ -54,6 +54,9 @@ def main(argv=None) -> int:
     runs = [("none", None)] + [("full", v) for v in (a.voxels or [None])]
     name = {r: r[0] if r[1] is None else f"{r[0]}@{r[1]}" for r in runs}
     times = {(r, t): [] for r in runs for t in ("cold", "warm")}
+    # The process's CPU seconds too (every thread's): a VM's neighbours move
+    # wall-clock seconds by ±20 % from one frame to the next, CPU much less.
+    cpu = {(r, t): [] for r in runs for t in ("cold", "warm")}
     march = {r: [] for r in runs}
     for _ in range(a.repeat):
         for run in runs:
@@ -64,9 +67,10 @@ def main(argv=None) -> int:
                 for temp in ("cold", "warm"):
                     st = rn.RenderSettings(K=K, multiple_scattering=mode, dsm_cache=cache, phase=a.phase, **extra)
                     import time
-                    t0 = time.perf_counter()
+                    t0, c0 = time.perf_counter(), time.process_time()
                     r = rn.render(rn.Scene(volume=vdb, camera=cam, lights=[sun], settings=st))
                     times[(run, temp)].append(time.perf_counter() - t0)
+                    cpu[(run, temp)].append(time.process_time() - c0)
                     if temp == "warm":
                         march[run].append(r.stats.seconds)
                     if temp == "cold" and mode == "full":
@@ -74,15 +78,18 @@ def main(argv=None) -> int:
             finally:
                 shutil.rmtree(cache, ignore_errors=True)
     med = {k: statistics.median(v) for k, v in times.items()}
+    cmed = {k: statistics.median(v) for k, v in cpu.items()}
     for k, v in times.items():
-        print(f"{name[k[0]]:>7} {k[1]}: {med[k]:.2f} s ({', '.join(f'{t:.2f}' for t in v)})")
+        print(f"{name[k[0]]:>7} {k[1]}: {med[k]:.2f} s ({', '.join(f'{t:.2f}' for t in v)}); "
+              f"CPU {cmed[k]:.2f} s")
     single = runs[0]
     for run in runs[1:]:
         print(f"{name[run]}: march alone: single {statistics.median(march[single]):.2f} s, "
               f"full {statistics.median(march[run]):.2f} s")
         print(f"{name[run]}: full cold / single cold: {med[(run, 'cold')] / med[(single, 'cold')]:.2f}x; "
               f"full cold / single warm: {med[(run, 'cold')] / med[(single, 'warm')]:.2f}x; "
-              f"full warm / single warm: {med[(run, 'warm')] / med[(single, 'warm')]:.2f}x")
+              f"full warm / single warm: {med[(run, 'warm')] / med[(single, 'warm')]:.2f}x; CPU: cold "
+              f"{cmed[(run, 'cold')] / cmed[(single, 'cold')]:.2f}x, warm {cmed[(run, 'warm')] / cmed[(single, 'warm')]:.2f}x")
     return 0
 
 

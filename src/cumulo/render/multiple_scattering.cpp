@@ -462,8 +462,10 @@ std::vector<float> resolve_ms_view(const MsSource& ms, const PhaseDesc& phase, V
     constexpr int NT = kKernelNT, NP = kKernelNP;
     const std::shared_ptr<const std::vector<float>> Kp = phase_bin_kernel(phase);
     const std::vector<float>& K = *Kp;
-    double scale[kMsBins];
-    for (int b = 0; b < kMsBins; ++b) scale[b] = omega[b] > 0.0 ? 4.0 * M_PI / omega[b] : 0.0;
+    float scale[kMsBins];
+    for (int b = 0; b < kMsBins; ++b) scale[b] = omega[b] > 0.0 ? float(4.0 * M_PI / omega[b]) : 0.f;
+    constexpr int kLanes = 8;
+    static_assert(kMsBins % kLanes == 0, "the bins are summed in lanes of 8");
     // The factor f = Σ_b M_b p̄_b / Σ_b M_b per direction-grid cell (its
     // centre's direction to the eye), then per cell trilinear between the
     // direction cells' centres.
@@ -477,8 +479,16 @@ std::vector<float> resolve_ms_view(const MsSource& ms, const PhaseDesc& phase, V
                 for (int i = 0; i < nd[0]; ++i) {
                     const size_t c = (size_t(k) * nd[1] + j) * nd[0] + i;
                     const float* s = &ms.dirs[c * kMsBins];
+                    // Sums over the bins in kLanes partial sums (the same
+                    // order whatever the thread), which the compiler
+                    // vectorises: the resolve was ~0.2 s of CPU per frame
+                    // at cells of 2 on the demo cloud in double, one bin at
+                    // a time.
+                    float lt[kLanes] = {};
+                    for (int b = 0; b < kMsBins; b += kLanes)
+                        for (int l = 0; l < kLanes; ++l) lt[l] += s[b + l];
                     double tot = 0.0;
-                    for (int b = 0; b < kMsBins; ++b) tot += s[b];
+                    for (int l = 0; l < kLanes; ++l) tot += lt[l];
                     if (!(tot > 0.0)) continue;
                     // Its centre: between cells 2i and 2i + 1.
                     const openvdb::Vec3d X = xf.indexToWorld(openvdb::Vec3d(2 * i + 0.5, 2 * j + 0.5, 2 * k + 0.5));
@@ -496,12 +506,21 @@ std::vector<float> resolve_ms_view(const MsSource& ms, const PhaseDesc& phase, V
                     const float* k01 = &K[(size_t(t0) * NP + q1) * kMsBins];
                     const float* k10 = &K[(size_t(t1) * NP + q0) * kMsBins];
                     const float* k11 = &K[(size_t(t1) * NP + q1) * kMsBins];
-                    double seen = 0.0;
-                    for (int b = 0; b < kMsBins; ++b) {
-                        const double kb =
-                            (1 - at) * ((1 - ap) * k00[b] + ap * k01[b]) + at * ((1 - ap) * k10[b] + ap * k11[b]);
-                        seen += s[b] * scale[b] * kb;
-                    }
+                    // Σ_b s_b (4π/Ω_b) K_b(ω_o), K bilinear between its four
+                    // rows: the four rows' sums, then their blend.
+                    float acc[4][kLanes] = {};
+                    for (int b = 0; b < kMsBins; b += kLanes)
+                        for (int l = 0; l < kLanes; ++l) {
+                            const float w = s[b + l] * scale[b + l];
+                            acc[0][l] += w * k00[b + l];
+                            acc[1][l] += w * k01[b + l];
+                            acc[2][l] += w * k10[b + l];
+                            acc[3][l] += w * k11[b + l];
+                        }
+                    double d[4] = {0.0, 0.0, 0.0, 0.0};
+                    for (int r = 0; r < 4; ++r)
+                        for (int l = 0; l < kLanes; ++l) d[r] += acc[r][l];
+                    const double seen = (1 - at) * ((1 - ap) * d[0] + ap * d[1]) + at * ((1 - ap) * d[2] + ap * d[3]);
                     factor[c] = float(seen / tot);
                 }
     });
