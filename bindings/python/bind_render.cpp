@@ -375,6 +375,7 @@ void bind_render(nb::module_& m)
         .def_rw("deep_per_light", &render::RenderSettings::deep_per_light)
         .def_rw("deep_max_alpha", &render::RenderSettings::deep_max_alpha)
         .def_rw("deep_max_steps", &render::RenderSettings::deep_max_steps)
+        .def_rw("dsm_lookup_spacing", &render::RenderSettings::dsm_lookup_spacing)
         .def_rw("seed", &render::RenderSettings::seed)
         .def_rw("jitter", &render::RenderSettings::jitter)
         .def_rw("tile", &render::RenderSettings::tile);
@@ -511,6 +512,7 @@ void bind_render(nb::module_& m)
         .def(nb::init<>())
         .def_rw("half", &io::ExrOptions::half)
         .def_rw("compression", &io::ExrOptions::compression)
+        .def_rw("zip_level", &io::ExrOptions::zip_level)
         .def_rw("attributes", &io::ExrOptions::attributes)
         .def_rw("typed_attributes", &io::ExrOptions::typed_attributes);
     m.def(

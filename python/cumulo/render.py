@@ -189,8 +189,18 @@ class RenderSettings:
     seed: int = 1
     jitter: bool = True
     dsm_step: float = 1.0             # DSM accumulation step, density voxels
+    # A shadow map is looked up along a camera ray at most this many of its
+    # voxels apart, the optical depth interpolated between (a box map of
+    # ten-voxel cells is not read at every step); 0: at every step.
+    dsm_lookup_spacing: float = 0.5
     dsm_cache: Optional[str] = None   # folder; unchanged DSMs are read back
     half: bool = True                 # EXR colour as half
+    # The flat EXR's compression (OpenEXR's: none, rle, zips, zip, piz,
+    # pxr24, b44, b44a, dwaa, dwab) and, for zip and zips, zlib's level 1..9
+    # (0: OpenEXR's default, 4; 1 writes an HD frame in ~3/4 the time, ~6 %
+    # larger).
+    compression: str = "zip"
+    zip_level: int = 0
     # Colour management (docs/color.md): every colour above and the
     # background are numbers in working_space (an OCIO scene-linear space);
     # the PNG leaves it through the config's display and view ("" = defaults).
@@ -209,6 +219,9 @@ class RenderSettings:
     deep_max_steps: int = 24          # ... or this many steps
 
 
+#: OpenEXR's compressions (RenderSettings.compression).
+EXR_COMPRESSIONS = ("none", "rle", "zips", "zip", "piz", "pxr24", "b44", "b44a", "dwaa", "dwab")
+
 #: The thesis's look, one setting away from the defaults (single
 #: scattering, isotropic phase): ``RenderSettings(**THESIS_LOOK)``, or in a
 #: scene file ``<settings multiple_scattering="none" phase="isotropic"/>``.
@@ -221,7 +234,8 @@ _CORE_STRUCT = {Camera: "CameraDesc", Light: "LightDesc", RenderSettings: "Rende
 #: RenderSettings fields that are not the renderer's, and where they go.
 _NOT_IN_CORE = {RenderSettings: {
     "dsm_step": "DsmOptions", "dsm_cache": "DsmOptions", "frame": "gobo and output file names",
-    "half": "the EXR", "deep_half": "the deep EXR", "background": "the PNG", "rgb_pack": "the PNG",
+    "half": "the EXR", "compression": "the EXR", "zip_level": "the EXR",
+    "deep_half": "the deep EXR", "background": "the PNG", "rgb_pack": "the PNG",
     "working_space": "the EXR's chromaticities, gobos, the PNG", "display": "the PNG", "view": "the PNG",
     "layer_template": "the EXR's layer names"},
     Light: {"gobo_colorspace": "the gobo's reading (cumulo.color)",
@@ -479,6 +493,11 @@ def render(scene: Scene, progress: Optional[Callable[[int, int], None]] = None,
     _core.validate_settings(rs)
     # The colour names too (cumulo.color: OpenColorIO, with OIIO).
     color.check(s.working_space, s.display, s.view, where="render settings")
+    if s.compression not in EXR_COMPRESSIONS:
+        raise InputError(f"render setting compression must be one of {', '.join(EXR_COMPRESSIONS)}, "
+                         f"not '{s.compression}'")
+    if not (isinstance(s.zip_level, int) and 0 <= s.zip_level <= 9):
+        raise InputError(f"render setting zip_level must be 0..9 (0: OpenEXR's default), not {s.zip_level!r}")
     layer_names(scene)
     opts = _core.DsmOptions()
     opts.dsm_step = float(s.dsm_step)
@@ -656,6 +675,8 @@ def write_outputs(result: RenderResult, exr: Optional[str] = None, png: Optional
     if exr:
         o = _core.ExrOptions()
         o.half = bool(s.half)
+        o.compression = s.compression
+        o.zip_level = int(s.zip_level)
         o.attributes = header
         o.typed_attributes = typed
         img = _core.Image(result.array, _renamed(result.channels, layers)) if renamed else result.image
@@ -747,7 +768,10 @@ SETTINGS_ATTRS = {"step": _F(0, min_exclusive=True), "step_world": _F(0), "K": _
                   "octave_eccentricity": _F(0, 1),
                   "seed": xmlset.int_attr(0, 2**32 - 1), "jitter": xmlset.bool_attr(),
                   "octave_strides": xmlset.bool_attr(), "octave_camera": xmlset.bool_attr(),
-                  "dsm_step": _F(0, 8, min_exclusive=True), "dsm_cache": xmlset.str_attr(), "half": xmlset.bool_attr(),
+                  "dsm_step": _F(0, 8, min_exclusive=True), "dsm_lookup_spacing": _F(0, 4),
+                  "dsm_cache": xmlset.str_attr(), "half": xmlset.bool_attr(),
+                  "compression": xmlset.choice_attr(*EXR_COMPRESSIONS),
+                  "zip_level": xmlset.int_attr(0, 9),
                   "frame": xmlset.int_attr(-10**6, 10**6), "deep_per_light": xmlset.bool_attr(),
                   "deep_half": xmlset.bool_attr(), "deep_max_alpha": _F(0, 0.9, min_exclusive=True),
                   "deep_max_steps": xmlset.int_attr(1, 100000), "working_space": xmlset.str_attr()}

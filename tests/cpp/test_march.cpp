@@ -294,3 +294,105 @@ TEST(DeepShadowMap, AThickBoxsOpticalDepthMatchesTheAnalyticIntegral)
         EXPECT_NEAR(col[k], want, 0.01 * want + 1e-6) << "frustum voxel " << k;
     }
 }
+
+namespace {
+
+/// A box light whose shadow map is a grid of voxel 0.4 (four density
+/// voxels) over the box, its optical depth @a tau(i, j, k) per voxel.
+template <class F>
+Volume map_grid(F tau)
+{
+    auto g = openvdb::FloatGrid::create(0.f);
+    g->setTransform(openvdb::math::Transform::createLinearTransform(0.4));
+    auto acc = g->getAccessor();
+    for (int i = -3; i < 11; ++i)
+        for (int j = -3; j < 11; ++j)
+            for (int k = -3; k < 40; ++k) acc.setValue(openvdb::Coord(i, j, k), tau(i, j, k));
+    return make_volume(g);
+}
+
+LightView box_light(const Volume& map, float spacing)
+{
+    LightView L = sun();
+    L.shadow = light::ShadowGrid::Box;
+    L.dsm = map.view();
+    L.box = map.world_to_index;
+    L.dsm_k = 1.f;
+    L.lookup_spacing = spacing;
+    return L;
+}
+
+} // namespace
+
+TEST(March, ACoarseMapLookedUpAtAnchorsGivesTheLightOfEveryStepsLookups)
+{
+    // A map four density voxels to its side: looked up every other step
+    // (lookup_spacing ½ of its voxel = 2 steps) and interpolated between.
+    const Volume vol = box_volume(0.5f);
+    const DensityView dv = density_view(vol);
+    const Camera cam = axis_camera();
+    const MarchParams P = params(1.f);
+    // Linear in the index: the trilinear field is linear along a ray, its
+    // interpolant the same to rounding.
+    const Volume lin =
+        map_grid([](int i, int j, int k) { return 1.f + 0.05f * float(i) + 0.02f * float(j) + 0.04f * float(k); });
+    // A smooth field that is not: within a fraction of a percent.
+    const Volume wavy = map_grid([](int i, int j, int k) {
+        return 0.6f + 0.3f * std::sin(0.9f * float(k)) + 0.1f * std::cos(0.7f * float(i + j));
+    });
+    for (const Volume* map : {&lin, &wavy}) {
+        const LightView every = box_light(*map, 0.f), anchored = box_light(*map, 0.2f);
+        for (int py = 0; py < 3; ++py)
+            for (int px_ = 0; px_ < 3; ++px_) {
+                PixelResult a, b;
+                march_ray(cam, dv, &every, 1, P, px_, py, a);
+                march_ray(cam, dv, &anchored, 1, P, px_, py, b);
+                ASSERT_GT(a.light[0].x, 0.01f);
+                const float tol = map == &lin ? 1e-5f : 3e-3f;
+                EXPECT_NEAR(b.light[0].x, a.light[0].x, tol * a.light[0].x) << "pixel " << px_ << ", " << py;
+                EXPECT_EQ(b.alpha, a.alpha);
+                // Every other sample's lookup, and each batch's last
+                // (the box's 25 samples are one batch); the wavy map's
+                // light changes faster than kAnchorLight in places, where
+                // every sample is looked up.
+                if (map == &lin) EXPECT_LE(b.lookups, a.lookups / 2 + 2);
+                EXPECT_LT(b.lookups, a.lookups);
+                EXPECT_GE(b.lookups, a.lookups / 2);
+            }
+    }
+}
+
+TEST(LookupAnchors, AreAtMostTheSpacingApartAndKeepBothSidesOfAGap)
+{
+    // 20 samples one apart, an empty gap, then 10 more.
+    float t[30], x[30], y[30], z[30];
+    for (int j = 0; j < 30; ++j) {
+        t[j] = j < 20 ? float(j) : float(j + 20);
+        x[j] = 3.f * t[j] + 1.f;
+        y[j] = -t[j];
+        z[j] = 0.5f;
+    }
+    LookupAnchors<64> A;
+    A.build(4.5f, t, x, y, z, 30);
+    ASSERT_GE(A.n, 2);
+    // Anchors are samples: the first and the last among them.
+    EXPECT_EQ(A.x[0], x[0]);
+    EXPECT_EQ(A.x[A.n - 1], x[29]);
+    bool gap_left = false, gap_right = false;
+    for (int a = 0; a + 1 < A.n; ++a) {
+        const float t0 = (A.x[a] - 1.f) / 3.f, t1 = (A.x[a + 1] - 1.f) / 3.f;
+        const bool neighbours = t1 - t0 == 1.f || (t0 == 19.f && t1 == 40.f);
+        EXPECT_TRUE(t1 - t0 <= 4.5f || neighbours) << "anchors at " << t0 << " and " << t1;
+        gap_left = gap_left || t0 == 19.f;
+        gap_right = gap_right || t1 == 40.f;
+    }
+    EXPECT_TRUE(gap_left && gap_right) << "both sides of the gap are looked up";
+    EXPECT_LT(A.n, 12);
+    // A linear function of t interpolates to itself; an anchor's value is its own.
+    float va[65], out[30];
+    for (int a = 0; a < A.n; ++a) va[a] = A.x[a];
+    A.interpolate(va, out, 30);
+    for (int j = 0; j < 30; ++j) EXPECT_NEAR(out[j], x[j], 1e-4f) << "sample " << j;
+    EXPECT_EQ(out[0], x[0]);
+    EXPECT_EQ(out[29], x[29]);
+}

@@ -15,6 +15,7 @@ and in the flattened deep render alike.
 """
 from __future__ import annotations
 
+import dataclasses
 import re
 import shutil
 import subprocess
@@ -192,3 +193,32 @@ def test_empty_pixels_have_z_zero_in_the_flat_and_the_flattened_deep_render(rend
     assert np.all(alpha(r.image)[empty] == 0) and np.all(alpha(flattened)[empty] == 0)
     assert np.all(flat_z[empty] == 0) and np.all(fz[empty] == 0)
     np.testing.assert_array_equal(flat_z == 0, fz == 0)
+
+
+@pytest.mark.parametrize("compression, zip_level, oiio_name", [
+    ("zip", 0, "zip"), ("zip", 1, "zip"), ("piz", 0, "piz"), ("dwaa", 0, "dwaa")])
+def test_the_exr_is_written_with_the_compression_asked_for(rendered, tmp_path, compression, zip_level, oiio_name):
+    """RenderSettings.compression and zip_level reach the file: OpenImageIO
+    reads the compression back; lossless ones give the same pixels, zip at
+    level 1 a larger file than OpenEXR's default level (4)."""
+    r = rendered["result"]
+    out = tmp_path / f"{compression}{zip_level}.exr"
+    s = dataclasses.replace(r.scene.settings, compression=compression, zip_level=zip_level)
+    rn.write_outputs(dataclasses.replace(r, scene=dataclasses.replace(r.scene, settings=s)), exr=out)
+    if shutil.which("iinfo"):
+        info = subprocess.run(["iinfo", "-v", str(out)], capture_output=True, text=True, check=True).stdout
+        assert re.search(rf'compression: "{oiio_name}', info), info
+    back = cp.read_flat(out).array
+    if compression != "dwaa":
+        np.testing.assert_array_equal(back, cp.read_flat(rendered["flat"]).array)
+    if compression == "zip" and zip_level == 1:
+        assert out.stat().st_size > rendered["flat"].stat().st_size
+
+
+@pytest.mark.parametrize("field, value, match", [
+    ("compression", "zip9", "compression must be one of"), ("zip_level", 10, "zip_level must be 0..9")])
+def test_a_bad_compression_setting_is_refused_before_the_march(field, value, match):
+    scene = rn.Scene(volume=ball_grid(), camera=CAMERA, lights=[rn.Light("key", direction=(0, -1, 0), shadow="none")],
+                     settings=rn.RenderSettings(**{field: value}))
+    with pytest.raises(_core.InputError, match=match):
+        rn.render(scene)

@@ -519,21 +519,30 @@ def test_one_and_two_threads_identical(blob, tmp_path, reset_threads):
     assert [r.stats.threads for r in results] == [1, 2]
 
 
+INNER_SPOTS = [((0.3, 0.2, -0.1), 1.0), ((-0.4, 0.1, 0.2), 4.0), ((0.0, -0.3, 0.4), 2.0)]
+
+
+def inner_lights(decay, box_voxel_size=0.3):
+    return [light(f"in{i}", type="point", position=p, shadow="box", box_voxel_size=box_voxel_size, dsm_k=k,
+                  decay=decay, intensity=0.5) for i, (p, k) in enumerate(INNER_SPOTS)]
+
+
 @pytest.mark.parametrize("decay", ["none", "quadratic"])
 def test_packed_box_lights_equal_each_alone(blob, decay):
     """Box lights whose DSMs share one map and brick layout (interior lights
     of one cloud at one voxel size) are looked up together, as a pack
     (march.h: packed_sums when they need only their shadow, packed_depths
     when decay goes through light_factor). Each light's pass must be what
-    the light renders alone, and the passes must still sum to the beauty."""
+    the light renders alone, and the passes must still sum to the beauty.
+    (At every step: at anchors, a pack looks up the samples where any of
+    its lights' light changes fast, a light alone where its own does;
+    test_coarse_maps_looked_up_at_anchors_light_as_every_step.)"""
     cam = rn.Camera(**BLOB_CAMERA)
-    spots = [((0.3, 0.2, -0.1), 1.0), ((-0.4, 0.1, 0.2), 4.0), ((0.0, -0.3, 0.4), 2.0)]
-    inner = [light(f"in{i}", type="point", position=p, shadow="box", box_voxel_size=0.3, dsm_k=k,
-                   decay=decay, intensity=0.5) for i, (p, k) in enumerate(spots)]
-    both = do_render(blob, cam, inner, half=False)
+    inner = inner_lights(decay)
+    both = do_render(blob, cam, inner, half=False, dsm_lookup_spacing=0.0)
     rgb = np.zeros(both.array.shape[:2] + (3,), dtype=np.float64)
     for L in inner:
-        alone = do_render(blob, cam, [L], half=False)
+        alone = do_render(blob, cam, [L], half=False, dsm_lookup_spacing=0.0)
         for c, comp in enumerate("RGB"):
             mine = both.array[..., both.channels.index(f"{L.name}.{comp}")]
             ref = alone.array[..., alone.channels.index(f"{L.name}.{comp}")]
@@ -542,6 +551,56 @@ def test_packed_box_lights_equal_each_alone(blob, decay):
             rgb[..., c] += mine
     for c, comp in enumerate("RGB"):
         np.testing.assert_allclose(both.array[..., both.channels.index(comp)], rgb[..., c], rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize("decay", ["none", "quadratic"])
+def test_coarse_maps_looked_up_at_anchors_light_as_every_step(blob, decay):
+    """A shadow map coarser than two march steps is looked up at anchors
+    dsm_lookup_spacing of its voxels apart and interpolated between
+    (kernels/shadow.h, LookupAnchors). At the default, half a voxel (box
+    voxels of 0.5: anchors 2.5 steps apart, every other sample), what that
+    adds to each box light's pass is under a tenth of the coarse map's own
+    error against a fine one (box voxels of 0.1), per-pixel L1 and mean
+    (measured: 0.03-0.62 % against 1.3-37 %), with fewer lookups (samples
+    between anchors whose light differs by more than 1/64 are looked up
+    too: near these lights, most); a pack of box lights that go through
+    light_factor (decay) is looked up at every sample, as before; a frustum
+    map of voxels under 4 steps is read at every step (an identical pass)."""
+    cam = rn.Camera(**BLOB_CAMERA)
+    key = light("key", direction=(-0.5, -1.0, -0.3))
+    fine = do_render(blob, cam, inner_lights(decay, box_voxel_size=0.1), half=False, dsm_lookup_spacing=0.0)
+    every = do_render(blob, cam, inner_lights(decay, box_voxel_size=0.5) + [key], half=False,
+                      dsm_lookup_spacing=0.0)
+    anchored = do_render(blob, cam, inner_lights(decay, box_voxel_size=0.5) + [key], half=False)
+    assert anchored.scene.settings.dsm_lookup_spacing == 0.5
+    assert anchored.stats.density_lookups == every.stats.density_lookups
+    # The key's lookups (a quarter of every.stats') unchanged, the box
+    # lights' fewer (measured: 68 % of them) where they need only their
+    # shadow, the same where they decay.
+    if decay == "none":
+        assert anchored.stats.dsm_lookups < 0.85 * every.stats.dsm_lookups
+    else:
+        assert anchored.stats.dsm_lookups == every.stats.dsm_lookups
+
+    def light_pass(r, name):
+        return sum(r.array[..., r.channels.index(f"{name}.{c}")].astype(np.float64) for c in "RGB")
+
+    for i in range(len(INNER_SPOTS)):
+        f, e, a = (light_pass(r, f"in{i}") for r in (fine, every, anchored))
+        assert f.sum() > 1.0
+        own_l1, own_mean = np.abs(e - f).sum() / f.sum(), abs(e.sum() / f.sum() - 1)
+        assert np.abs(a - e).sum() / e.sum() < 0.1 * own_l1, f"in{i}"
+        assert abs(a.sum() / e.sum() - 1) < 0.1 * own_mean, f"in{i}"
+    for comp in "RGB":
+        c = f"key.{comp}"
+        np.testing.assert_array_equal(anchored.array[..., anchored.channels.index(c)],
+                                      every.array[..., every.channels.index(c)])
+
+
+def test_dsm_lookup_spacing_out_of_range_is_refused(blob):
+    cam = rn.Camera(**dict(BLOB_CAMERA, width=8, height=6))
+    with pytest.raises(_core.InputError, match="dsm_lookup_spacing"):
+        do_render(blob, cam, [light("key", direction=(0.0, -1.0, 0.0))], dsm_lookup_spacing=-1.0)
 
 
 # ---- 6. placement of the density grid ---------------------------------------------------
@@ -835,8 +894,9 @@ def test_octave_strides_agree_with_a_fine_march_for_fewer_lookups(blob, K, step,
     that of a march with every step at a quarter of the step, for fewer
     lookups, and does not depend on the thread count."""
     scene = dict(volume=blob, camera=rn.Camera(**BLOB_CAMERA), lights=[light("sun", direction=(-0.5, -1.0, -0.3))])
+    # (Every step's DSM lookup, so that the lookups counted are the strides'.)
     octv = dict(multiple_scattering="octaves", octave_camera=True, octaves=3, octave_extinction=0.4,
-                octave_scattering=0.7, K=K)
+                octave_scattering=0.7, K=K, dsm_lookup_spacing=0.0)
 
     def run(**kw):
         return rn.render(rn.Scene(**scene, settings=thesis(**octv, **kw)))

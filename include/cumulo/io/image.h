@@ -35,6 +35,10 @@ struct Image {
 struct ExrOptions {
     bool half = true;  ///< colour channels as half; Z/ZBack always float
     std::string compression = "zip";
+    /// zlib's level for zip and zips (1 fastest .. 9 smallest); 0:
+    /// OpenEXR's default (4 in OpenEXR 3.1). An HD frame of 32 channels:
+    /// level 1 writes in ~0.75× the time of 4, ~6 % larger (BENCHMARKS.md).
+    int zip_level = 0;
     /// Extra string attributes for the header (e.g. "cumulo/settings").
     std::vector<std::pair<std::string, std::string>> attributes;
     /// Typed attributes for the header (exr_attributes.h; e.g. the camera's,

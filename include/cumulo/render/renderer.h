@@ -86,6 +86,12 @@ struct RenderSettings {
     double ground_radius = 0.0;
     std::uint32_t seed = 1;
     bool jitter = true;
+    /// A light's shadow map is looked up along a camera ray at most this
+    /// many of its voxels apart (its smallest voxel side; a frustum's at its
+    /// near plane) and the optical depth interpolated linearly between
+    /// (kernels/shadow.h, LookupAnchors): a map coarser than two march steps
+    /// is not read at every step. 0: at every step.
+    double dsm_lookup_spacing = 0.5;
     int tile = 16;
     /// Deep output (see kernels/deep_sink.h DeepParams): used when render() is
     /// given a DeepImage to fill.

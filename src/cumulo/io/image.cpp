@@ -99,6 +99,9 @@ void write_exr(const std::string& path, const Image& image, const ExrOptions& op
     try {
         Imf::Header header(image.width, image.height);
         header.compression() = compression;
+        if (options.zip_level < 0 || options.zip_level > 9)
+            throw InputError(file_message(path, "EXR zip_level must be 1..9 (0: OpenEXR's default)"));
+        if (options.zip_level > 0) header.zipCompressionLevel() = options.zip_level;
         detail::add_attributes(header, options.attributes, options.typed_attributes, path);
         // OpenEXR writes a slice only in the file's own pixel type: the half
         // channels are converted here (in parallel), interleaved as given.

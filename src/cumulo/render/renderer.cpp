@@ -184,6 +184,8 @@ void validate_settings(const RenderSettings& S)
     positive(S.K, "K");
     positive(S.density_scale, "density_scale");
     if (!(S.cutoff >= 0.0 && S.cutoff < 1.0)) throw InputError("render setting cutoff must be in [0, 1)");
+    if (!(S.dsm_lookup_spacing >= 0.0 && S.dsm_lookup_spacing <= 4.0))
+        throw InputError("render setting dsm_lookup_spacing must be in [0, 4] (shadow-map voxels; 0: every step)");
     validate_phase(scene_phase(S), "render setting");
     if (S.multiple_scattering == light::MultipleScattering::Inherit)
         throw InputError("render setting multiple_scattering must be none, octaves or full");
@@ -332,6 +334,27 @@ double checked_step(const Volume& volume, const std::vector<RenderLight>& lights
     validate_settings(S);
     for (const auto& l : lights) validate_phase(light_phase(l.desc, S), "light '" + l.desc.name + "':");
     return step;
+}
+
+/// The world distance between a light's shadow-map lookups along a camera
+/// ray (LightView::lookup_spacing): dsm_lookup_spacing of the map's
+/// smallest voxel side (a frustum's at its near plane, where its voxels are
+/// smallest); 0, a lookup at every step, where that is under two steps
+/// (LookupAnchors would take every sample anyway).
+float lookup_spacing(const RenderLight& light, const RenderSettings& S, double step)
+{
+    const light::DeepShadowMap* dsm = light.dsm;
+    if (!(S.dsm_lookup_spacing > 0.0) || !dsm || light.desc.shadow == light::ShadowGrid::None) return 0.f;
+    double side = 0.0;
+    if (dsm->kind == light::ShadowGrid::Frustum) {
+        const light::FrustumMap& f = dsm->frustum;
+        side = std::min(f.width / double(f.nx - 1), f.depth * f.width / double(f.nz - 1));
+    } else if (dsm->grid) {
+        const openvdb::Vec3d v = dsm->grid->voxelSize();
+        side = std::min({v[0], v[1], v[2]});
+    }
+    const double spacing = S.dsm_lookup_spacing * side;
+    return spacing >= 2.0 * step && std::isfinite(spacing) ? float(spacing) : 0.f;
 }
 
 /// R G B A, then <layer>.R/.G/.B per layer, then Z (the EXR's layout).
@@ -606,6 +629,7 @@ io::Image render(const Volume& volume, const Camera& camera, const std::vector<R
             views.back().ms.data = ms_views.back().data();
         }
     }
+    for (size_t i = 0; i < lights.size(); ++i) views[i].lookup_spacing = lookup_spacing(lights[i], S, step);
     Packs packs;
     pack_box_lights(lights, views, S, packs);
     FrameView F;

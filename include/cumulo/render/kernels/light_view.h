@@ -36,6 +36,13 @@ struct LightView {
     float dsm_k = 1.f;    ///< K of exp(−K·DSM)
     light::ShadowGrid shadow = light::ShadowGrid::None;
     BrickView dsm;        ///< optical depth, in the frustum's or the box's index space
+    /// The world distance along a camera ray between this light's DSM
+    /// lookups (RenderSettings::dsm_lookup_spacing × the map's smallest
+    /// voxel side): the march looks the map up at samples this far apart
+    /// (and at each batch's first and last lit sample, and on both sides
+    /// of a gap) and interpolates the optical depth linearly between them
+    /// (march.h, LookupAnchors). 0: at every sample.
+    float lookup_spacing = 0.f;
     light::FrustumMap frustum;
     light::FrustumLookup frustum_lookup;  ///< the same map, constants folded
     Affine box;

@@ -194,6 +194,9 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
     float lw[kBatch], lf[kBatch], ltau[kBatch];
     float lx[kBatch], ly[kBatch], lz[kBatch], fx[kBatch], fy[kBatch], fz[kBatch];
     float ptau[kPack][kBatch], px_[kBatch], py_[kBatch], pz_[kBatch];  // a light pack's depths
+    float ltt[kBatch];                 // the lit samples' ray distances
+    LookupAnchors<kBatch> anchors;     // where coarse maps are looked up (shadow.h)
+    int pack_lookups = 0;              // a shadow-only pack's, counted for each of its lights
     float psum[kPack];  // a light pack's shadowed sums
     // Octaves: each lit sample's camera optical depth, each octave's step
     // weight, and a light's shadowed contribution.
@@ -267,17 +270,32 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
             }
         for (int j = 0; j < m; ++j) {
             const float tk = t_[lit[j]];
+            ltt[j] = tk;
             lx[j] = o.x + d.x * tk;
             ly[j] = o.y + d.y * tk;
             lz[j] = o.z + d.z * tk;
         }
+        anchors.spacing = -1.f;  // this batch's are built by the first light that needs them
         for (int l = 0; l < nlights; ++l) {
             const LightView& L = lights[l];
-            if (L.pack_k && !want_deep) {
+            // A map coarser than the step is looked up at anchors no
+            // farther apart than its lookup_spacing, interpolated between
+            // (shadow.h, LookupAnchors); a near-plane gobo is read at every
+            // sample from the frustum coordinates, so its light is too.
+            // (A pack whose lights go through light_factor, or with deep
+            // output, is looked up at every sample.)
+            const bool shadow_only_pack = L.pack_k && !want_deep;
+            const bool anchored = L.lookup_spacing > 0.f && m > 2 && L.gobo_mode != LightView::GoboMode::NearPlane &&
+                (!L.packed || shadow_only_pack);
+            if (anchored && anchors.spacing != L.lookup_spacing) anchors.build(L.lookup_spacing, ltt, lx, ly, lz, m);
+            if (shadow_only_pack) {
                 // Only its shadow: the pack's sums, formed by its first light.
-                if (L.pack_slot == 0) packed_sums(L, lx, ly, lz, lw, psum, m);
+                if (L.pack_slot == 0) {
+                    pack_lookups = anchored ? anchored_packed_sums(L, anchors, lx, ly, lz, lw, psum, m) : m;
+                    if (!anchored) packed_sums(L, lx, ly, lz, lw, psum, m);
+                }
                 out.light[l] = out.light[l] + L.radiance * psum[L.pack_slot];
-                out.lookups += std::uint64_t(m);
+                out.lookups += std::uint64_t(pack_lookups);
                 continue;
             }
             if (L.packed) {
@@ -289,6 +307,8 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
                     fz[j] = pz_[j];
                 }
                 out.lookups += std::uint64_t(m);
+            } else if (anchored) {
+                out.lookups += std::uint64_t(anchored_depths(L, anchors, lx, ly, lz, fx, fy, fz, ltau, m));
             } else {
                 out.lookups += std::uint64_t(shadow_depths(L, lx, ly, lz, fx, fy, fz, ltau, m));
             }
