@@ -85,14 +85,15 @@ execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libclang_rt.asan-
 get_filename_component(ASAN_RUNTIME_DIR ${ASAN_RUNTIME} DIRECTORY)
 target_link_options(fuzz_vdb PRIVATE -shared-libasan -Wl,-rpath,${ASAN_RUNTIME_DIR})
 
-# Unit tests (tests/cpp) built from the same ASan + UBSan objects as the
-# fuzz targets, with the sources they need: the parsers' own (images,
-# meshes, VDB files), the deep compositing verbs, the camera and its EXR
-# attributes, the noise, the phase tables and the kernels' brick and
-# frustum lookups. `make fuzz` runs them before it fuzzes, so that CI runs
-# them under the sanitizers on every change (the whole suite under the
-# sanitizers is `make test-asan`, too long for CI; the renderer's and the
-# modelling's tests are what this leaves to it).
+# Unit tests (tests/cpp: all of them, ctest's suite) built from the same
+# ASan + UBSan objects as the fuzz targets, with the sources they need: the
+# parsers' own (images, meshes, VDB files), the deep compositing verbs, the
+# camera and its EXR attributes, the noise, the phase tables, the kernels,
+# the march, the renderer and its multiple scattering, the modelling. `make
+# fuzz` runs them before it fuzzes, so that CI runs them under the
+# sanitizers on every change (~4 min of build, ~2 min of tests here).
+# pytest under the sanitizers is `make test-asan` (a GCC build of the
+# modules, too long for CI beside the rest).
 find_package(GTest REQUIRED)
 add_executable(cumulo_asan_tests
   ${ROOT}/tests/cpp/test_image.cpp
@@ -104,6 +105,20 @@ add_executable(cumulo_asan_tests
   ${ROOT}/tests/cpp/test_noise.cpp
   ${ROOT}/tests/cpp/test_phase.cpp
   ${ROOT}/tests/cpp/test_render_kernels.cpp
+  ${ROOT}/tests/cpp/test_march.cpp
+  ${ROOT}/tests/cpp/test_multiple_scattering.cpp
+  ${ROOT}/tests/cpp/test_grid_hash.cpp
+  ${ROOT}/tests/cpp/test_memory.cpp
+  ${ROOT}/tests/cpp/test_level_set.cpp
+  ${ROOT}/tests/cpp/test_displace.cpp
+  ${ROOT}/tests/cpp/test_advect.cpp
+  ${ROOT}/tests/cpp/test_evolve.cpp
+  ${ROOT}/tests/cpp/test_model.cpp
+  ${ROOT}/src/cumulo/model/advect.cpp
+  ${ROOT}/src/cumulo/model/displace.cpp
+  ${ROOT}/src/cumulo/model/evolve.cpp
+  ${ROOT}/src/cumulo/render/renderer.cpp
+  ${ROOT}/src/cumulo/render/multiple_scattering.cpp
   ${ROOT}/src/cumulo/grid_hash.cpp
   ${ROOT}/src/cumulo/model/mesh.cpp
   ${ROOT}/src/cumulo/model/level_set.cpp

@@ -33,10 +33,9 @@ LIMITS=(-timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=2048)
 FLAGS=("${LIMITS[@]}" -max_total_time="$SECONDS_EACH" -print_final_stats=1 -seed="${FUZZ_SEED:-0}")
 mkdir -p "$B/crashes" "$B/work"
 
-# First unit tests built from the same ASan + UBSan objects, with the leak
-# check (fuzz/CMakeLists.txt, cumulo_asan_tests: the parsers' — test_image,
-# test_mesh_io, test_vdb_file — and test_compositing, test_camera_exr,
-# test_camera, test_noise, test_phase, test_render_kernels).
+# First the unit tests built from the same ASan + UBSan objects, with the
+# leak check (fuzz/CMakeLists.txt, cumulo_asan_tests: every test of
+# tests/cpp, ctest's whole suite, with the core's sources they need).
 tests_log="$B/work/asan_tests.log"
 if ! "$B/cumulo_asan_tests" >"$tests_log" 2>&1; then
   tail -30 "$tests_log"
