@@ -290,9 +290,11 @@ CUMULO_HOSTDEV inline void march_ray(const Camera& cam, const DensityView& vol, 
             if (anchored && anchors.spacing != L.lookup_spacing) anchors.build(L.lookup_spacing, ltt, lx, ly, lz, m);
             if (shadow_only_pack) {
                 // Only its shadow: the pack's sums, formed by its first light.
-                if (L.pack_slot == 0) {
-                    pack_lookups = anchored ? anchored_packed_sums(L, anchors, lx, ly, lz, lw, psum, m) : m;
-                    if (!anchored) packed_sums(L, lx, ly, lz, lw, psum, m);
+                if (L.pack_slot == 0 && anchored) {
+                    pack_lookups = anchored_packed_sums(L, anchors, lx, ly, lz, lw, psum, m);
+                } else if (L.pack_slot == 0) {
+                    packed_sums(L, lx, ly, lz, lw, psum, m);
+                    pack_lookups = m;
                 }
                 out.light[l] = out.light[l] + L.radiance * psum[L.pack_slot];
                 out.lookups += std::uint64_t(pack_lookups);
