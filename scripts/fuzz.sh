@@ -24,6 +24,11 @@ if ! "$PY" -c "import atheris" 2>/dev/null; then
   "$PY" -m pip install -q --disable-pip-version-check "atheris>=2.3"
 fi
 
+# The targets plan for a 256 MiB machine (io's check_memory): a header may
+# claim a legitimate size (a 50 M pixel display window) that a normal build
+# reads in 0.8 s but the sanitizers' build in 15 s, past the 10 s a hang
+# takes. OpenEXR's own fuzzers cap image sizes for the same reason.
+export CUMULO_MEMORY_LIMIT=${CUMULO_MEMORY_LIMIT:-256M}
 # Leaks count as findings; fuzz/lsan.supp lists the one known in OpenVDB.
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:allocator_may_return_null=0}
 export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$PWD/fuzz/lsan.supp:print_suppressions=0}

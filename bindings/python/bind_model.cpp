@@ -335,7 +335,7 @@ void bind_model(nb::module_& m)
     m.def("check_voxel_size", &check_voxel_size, arg("value"), arg("field"));
     m.def("estimate_band_bytes", &estimate_band_bytes, arg("area"), arg("voxel_size"), arg("band_voxels"));
     m.def("check_memory", &check_memory, arg("bytes"), arg("what"), arg("advice") = "use a larger voxel size");
-    m.def("available_memory_bytes", &available_memory_bytes);
+    m.def("available_memory_bytes", [] { return available_memory_bytes(); });
 
     // Samplers for tests and tools: world points (N, 3) float32 → arrays.
     m.def(

@@ -45,6 +45,7 @@ using namespace cumulo::model;
 using cumulo::available_memory_bytes;
 using cumulo::check_memory;
 using cumulo::content_hash;
+using cumulo::parse_memory_size;
 
 namespace model_test {
 

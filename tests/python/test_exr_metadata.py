@@ -23,6 +23,7 @@ import subprocess
 import numpy as np
 import pytest
 
+import cumulo
 from cumulo import _core, io
 from cumulo import comp as cp
 from cumulo import render as rn
@@ -222,3 +223,69 @@ def test_a_bad_compression_setting_is_refused_before_the_march(field, value, mat
                      settings=rn.RenderSettings(**{field: value}))
     with pytest.raises(_core.InputError, match=match):
         rn.render(scene)
+
+
+def _attributes(data: bytes):
+    """(name, type, offset of its size field, size) of each attribute of a
+    single-part EXR header, walked by the size fields."""
+    out, pos = [], 8
+    while data[pos] != 0:
+        name_end = data.index(b"\0", pos)
+        type_end = data.index(b"\0", name_end + 1)
+        size = int.from_bytes(data[type_end + 1:type_end + 5], "little")
+        out.append((data[pos:name_end].decode(), data[name_end + 1:type_end].decode(), type_end + 1, size))
+        pos = type_end + 5 + size
+    return out
+
+
+@pytest.mark.parametrize("which", ["flat", "deep"])
+def test_a_size_field_that_disagrees_with_how_openexr_reads_its_type_is_refused(rendered, tmp_path, which):
+    """OpenEXR reads a channel list up to its empty name and a fixed-size
+    type (float, box2i, v2f, m44f …) for its own size, whatever the size
+    field says; cumulo's walk of the header follows the size fields. Where
+    they disagree the two would read on from different bytes, and OpenEXR's
+    reading from bytes never checked (fuzz_deep_exr found a 2 GiB string
+    that way). Each such attribute, its size one more, is refused by name."""
+    data = rendered[which].read_bytes()
+    attrs = _attributes(data)
+    cp.read_deep(rendered["deep"]) if which == "deep" else cp.read_flat(rendered["flat"])  # the file as written reads
+    checked = {"chlist", "float", "box2i", "v2f", "m44f", "compression", "lineOrder"}
+    seen = set()
+    for name, typ, at, size in attrs:
+        if typ not in checked:
+            continue
+        seen.add(typ)
+        bad = bytearray(data)
+        bad[at:at + 4] = (size + 1).to_bytes(4, "little")
+        path = tmp_path / f"{name.replace('/', '_')}.exr"
+        path.write_bytes(bytes(bad))
+        with pytest.raises(cumulo.Error) as e:
+            cp.read_deep(path) if which == "deep" else cp.read_flat(path)
+        assert str(path) in str(e.value)
+        assert f"attribute '{name}' ({typ}) claims {size + 1} bytes" in str(e.value), str(e.value)
+    assert checked <= seen, seen
+
+
+def test_a_preview_whose_pixels_disagree_with_its_size_is_refused(rendered, tmp_path):
+    """OpenEXR reads a preview by its width and height (4 bytes a pixel),
+    not by its size field: a size that disagrees is refused by name."""
+    data = rendered["flat"].read_bytes()
+    end = _attributes(data)[-1]
+    header_end = end[2] + 4 + end[3]  # the empty name that ends the header
+
+    def with_preview(w, h, size):
+        value = w.to_bytes(4, "little") + h.to_bytes(4, "little") + bytes(size - 8)
+        attr = b"preview\0preview\0" + size.to_bytes(4, "little") + value
+        return data[:header_end] + attr + data[header_end:]
+
+    path = tmp_path / "preview.exr"
+    path.write_bytes(with_preview(2, 2, 8 + 16))
+    try:  # the chunk offsets now point 40 bytes early: what OpenEXR makes of that
+        cp.read_flat(path)
+    except cumulo.Error as e:
+        assert "(preview)" not in str(e), str(e)
+    for w, h in [(3, 2), (1 << 31, 2), (1 << 30, 1 << 30)]:
+        path.write_bytes(with_preview(w, h, 8 + 16))
+        with pytest.raises(cumulo.Error) as e:
+            cp.read_flat(path)
+        assert f"attribute 'preview' (preview) is {w}x{h} pixels in 24 bytes" in str(e.value), str(e.value)

@@ -38,6 +38,18 @@ EXPECTED = {
     "attribute_size_2gb.exr": "attribute 'capDate' (string) claims 1979711507 bytes",
     "data_window_50m_pixels.exr": "deep data window 50331652x4 is more than a 1092-byte file can hold",
     "unknown_pixel_type.exr": "channel 'A': unknown pixel type 3",
+    # A 1 KB file whose channel list claims 113 bytes for its 18: OpenEXR
+    # reads a channel list up to its empty name, not by its size, so it read
+    # on from another byte than cumulo's walk of the header, to a string of
+    # 2 GiB (fuzz_deep_exr, in CI).
+    "chlist_size_disagrees.exr": "a channel list that runs past its size",
+    # A chunkCount of -2^31 + 4: OpenEXR sized its offset table by it and
+    # threw std::length_error, which no catch of OpenEXR's errors took.
+    "chunk_count_negative.exr": "attribute 'chunkCount' claims -2147483644 chunks",
+    # 4x4 deep pixels in a 50331652x1 display window: 0.8 s to read in a
+    # normal build, 15 s under the sanitizers, at 256 MiB (make fuzz's limit)
+    # refused by the memory estimate.
+    "display_window_50m_pixels.exr": "reading 4x4 pixels over a 50331652x1 display window would need about 768 MiB",
     # A 6x4 deep image in a display window of 4e10 pixels: no file size
     # bounds a display window, the memory estimate does (found in review).
     # Four pixels whose count table claims 10^8 samples (a 488-byte file;
@@ -80,9 +92,14 @@ def test_there_are_regression_inputs():
     assert len(CASES) >= 8
 
 
+# As `make fuzz` runs the targets (scripts/fuzz.sh): planning for 256 MiB.
+FUZZ_MEMORY = "256M"
+
+
 @pytest.mark.parametrize("target,path", CASES, ids=[os.path.basename(p) for _, p in CASES])
-def test_found_input_is_refused_cleanly(target, path):
+def test_found_input_is_refused_cleanly(target, path, monkeypatch):
     import cumulo
+    monkeypatch.setenv("CUMULO_MEMORY_LIMIT", FUZZ_MEMORY)
     with pytest.raises(cumulo.Error) as e:
         _read(target, path)
     assert path in str(e.value)
@@ -96,7 +113,7 @@ def test_found_input_allocates_nothing_large(target, path):
     OpenImageIO abort the process. Under ASan (`make test-asan`), which
     reserves terabytes of address space for itself, the cap is ASan's largest
     allocation instead: one over it is a report, and the child fails."""
-    env = dict(os.environ)
+    env = dict(os.environ, CUMULO_MEMORY_LIMIT=FUZZ_MEMORY)
     limit = ""
     if os.environ.get("CUMULO_SANITIZED"):
         env["ASAN_OPTIONS"] = env.get("ASAN_OPTIONS", "") + ":max_allocation_size_mb=1536"

@@ -445,6 +445,23 @@ def test_voxel_size_needing_too_much_memory(cli, tmp_path):
     assert "larger voxel size" in line
 
 
+def test_a_memory_limit_refuses_what_the_machine_would_take(cli, tmp_path, monkeypatch):
+    """CUMULO_MEMORY_LIMIT (a farm task's reservation) caps the memory the
+    estimate is held to: a model this machine holds easily is refused under
+    1 MiB, by name, and a limit that is not a size is an error naming it."""
+    mesh = write_obj(tmp_path / "cube.obj", CUBE_POINTS, CUBE_QUADS)
+    out = tmp_path / "o.vdb"
+    _model_ok(cli, mesh, "-o", out, "--voxel-size", "0.01")
+    out.unlink()
+    monkeypatch.setenv("CUMULO_MEMORY_LIMIT", "1M")
+    line = _refused(cli, tmp_path, mesh, "-o", out, "--voxel-size", "0.01",
+                    names=["more than 3/4 of the 1 MiB available (CUMULO_MEMORY_LIMIT)"])
+    assert "larger voxel size" in line
+    monkeypatch.setenv("CUMULO_MEMORY_LIMIT", "a lot")
+    _refused(cli, tmp_path, mesh, "-o", out, "--voxel-size", "0.01",
+             names=["CUMULO_MEMORY_LIMIT: 'a lot' is not a memory size"])
+
+
 def test_voxel_size_far_too_small(cli, tmp_path):
     mesh = write_obj(tmp_path / "cube.obj", CUBE_POINTS, CUBE_QUADS)
     # 100,000 voxels across: refused before any memory is touched

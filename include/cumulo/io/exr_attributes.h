@@ -45,7 +45,10 @@ struct ExrAttribute {
 /// headers one after another, ended by an empty header) and checks every
 /// size field against the bytes left in the file before anything reads it:
 /// OpenEXR 3.1 allocates what an attribute claims, 2 GiB for a 2 KB file
-/// (found by fuzz_deep_exr). Called before every OpenEXR or OpenImageIO read
+/// (found by fuzz_deep_exr). The walk reads each value as OpenEXR does (a
+/// channel list up to its empty name, a fixed-size type for its own size)
+/// and refuses a size field that disagrees, so both stop at the same bytes.
+/// Called before every OpenEXR or OpenImageIO read
 /// of an EXR. A file that is not OpenEXR passes.
 /// @throw IoError (a truncated or corrupt file) naming the file, the
 ///        attribute and the byte offset

@@ -119,6 +119,76 @@ void add_attributes(Imf::Header& header, const std::vector<std::pair<std::string
 
 } // namespace detail
 
+namespace {
+
+std::uint32_t le32(const unsigned char* b)
+{
+    return std::uint32_t(b[0]) | std::uint32_t(b[1]) << 8 | std::uint32_t(b[2]) << 16 | std::uint32_t(b[3]) << 24;
+}
+
+/// The bytes OpenEXR 3.1 reads for a value of the attribute type @a type
+/// whatever its size field says (each type's readValueFrom), or -1 for the
+/// types it reads by their size field or parses (chlist, preview).
+int fixed_value_size(const std::string& type)
+{
+    static const std::pair<const char*, int> sizes[] = {
+        {"box2i", 16},
+        {"box2f", 16},
+        {"chromaticities", 32},
+        {"compression", 1},
+        {"deepImageState", 1},
+        {"double", 8},
+        {"envmap", 1},
+        {"float", 4},
+        {"int", 4},
+        {"keycode", 28},
+        {"lineOrder", 1},
+        {"m33f", 36},
+        {"m33d", 72},
+        {"m44f", 64},
+        {"m44d", 128},
+        {"rational", 8},
+        {"tiledesc", 9},
+        {"timecode", 8},
+        {"v2i", 8},
+        {"v2f", 8},
+        {"v2d", 16},
+        {"v3i", 12},
+        {"v3f", 12},
+        {"v3d", 24},
+    };
+    for (const auto& [name, bytes] : sizes)
+        if (type == name) return bytes;
+    return -1;
+}
+
+/// Walks a channel list as OpenEXR reads it (ImfChannelListAttribute.cpp):
+/// names of at most 255 characters, each followed by 16 bytes (type,
+/// pLinear, 3 reserved, x and y sampling), up to an empty name. Advances
+/// @a pos past it; never reads more than @a size + 1 bytes.
+template <class Fail>
+void check_channel_list(std::ifstream& in, std::uint64_t& pos, std::uint64_t size, const Fail& fail)
+{
+    const std::uint64_t end = pos + size;
+    for (;;) {
+        size_t length = 0;
+        for (;;) {
+            if (pos >= end) fail("a channel list that runs past its size");
+            const int c = in.get();
+            if (c == std::char_traits<char>::eof()) fail("the file ends inside the channel list");
+            ++pos;
+            if (c == 0) break;
+            if (++length > 255) fail("a channel name longer than 255 characters");
+        }
+        if (length == 0) return;  // the empty name that ends the list
+        if (end - pos < 16) fail("a channel list that runs past its size");
+        in.seekg(16, std::ios::cur);
+        pos += 16;
+    }
+}
+
+} // namespace
+
 void check_exr_structure(const std::string& path)
 {
     std::ifstream in(path, std::ios::binary);
@@ -163,11 +233,61 @@ void check_exr_structure(const std::string& path)
             unsigned char b[4];
             if (!in.read(reinterpret_cast<char*>(b), 4)) fail("the file ends inside attribute '" + name + "'");
             pos += 4;
-            const std::int32_t size = std::int32_t(std::uint32_t(b[0]) | std::uint32_t(b[1]) << 8 |
-                                                   std::uint32_t(b[2]) << 16 | std::uint32_t(b[3]) << 24);
+            const std::int32_t size = std::int32_t(le32(b));
             if (size < 0 || std::uint64_t(size) > file_size - pos)
                 fail("attribute '" + name + "' (" + type + ") claims " + std::to_string(size) + " bytes, " +
                      std::to_string(file_size - pos) + " are left in the file");
+            // Walk the value as OpenEXR will read it: it trusts the size
+            // field only for strings, vectors and opaque types. A channel
+            // list is read up to its empty name and a fixed-size type for
+            // its own size, wherever the size field says the value ends
+            // (ImfHeader.cpp, Header::readFrom). A size that disagrees would
+            // send OpenEXR's reading on from another byte than this walk,
+            // into bytes never checked: a 1 KB file whose chlist claimed
+            // 113 bytes of 18 led OpenEXR to a 2 GiB string (fuzz_deep_exr).
+            const int fixed = fixed_value_size(type);
+            if (fixed >= 0 && size != fixed)
+                fail("attribute '" + name + "' (" + type + ") claims " + std::to_string(size) +
+                     " bytes, its type has " + std::to_string(fixed));
+            if (type == "chlist") {
+                const std::uint64_t start = pos;
+                check_channel_list(in, pos, std::uint64_t(size), fail);
+                if (pos - start != std::uint64_t(size))
+                    fail("attribute '" + name + "' (chlist) claims " + std::to_string(size) +
+                         " bytes, its channel list has " + std::to_string(pos - start));
+                continue;
+            }
+            if (name == "chunkCount" && type == "int") {
+                // Each chunk has an 8-byte offset in the table after the
+                // headers: OpenEXR sizes that table by this count (a
+                // negative one made it resize a vector to 2^64 - 2^31 and
+                // throw std::length_error; fuzz_deep_exr).
+                unsigned char v[4];
+                if (!in.read(reinterpret_cast<char*>(v), 4)) fail("the file ends inside attribute 'chunkCount'");
+                const std::int32_t chunks = std::int32_t(le32(v));
+                if (chunks < 0 || 8 * std::uint64_t(chunks) > file_size)
+                    fail("attribute 'chunkCount' claims " + std::to_string(chunks) + " chunks, whose offsets alone " +
+                         "are more than a " + std::to_string(file_size) + "-byte file can hold");
+                pos += 4;
+                continue;
+            }
+            if (type == "floatvector" && size % 4 != 0)
+                fail("attribute '" + name + "' (floatvector) claims " + std::to_string(size) +
+                     " bytes, not a whole number of floats");
+            if (type == "preview") {
+                // width and height (uint32), then 4 bytes per pixel.
+                unsigned char wh[8];
+                if (size < 8 || !in.read(reinterpret_cast<char*>(wh), 8))
+                    fail("attribute '" + name + "' (preview) is shorter than its width and height");
+                // OpenEXR reads both as int; below 2^31, 4 w h cannot wrap.
+                const std::uint64_t w = le32(wh), h = le32(wh + 4);
+                if (w > 0x7fffffffu || h > 0x7fffffffu || 8 + 4 * w * h != std::uint64_t(size))
+                    fail("attribute '" + name + "' (preview) is " + std::to_string(w) + "x" + std::to_string(h) +
+                         " pixels in " + std::to_string(size) + " bytes");
+                in.seekg(std::streamoff(size - 8), std::ios::cur);
+                pos += std::uint64_t(size);
+                continue;
+            }
             in.seekg(std::streamoff(size), std::ios::cur);
             pos += std::uint64_t(size);
         }

@@ -310,7 +310,13 @@ void check_exr_header(const std::string& path)
                                                    "-byte file can hold"));
             }
         }
+    } catch (const Error&) {
+        throw;
     } catch (const Iex::BaseExc& e) {
+        throw IoError(file_message(path, std::string("not a readable EXR: ") + e.what()));
+    } catch (const std::exception& e) {
+        // OpenEXR lets the standard library's errors out too (std::length_error
+        // for a table it sizes by a header field).
         throw IoError(file_message(path, std::string("not a readable EXR: ") + e.what()));
     }
 }
