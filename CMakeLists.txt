@@ -18,9 +18,11 @@ set(CUMULO_ARCH "x86-64-v3" CACHE STRING "-march= for the core: x86-64-v3 (defau
 
 include(${CMAKE_CURRENT_SOURCE_DIR}/cmake/CumuloDependencies.cmake)
 
-# ASan + UBSan on everything this tree compiles (core, modules, tests):
-# `make test-asan` (scripts/test-asan.sh) builds build/asan with it and runs
-# ctest and pytest against that build. -O1 (what ASan's documentation
+# ASan + UBSan on everything this tree compiles (core, modules, tests), with
+# GCC. `make test-asan` uses clang's build of the fuzz tree instead
+# (fuzz/CMakeLists.txt: the fuzz targets' objects, and clang's UBSan checks
+# more, alignment and null-pointer offsets); this option is for a GCC-built
+# sanitized tree (docs/building.md). -O1 (what ASan's documentation
 # recommends; -O3 with both sanitizers compiles the OpenVDB-heavy sources
 # several times slower), frame pointers and line tables, so reports have
 # stacks; UBSan findings are fatal.

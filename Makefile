@@ -30,10 +30,11 @@ test-cpp:
 test-python:
 	@$(PY) -m pytest
 
-# The same tests against a build with ASan + UBSan (build/asan; pytest with
-# the sanitizer runtime preloaded): scripts/test-asan.sh.
+# The same tests against a clang build with ASan + UBSan (build/fuzz, the fuzz
+# targets' objects; pytest with the sanitizer runtime preloaded):
+# scripts/test-asan.sh. ASAN_PYTEST="files or -k ..." runs a part of pytest.
 test-asan: deps
-	@bash scripts/test-asan.sh
+	@ASAN_PYTEST="$(ASAN_PYTEST)" bash scripts/test-asan.sh
 
 # The tree's style: ruff (pyproject.toml) for the Python, .clang-format for
 # the C++ (`make format` applies it), no trailing whitespace (.editorconfig).

@@ -25,17 +25,49 @@ add_compile_options(-Wno-error=enum-constexpr-conversion -Wno-enum-constexpr-con
 set(SANITIZERS -fsanitize=address,undefined -fno-sanitize-recover=undefined
                -fsanitize-ignorelist=${CMAKE_CURRENT_SOURCE_DIR}/ubsan_ignore.txt)
 
-# The parsers' sources, compiled with ASan + UBSan for every target.
-add_library(cumulo_fuzz STATIC
+# Position-independent code: the same objects make the Python modules too
+# (CUMULO_FUZZ_PYTHON, below). Costs nothing measurable on x86-64.
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+
+# The core's sources, compiled with ASan + UBSan once for every target, the
+# unit tests and the modules. The same two libraries as the main build:
+# cumulo_fuzz_core (the main build's cumulo_core, no OpenImageIO) and
+# cumulo_fuzz (cumulo_imageio: image files and the compositing verbs). A
+# fuzz target links only the archive members it calls.
+add_library(cumulo_fuzz_core STATIC
   ${ROOT}/src/cumulo/error.cpp
   ${ROOT}/src/cumulo/memory.cpp
-  ${ROOT}/src/cumulo/model/mesh_io.cpp
+  ${ROOT}/src/cumulo/grid_hash.cpp
   ${ROOT}/src/cumulo/io/atomic_file.cpp
   ${ROOT}/src/cumulo/io/vdb_file.cpp
-  ${ROOT}/src/cumulo/io/exr_attributes.cpp
   ${ROOT}/src/cumulo/io/image.cpp
-  ${ROOT}/src/cumulo/io/image_io.cpp
   ${ROOT}/src/cumulo/io/deep_exr.cpp
+  ${ROOT}/src/cumulo/io/exr_attributes.cpp
+  ${ROOT}/src/cumulo/model/primitives.cpp
+  ${ROOT}/src/cumulo/model/level_set.cpp
+  ${ROOT}/src/cumulo/model/fast_sweep.cpp
+  ${ROOT}/src/cumulo/model/mesh.cpp
+  ${ROOT}/src/cumulo/model/mesh_io.cpp
+  ${ROOT}/src/cumulo/model/displace.cpp
+  ${ROOT}/src/cumulo/model/advect.cpp
+  ${ROOT}/src/cumulo/model/evolve.cpp
+  ${ROOT}/src/cumulo/noise/perlin.cpp
+  ${ROOT}/src/cumulo/light/frustum.cpp
+  ${ROOT}/src/cumulo/light/dsm.cpp
+  ${ROOT}/src/cumulo/render/camera.cpp
+  ${ROOT}/src/cumulo/render/camera_exr.cpp
+  ${ROOT}/src/cumulo/render/bricks.cpp
+  ${ROOT}/src/cumulo/render/volume.cpp
+  ${ROOT}/src/cumulo/render/multiple_scattering.cpp
+  ${ROOT}/src/cumulo/render/phase_function.cpp
+  ${ROOT}/src/cumulo/render/renderer.cpp
+)
+target_compile_options(cumulo_fuzz_core PRIVATE -fsanitize=fuzzer-no-link ${SANITIZERS})
+target_include_directories(cumulo_fuzz_core PUBLIC ${ROOT}/include ${ROOT}/src)
+target_link_libraries(cumulo_fuzz_core PUBLIC OpenVDB::openvdb OpenEXR::OpenEXR Threads::Threads)
+
+add_library(cumulo_fuzz STATIC
+  ${ROOT}/src/cumulo/io/image_io.cpp
   ${ROOT}/src/cumulo/io/color.cpp
   ${ROOT}/src/cumulo/comp/detail.cpp
   ${ROOT}/src/cumulo/comp/tidy.cpp
@@ -46,9 +78,7 @@ add_library(cumulo_fuzz STATIC
   ${ROOT}/src/cumulo/comp/files.cpp
 )
 target_compile_options(cumulo_fuzz PRIVATE -fsanitize=fuzzer-no-link ${SANITIZERS})
-target_include_directories(cumulo_fuzz PUBLIC ${ROOT}/include ${ROOT}/src)
-target_link_libraries(cumulo_fuzz PUBLIC OpenVDB::openvdb OpenEXR::OpenEXR OpenImageIO::OpenImageIO
-                      Threads::Threads)
+target_link_libraries(cumulo_fuzz PUBLIC cumulo_fuzz_core OpenImageIO::OpenImageIO)
 
 # The corrected OpenVDB chunk readers, as in the main build: an object in
 # every target (libopenvdb calls them; no archive member would be linked).
@@ -56,8 +86,8 @@ add_library(cumulo_fuzz_openvdb_fixes OBJECT ${ROOT}/src/cumulo/io/openvdb_fixes
 target_compile_options(cumulo_fuzz_openvdb_fixes PRIVATE -fsanitize=fuzzer-no-link ${SANITIZERS})
 target_link_libraries(cumulo_fuzz_openvdb_fixes PRIVATE OpenVDB::openvdb)
 target_include_directories(cumulo_fuzz_openvdb_fixes PRIVATE ${BLOSC_INCLUDE_DIR})
-target_sources(cumulo_fuzz INTERFACE $<TARGET_OBJECTS:cumulo_fuzz_openvdb_fixes>)
-target_link_libraries(cumulo_fuzz PUBLIC ${BLOSC_LIBRARY} ZLIB::ZLIB)
+target_sources(cumulo_fuzz_core INTERFACE $<TARGET_OBJECTS:cumulo_fuzz_openvdb_fixes>)
+target_link_libraries(cumulo_fuzz_core PUBLIC ${BLOSC_LIBRARY} ZLIB::ZLIB)
 
 # One binary per input kind (each its own corpus in fuzz/corpus/<name>).
 function(cumulo_fuzz_target name src)
@@ -85,55 +115,42 @@ execute_process(COMMAND ${CMAKE_CXX_COMPILER} -print-file-name=libclang_rt.asan-
 get_filename_component(ASAN_RUNTIME_DIR ${ASAN_RUNTIME} DIRECTORY)
 target_link_options(fuzz_vdb PRIVATE -shared-libasan -Wl,-rpath,${ASAN_RUNTIME_DIR})
 
-# Unit tests (tests/cpp: all of them, ctest's suite) built from the same
-# ASan + UBSan objects as the fuzz targets, with the sources they need: the
-# parsers' own (images, meshes, VDB files), the deep compositing verbs, the
-# camera and its EXR attributes, the noise, the phase tables, the kernels,
-# the march, the renderer and its multiple scattering, the modelling. `make
-# fuzz` runs them before it fuzzes, so that CI runs them under the
-# sanitizers on every change (~4 min of build, ~2 min of tests here).
-# pytest under the sanitizers is `make test-asan` (a GCC build of the
-# modules, too long for CI beside the rest).
+# Unit tests (tests/cpp: all of them, ctest's suite, as the main build
+# globs them) built from the same ASan + UBSan objects as the fuzz targets.
+# `make test-asan` (scripts/test-asan.sh) runs them with the leak check, CI
+# on every change (~4 min of build, ~2 min of tests here).
 find_package(GTest REQUIRED)
-add_executable(cumulo_asan_tests
-  ${ROOT}/tests/cpp/test_image.cpp
-  ${ROOT}/tests/cpp/test_mesh_io.cpp
-  ${ROOT}/tests/cpp/test_vdb_file.cpp
-  ${ROOT}/tests/cpp/test_compositing.cpp
-  ${ROOT}/tests/cpp/test_camera_exr.cpp
-  ${ROOT}/tests/cpp/test_camera.cpp
-  ${ROOT}/tests/cpp/test_noise.cpp
-  ${ROOT}/tests/cpp/test_phase.cpp
-  ${ROOT}/tests/cpp/test_render_kernels.cpp
-  ${ROOT}/tests/cpp/test_march.cpp
-  ${ROOT}/tests/cpp/test_multiple_scattering.cpp
-  ${ROOT}/tests/cpp/test_grid_hash.cpp
-  ${ROOT}/tests/cpp/test_memory.cpp
-  ${ROOT}/tests/cpp/test_level_set.cpp
-  ${ROOT}/tests/cpp/test_displace.cpp
-  ${ROOT}/tests/cpp/test_advect.cpp
-  ${ROOT}/tests/cpp/test_evolve.cpp
-  ${ROOT}/tests/cpp/test_model.cpp
-  ${ROOT}/src/cumulo/model/advect.cpp
-  ${ROOT}/src/cumulo/model/displace.cpp
-  ${ROOT}/src/cumulo/model/evolve.cpp
-  ${ROOT}/src/cumulo/render/renderer.cpp
-  ${ROOT}/src/cumulo/render/multiple_scattering.cpp
-  ${ROOT}/src/cumulo/grid_hash.cpp
-  ${ROOT}/src/cumulo/model/mesh.cpp
-  ${ROOT}/src/cumulo/model/level_set.cpp
-  ${ROOT}/src/cumulo/model/fast_sweep.cpp
-  ${ROOT}/src/cumulo/model/primitives.cpp
-  ${ROOT}/src/cumulo/noise/perlin.cpp
-  ${ROOT}/src/cumulo/render/phase_function.cpp
-  ${ROOT}/src/cumulo/render/camera.cpp
-  ${ROOT}/src/cumulo/render/camera_exr.cpp
-  ${ROOT}/src/cumulo/render/bricks.cpp
-  ${ROOT}/src/cumulo/light/frustum.cpp
-  ${ROOT}/src/cumulo/light/dsm.cpp
-  ${ROOT}/src/cumulo/render/volume.cpp
-)
+file(GLOB CUMULO_CPP_TESTS CONFIGURE_DEPENDS ${ROOT}/tests/cpp/*.cpp)
+add_executable(cumulo_asan_tests ${CUMULO_CPP_TESTS})
 target_compile_options(cumulo_asan_tests PRIVATE -fsanitize=fuzzer-no-link ${SANITIZERS})
 target_link_options(cumulo_asan_tests PRIVATE -fsanitize=fuzzer-no-link ${SANITIZERS})
 target_link_libraries(cumulo_asan_tests PRIVATE cumulo_fuzz GTest::gtest GTest::gtest_main)
 target_compile_definitions(cumulo_asan_tests PRIVATE CUMULO_SHARED_DATA="${ROOT}/../shared/data" ${OCIO_CONFIG})
+
+# The Python modules, cumulo._core and cumulo._imageio, from the same
+# objects (-DCUMULO_FUZZ_PYTHON=ON -DPython_EXECUTABLE=.venv/bin/python):
+# scripts/test-asan.sh runs pytest against them with clang's ASan runtime
+# preloaded into the interpreter, which is not built with it. Linked as the
+# main build links them (CMakeLists.txt: NB_STATIC, one exported symbol per
+# module and the OpenVDB fixes). The runtime is left out of the modules
+# (clang links none into a shared library): the preloaded one serves them.
+option(CUMULO_FUZZ_PYTHON "Build the Python modules with ASan + UBSan too" OFF)
+if(CUMULO_FUZZ_PYTHON)
+  find_package(Python 3.8 COMPONENTS Interpreter Development.Module REQUIRED)
+  execute_process(COMMAND ${Python_EXECUTABLE} -m nanobind --cmake_dir
+                  OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE nanobind_ROOT)
+  find_package(nanobind CONFIG REQUIRED)
+  set(BINDINGS ${ROOT}/bindings/python)
+  nanobind_add_module(_core NB_STATIC NOMINSIZE NOSTRIP
+    ${BINDINGS}/module.cpp ${BINDINGS}/bind_io.cpp ${BINDINGS}/bind_model.cpp ${BINDINGS}/bind_render.cpp)
+  target_link_libraries(_core PRIVATE cumulo_fuzz_core)
+  target_link_options(_core PRIVATE -Wl,--version-script=${BINDINGS}/exports.map)
+  nanobind_add_module(_imageio NB_STATIC NOMINSIZE NOSTRIP
+    ${BINDINGS}/imageio_module.cpp ${BINDINGS}/bind_image_io.cpp ${BINDINGS}/bind_comp.cpp)
+  target_link_libraries(_imageio PRIVATE cumulo_fuzz)
+  target_link_options(_imageio PRIVATE -Wl,--as-needed -Wl,--version-script=${BINDINGS}/imageio_exports.map)
+  foreach(module _core _imageio)
+    target_compile_options(${module} PRIVATE ${SANITIZERS})
+    target_link_options(${module} PRIVATE -fsanitize=address,undefined -shared-libasan)
+  endforeach()
+endif()

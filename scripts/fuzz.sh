@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # `make fuzz [FUZZ_SECONDS=N] [FUZZ_SEED=S] [FUZZ_TARGETS="fuzz_obj fuzz_chan"]`: builds the
-# libFuzzer targets (fuzz/CMakeLists.txt, clang-19 with ASan + UBSan), runs
-# the unit tests built with them (cumulo_asan_tests), then every target, C++ and
+# libFuzzer targets (fuzz/CMakeLists.txt, clang-19 with ASan + UBSan; the
+# unit tests built with them are `make test-asan`'s), then runs every target, C++ and
 # Python (atheris), N seconds each (default 10), from its seed corpus
 # (fuzz/corpus/<target>) after replaying its regression inputs
 # (fuzz/regressions/<target>). Prints executions, coverage and corpus
@@ -19,7 +19,7 @@ TARGETS=${FUZZ_TARGETS:-"$CPP_TARGETS $PY_TARGETS"}
 if [ ! -f "$B/build.ninja" ]; then
   cmake -S fuzz -B "$B" -G Ninja -DCMAKE_CXX_COMPILER=clang++-19 >/dev/null
 fi
-cmake --build "$B" -j2 >/dev/null
+cmake --build "$B" -j2 --target $CPP_TARGETS >/dev/null
 if ! "$PY" -c "import atheris" 2>/dev/null; then
   "$PY" -m pip install -q --disable-pip-version-check "atheris>=2.3"
 fi
@@ -38,18 +38,6 @@ LIMITS=(-timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=2048)
 FLAGS=("${LIMITS[@]}" -max_total_time="$SECONDS_EACH" -print_final_stats=1 -seed="${FUZZ_SEED:-0}")
 mkdir -p "$B/crashes" "$B/work"
 
-# First the unit tests built from the same ASan + UBSan objects, with the
-# leak check (fuzz/CMakeLists.txt, cumulo_asan_tests: every test of
-# tests/cpp, ctest's whole suite, with the core's sources they need).
-tests_log="$B/work/asan_tests.log"
-if ! "$B/cumulo_asan_tests" >"$tests_log" 2>&1; then
-  tail -30 "$tests_log"
-  echo "make fuzz: unit tests failed under ASan + UBSan (see $tests_log)"
-  exit 1
-fi
-passed=$(grep -o 'PASSED  \] [0-9]*' "$tests_log" | grep -o '[0-9]*$' || true)
-skipped=$(grep -o 'SKIPPED \] [0-9]* test' "$tests_log" | grep -o '[0-9]*' | head -1 || true)
-echo "unit tests under ASan + UBSan: ${passed:-0} passed, ${skipped:-0} skipped"
 failed=()
 printf '%-18s %10s %8s %8s %8s  %s\n' target execs exec/s cov corpus result
 for t in $TARGETS; do
