@@ -9,7 +9,7 @@
 # first; it holds UBSan's too) and imports cumulo from build/fuzz/python:
 # python/cumulo with the sanitized modules. Every process the tests start
 # inherits both (`python -m cumulo`, farm workers), so the CLI runs
-# sanitized too. Any report fails the run. Arguments (or ASAN_PYTEST) go to
+# sanitized too. Any report fails the run (a child's too). Arguments (or ASAN_PYTEST) go to
 # pytest: `scripts/test-asan.sh tests/python/test_io.py -k vdb`; CI passes
 # a selection (.ci/run), the whole of pytest takes about 15 min here.
 set -euo pipefail
@@ -49,12 +49,23 @@ echo "C++ tests under ASan + UBSan: ${passed:-0} passed, ${skipped:-0} skipped"
 # CUMULO_SANITIZED tells the tests that cannot run under ASan (an address
 # space limit: ASan reserves terabytes of shadow memory) to use ASan's
 # allocation cap instead.
+# Reports go to files (log_path, one per process): a test that expects a
+# child to fail (bad input: exit 2) would otherwise pass on a child that
+# failed with a report. Any file there fails the run.
 ASAN_RUNTIME=$(clang++-19 -print-file-name=libclang_rt.asan-x86_64.so)
+reports=$PWD/$B/work/sanitizer-report
+rm -f "$reports".*
 # shellcheck disable=SC2086  # ASAN_PYTEST is a list of arguments
-CUMULO_SANITIZED=1 ASAN_OPTIONS=detect_leaks=0:halt_on_error=1 LD_PRELOAD="$ASAN_RUNTIME" \
+CUMULO_SANITIZED=1 ASAN_OPTIONS=detect_leaks=0:halt_on_error=1:log_path=$reports \
+  UBSAN_OPTIONS=$UBSAN_OPTIONS:log_path=$reports LD_PRELOAD="$ASAN_RUNTIME" \
   PYTHONPATH="$PWD/$PKG" "$PY" -m pytest -p no:cacheprovider ${ASAN_PYTEST:-} "$@" || py=$?
+if compgen -G "$reports.*" >/dev/null; then
+  for f in "$reports".*; do echo "== $f"; head -40 "$f"; done
+  echo "make test-asan: sanitizer reports in pytest's processes (above)"
+  py=1
+fi
 if [ $cpp -ne 0 ] || [ $py -ne 0 ]; then
   echo "make test-asan: FAILED (C++ tests exit $cpp, pytest exit $py)"
   exit 1
 fi
-echo "make test-asan: clean (ASan + UBSan: the C++ tests and pytest${ASAN_PYTEST:+ $ASAN_PYTEST}$*)"
+echo "make test-asan: clean (ASan + UBSan: the C++ tests and pytest, no report)"
