@@ -13,6 +13,10 @@ namespace cumulo {
 
 namespace {
 
+/// What available_memory_bytes names when no cgroup or variable is tighter
+/// (check_memory's message then adds no source).
+constexpr const char* kMachineMemory = "the machine's available memory";
+
 /// The first number in the file @a path, or a negative value when the file
 /// is missing or holds none ("max": cgroup v2's "no limit").
 double number_in(const std::string& path)
@@ -116,7 +120,7 @@ double parse_memory_size(const std::string& text)
 double available_memory_bytes(const char** limited_by)
 {
     double avail = 0.0;
-    const char* by = "the machine's available memory";
+    const char* by = kMachineMemory;
     {
         std::ifstream in("/proc/meminfo");
         std::string key;
@@ -164,7 +168,7 @@ void check_memory(double bytes, const std::string& what, const std::string& advi
     const double avail = available_memory_bytes(&by);
     if (avail > 0.0 && bytes > 0.75 * avail) {
         std::string limit = size_text(avail) + " available";
-        if (std::string(by) != "the machine's available memory") limit += " (" + std::string(by) + ")";
+        if (by != kMachineMemory) limit += " (" + std::string(by) + ")";
         throw InputError(what + " would need about " + size_text(bytes) + ", more than 3/4 of the " + limit + "; " +
                          advice);
     }

@@ -201,8 +201,7 @@ void check_exr_structure(const std::string& path)
     if (!(head[0] == 0x76 && head[1] == 0x2f && head[2] == 0x31 && head[3] == 0x01)) return;
     // The version field (little-endian int32): the version in its low byte,
     // flags above it.
-    const std::uint32_t version = std::uint32_t(head[4]) | std::uint32_t(head[5]) << 8 | std::uint32_t(head[6]) << 16 |
-        std::uint32_t(head[7]) << 24;
+    const std::uint32_t version = le32(head + 4);
     const bool multipart = version & 0x1000;              // bit 12
     const size_t max_name = (version & 0x400) ? 255 : 31;  // bit 10: long names
     std::uint64_t pos = 8;

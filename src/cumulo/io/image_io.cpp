@@ -312,11 +312,10 @@ void check_exr_header(const std::string& path)
         }
     } catch (const Error&) {
         throw;
-    } catch (const Iex::BaseExc& e) {
-        throw IoError(file_message(path, std::string("not a readable EXR: ") + e.what()));
     } catch (const std::exception& e) {
-        // OpenEXR lets the standard library's errors out too (std::length_error
-        // for a table it sizes by a header field).
+        // OpenEXR's own errors (Iex::BaseExc is a std::exception) and the
+        // standard library's it lets out (std::length_error for a table it
+        // sizes by a header field).
         throw IoError(file_message(path, std::string("not a readable EXR: ") + e.what()));
     }
 }
